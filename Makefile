@@ -1,0 +1,41 @@
+# `make bench` and `make test` set everything up on a fresh machine (Python >= 3.10 and pip only).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+BUDGET ?= quick
+SEEDS  ?= 0
+export BENCH_THREADS ?= 0
+
+.PHONY: setup bench test smoke report lint clean
+
+setup: $(STAMP)
+
+# Idempotent: reinstalls only when pyproject.toml changed (the stamp carries its checksum).
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e ".[dev]"
+	# imitation 1.0.1 pins gymnasium~=0.29 (no Hopper-v5/Walker2d-v5): install it without its pins; its runtime
+	# needs are listed in pyproject.toml. See README, "Why imitation is installed with --no-deps".
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps imitation==1.0.1
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+bench: setup
+	$(BIN)/bench run --methods all --envs all --budget $(BUDGET) --seeds $(SEEDS)
+	$(BIN)/bench report
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+smoke: setup
+	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke
+
+report: setup
+	$(BIN)/bench report
+
+lint: setup
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -1,0 +1,61 @@
+"""Build SB3 agents from an `AlgoSpec`: the one place that turns spec data into constructor arguments.
+
+Used by expert training and, later, RL on learned rewards, so both train with the same settings (paper App. A).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from bench.envs import AlgoSpec, EnvSpec
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"PPO": PPO, "TD3": TD3, "SAC": SAC}
+
+
+def resolve_hyperparams(algo: AlgoSpec, action_space: gym.Space, timesteps: int) -> dict[str, Any]:
+    """Constructor kwargs: `lin_<x>` → linear schedule from x to 0, `action_noise_std` → Gaussian noise."""
+    kwargs: dict[str, Any] = {}
+    for key, value in algo.hyperparams.items():
+        if isinstance(value, str) and value.startswith("lin_"):
+            kwargs[key] = LinearSchedule(float(value[4:]), 0.0, 1.0)
+        elif key == "action_noise_std":
+            assert isinstance(action_space, gym.spaces.Box)
+            half_range = (action_space.high - action_space.low) / 2
+            kwargs["action_noise"] = NormalActionNoise(np.zeros(action_space.shape), value * half_range)
+        else:
+            kwargs[key] = value
+    if "learning_starts" in kwargs:
+        # A short (smoke) budget still makes gradient updates: start learning by half of it at the latest.
+        kwargs["learning_starts"] = min(kwargs["learning_starts"], timesteps // 2)
+    if "buffer_size" in kwargs:
+        kwargs["buffer_size"] = min(kwargs["buffer_size"], max(timesteps, 1))
+    return kwargs
+
+
+def make_env(spec: EnvSpec, n_envs: int, seed: int, wrapper: Any = None) -> VecEnv:
+    return make_vec_env(spec.env_id, n_envs=n_envs, seed=seed, wrapper_class=wrapper)
+
+
+def build_agent(
+    algo: AlgoSpec, env: VecEnv, timesteps: int, seed: int, device: str = "auto", tensorboard: Path | None = None
+) -> BaseAlgorithm:
+    kwargs = resolve_hyperparams(algo, env.action_space, timesteps)
+    cls = ALGOS[algo.algo]
+    return cls(
+        "MlpPolicy", env, seed=seed, device=device, verbose=0,
+        tensorboard_log=str(tensorboard) if tensorboard else None, **kwargs,
+    )
+
+
+def load_agent(algo: str, path: Path, env: VecEnv | None = None, device: str = "auto") -> BaseAlgorithm:
+    return ALGOS[algo].load(str(path), env=env, device=device)

@@ -1,0 +1,231 @@
+"""The `bench` command line. Bad input: one line on stderr, exit code 2, nothing already written touched."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+from rich.logging import RichHandler
+from rich.table import Table
+
+from bench.errors import BenchError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+    help="Benchmark harness for imitation and inverse RL (SOLO-IRL, LogReg-IRL, BC, RED, GAIL, AIRL).",
+)
+experts_app = typer.Typer(no_args_is_help=True, help="Train, evaluate and list experts.")
+app.add_typer(experts_app, name="experts")
+# Not a terminal (CI, a log file): wide enough that tables do not fold.
+console = Console(width=None if sys.stdout.isatty() else 160)
+err = Console(stderr=True)
+
+Results = Annotated[Path, typer.Option("--results", help="Results directory.", envvar="BENCH_RESULTS")]
+BudgetOpt = Annotated[str, typer.Option("--budget", help="smoke, quick or paper.")]
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML file overriding budget fields.")]
+SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override one field: key=value (repeatable).")]
+
+
+def quiet() -> bool:
+    """Plain output without progress bars in CI or when stdout is not a terminal."""
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes") or not sys.stdout.isatty()
+
+
+def guarded(fn: F) -> F:
+    """Turn a BenchError into one line on stderr and exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except BenchError as e:
+            print(f"bench: error: {e}", file=sys.stderr)
+            raise typer.Exit(2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _budget(name: str, config: Path | None, sets: list[str] | None):
+    from bench.config import deep_merge, load_budget, parse_set, read_toml
+
+    overrides: dict[str, Any] = read_toml(config) if config else {}
+    overrides = deep_merge(overrides, parse_set(sets or []))
+    return load_budget(name, overrides)
+
+
+def _seeds(arg: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in arg.split(",") if s.strip()]
+    except ValueError:
+        raise BenchError(f"--seeds expects comma-separated integers, got '{arg}'") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise BenchError(f"--seeds expects non-negative integers, got '{arg}'")
+    return seeds
+
+
+@app.callback()
+def _setup(
+    verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
+    threads: Annotated[
+        int, typer.Option(envvar="BENCH_THREADS", help="Torch CPU threads (0: all cores). Use 1 beside other jobs.")
+    ] = 0,
+) -> None:
+    import torch
+
+    if threads > 0:
+        # Oversubscribed cores make torch's OpenMP threads spin: 10x slower steps seen on a busy 2-core machine.
+        torch.set_num_threads(threads)
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(message)s",
+        handlers=[RichHandler(console=err, show_path=False)],
+    )
+
+
+@app.command("list")
+@guarded
+def list_methods() -> None:
+    """Every registered method and what it needs."""
+    from methods import available
+    from methods.base import NEEDS
+
+    table = Table("method", "needs", "description")
+    for name, cls in available().items():
+        table.add_row(name, ", ".join(NEEDS[n] for n in sorted(cls.needs)), cls.description)
+    console.print(table)
+
+
+@app.command()
+@guarded
+def run(
+    methods: Annotated[str, typer.Option(help="'all' or comma-separated method names.")] = "all",
+    envs: Annotated[str, typer.Option(help="'all' or comma-separated gymnasium ids.")] = "all",
+    seeds: Annotated[str, typer.Option(help="Comma-separated seeds.")] = "0",
+    budget: BudgetOpt = "quick",
+    results: Results = Path("results"),
+    demos: Annotated[Path | None, typer.Option(help="User demonstrations (.npz) instead of the expert's.")] = None,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Run methods × envs × seeds: expert → demos → method → evaluation → a record under results/runs/."""
+    from bench.envs import resolve_envs
+    from bench.runner import run_grid
+    from methods import resolve_methods
+
+    b = _budget(budget, config, set_)
+    method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
+    if demos is not None and len(env_ids) != 1:
+        raise BenchError("--demos gives demonstrations for one env: pass exactly one --envs id")
+
+    def show(rec: dict) -> None:
+        ev = rec["eval"]
+        console.print(
+            f"{rec['method']:>12} {rec['env']:<18} seed {rec['seed']}: "
+            f"{ev['mean']:9.2f} ± {ev['std']:7.2f} over {ev['n_episodes']} episodes"
+        )
+
+    run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=show)
+
+
+@app.command("demos")
+@guarded
+def demos_cmd(
+    env: Annotated[str, typer.Argument(help="Gymnasium id.")],
+    budget: BudgetOpt = "quick",
+    results: Results = Path("results"),
+    check: Annotated[Path | None, typer.Option(help="Validate this .npz file instead of collecting.")] = None,
+) -> None:
+    """Collect (or validate) demonstrations: expert trajectories and the random-policy baseline."""
+    from bench import demos as demos_mod
+    from bench.envs import get_spec
+    from bench.runner import baseline, prepare
+
+    spec = get_spec(env)
+    if check is not None:
+        summary = demos_mod.summary(demos_mod.load(check, spec))
+        console.print(f"{check}: valid for {env}: {summary}")
+        return
+    inputs = prepare(env, _budget(budget, None, None), results)
+    console.print(f"expert demos ({inputs.demos_source}): {demos_mod.summary(inputs.demos)}")
+    console.print(f"random baseline: {demos_mod.summary(baseline(inputs, results))}")
+
+
+@experts_app.command("train")
+@guarded
+def experts_train(
+    env: Annotated[str, typer.Argument(help="Gymnasium id.")],
+    budget: BudgetOpt = "quick",
+    seed: Annotated[int | None, typer.Option(help="Expert seed (default: the budget's).")] = None,
+    results: Results = Path("results"),
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Train an expert; a killed run resumes from its last checkpoint when rerun."""
+    from bench.envs import get_spec
+    from bench.experts import expert_key, train_expert
+
+    spec = get_spec(env)
+    b = _budget(budget, config, set_).for_env(env)
+    key = expert_key(spec, b, seed)
+    card = train_expert(key, results, b.eval_episodes or spec.eval_episodes, progress=not quiet())
+    _print_cards([card])
+
+
+@experts_app.command("eval")
+@guarded
+def experts_eval(
+    env: Annotated[str, typer.Argument(help="Gymnasium id.")],
+    budget: BudgetOpt = "quick",
+    seed: Annotated[int | None, typer.Option(help="Expert seed (default: the budget's).")] = None,
+    episodes: Annotated[int, typer.Option(help="Evaluation episodes.")] = 100,
+    results: Results = Path("results"),
+) -> None:
+    """Re-score a trained expert on the true reward and update its score card."""
+    from bench.envs import get_spec
+    from bench.experts import expert_key, load_expert, score_card
+
+    spec = get_spec(env)
+    key = expert_key(spec, _budget(budget, None, None).for_env(env), seed)
+    load_expert(key, results)  # a clear error before anything is written
+    _print_cards([score_card(key, results, episodes)])
+
+
+@experts_app.command("show")
+@guarded
+def experts_show(results: Results = Path("results")) -> None:
+    """Score cards of every trained expert."""
+    from bench.experts import all_score_cards
+
+    cards = all_score_cards(results)
+    if not cards:
+        console.print(f"no experts under {results / 'experts'}")
+        return
+    _print_cards(cards)
+
+
+def _print_cards(cards: list[dict]) -> None:
+    table = Table("env", "algo", "steps", "seed", "return", "episodes", "train wall", "sb3", "gymnasium")
+    for c in cards:
+        ev, wall = c["eval"], c.get("train_wall_s")
+        table.add_row(
+            c["env"], c["algo"], f"{c['timesteps']:,}", str(c["seed"]), f"{ev['mean']:.2f} ± {ev['std']:.2f}",
+            str(ev["n_episodes"]), f"{wall:.0f} s" if wall is not None else "–",
+            str(c["versions"].get("stable-baselines3")), str(c["versions"].get("gymnasium")),
+        )
+    console.print(table)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

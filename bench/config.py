@@ -1,0 +1,178 @@
+"""Budgets and method configs: frozen dataclasses built from TOML data, unknown keys rejected.
+
+A budget (`bench/budgets.toml`) names how much compute each stage gets; a user file (`--config FILE.toml`) or
+`--set key=value` overrides any field. Method configs are frozen dataclasses whose defaults are the paper's
+settings; a budget overrides them under `methods.<name>`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, TypeVar
+
+from bench.errors import BenchError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+C = TypeVar("C")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much compute each pipeline stage gets. 0 means "the env spec's value" (paper settings)."""
+
+    name: str
+    description: str = ""
+    expert_timesteps: int = 0
+    """Expert training steps; 0: the env spec's (expert level)."""
+    expert_seed: int = 0
+    demo_episodes: int = 50
+    """Expert demonstration episodes given to every method."""
+    baseline_episodes: int = 50
+    """Uniform-random-policy episodes (LogReg-IRL's baseline trajectories)."""
+    eval_episodes: int = 0
+    """Evaluation episodes per policy; 0: the env spec's (1000, as in the paper)."""
+    rl_timesteps: int = 0
+    """RL steps on a learned reward; 0: the env spec's (paper Tables 2–3)."""
+    methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    envs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def for_env(self, env_id: str) -> Budget:
+        """This budget with the env's own overrides applied."""
+        extra = dict(self.envs.get(env_id, {}))
+        if not extra:
+            return dataclasses.replace(self, envs={})
+        merged = deep_merge(_as_dict(self), extra)
+        merged["envs"] = {}
+        return build_config(Budget, merged, where=f"budget '{self.name}' env '{env_id}'")
+
+    def method_overrides(self, method: str) -> Mapping[str, Any]:
+        return self.methods.get(method, {})
+
+
+def _as_dict(budget: Budget) -> dict[str, Any]:
+    return {f.name: getattr(budget, f.name) for f in dataclasses.fields(budget)}
+
+
+def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise BenchError(f"config file not found: {path}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise BenchError(f"config file {path} does not parse as TOML: {e}") from None
+
+
+def parse_set(assignments: list[str]) -> dict[str, Any]:
+    """`["methods.bc.lr=1e-3", "eval_episodes=10"]` → a nested dict; values are TOML literals or bare strings."""
+    out: dict[str, Any] = {}
+    for item in assignments:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise BenchError(f"--set expects key=value, got '{item}'")
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        node = out
+        *parents, leaf = key.strip().split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return out
+
+
+def budget_names() -> list[str]:
+    return list(_budget_table())
+
+
+def _budget_table() -> dict[str, Any]:
+    text = resources.files("bench").joinpath("budgets.toml").read_text()
+    return tomllib.loads(text)
+
+
+def load_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Budget:
+    table = _budget_table()
+    if name not in table:
+        raise BenchError(f"unknown budget '{name}' (choose from {', '.join(table)})")
+    data = deep_merge(table[name], overrides or {})
+    data["name"] = name
+    return build_config(Budget, data, where=f"budget '{name}'")
+
+
+def build_config(cls: type[C], values: Mapping[str, Any], where: str) -> C:
+    """Build a frozen config dataclass from plain data: unknown keys and wrong types are one-line errors."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise BenchError(f"{where}: unknown field(s) {', '.join(unknown)} (valid: {', '.join(sorted(names))})")
+    kwargs = {k: _coerce(v, hints[k], f"{where}: field '{k}'") for k, v in values.items()}
+    return cls(**kwargs)
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    if hint is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        for arm in typing.get_args(hint):
+            try:
+                return _coerce(value, arm, where)
+            except BenchError:
+                continue
+        raise BenchError(f"{where} expects {hint}, got {value!r}")
+    if origin is typing.Literal:
+        if value not in typing.get_args(hint):
+            raise BenchError(f"{where} must be one of {typing.get_args(hint)}, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise BenchError(f"{where} expects a list, got {value!r}")
+        args = typing.get_args(hint)
+        arm = args[0] if args else Any
+        return tuple(_coerce(v, arm, where) for v in value)
+    if origin in (Mapping, dict) or hint in (dict, Mapping):
+        if not isinstance(value, Mapping):
+            raise BenchError(f"{where} expects a table, got {value!r}")
+        return dict(value)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise BenchError(f"{where} expects true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise BenchError(f"{where} expects an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise BenchError(f"{where} expects a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise BenchError(f"{where} expects a string, got {value!r}")
+        return value
+    return value
+
+
+def config_dict(cfg: Any) -> dict[str, Any]:
+    """A config dataclass as JSON-ready data (tuples become lists)."""
+    return dataclasses.asdict(cfg)

@@ -1,0 +1,238 @@
+"""Demonstrations: expert and random-policy trajectories, stored as plain .npz (no pickle), validated on load.
+
+File format (every array has one row per transition, N rows in all, episodes back to back):
+  obs (N, |S|) float, next_obs (N, |S|) float, acts (N,) int or (N, |A|) float, rewards (N,) float,
+  terminated (N,) bool, truncated (N,) bool, and episode_lengths (E,) int summing to N
+  (a user file may give episode_starts (N,) bool instead of episode_lengths).
+User-supplied demonstrations load through the same validator as our own.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from bench.envs import EnvSpec
+from bench.errors import BenchError
+from bench.policies import Policy, RandomPolicy
+from bench.rollout import rollout
+from bench.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
+from bench.store import atomic_write
+
+ARRAYS = ("obs", "next_obs", "acts", "rewards", "terminated", "truncated")
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Transitions of whole episodes, back to back. Shapes are checked by `validate`."""
+
+    obs: np.ndarray
+    next_obs: np.ndarray
+    acts: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    episode_lengths: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.episode_lengths)
+
+    @property
+    def episode_starts(self) -> np.ndarray:
+        starts = np.zeros(len(self), dtype=bool)
+        starts[np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]])] = True
+        return starts
+
+    @property
+    def episode_returns(self) -> np.ndarray:
+        return np.add.reduceat(self.rewards, np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]))
+
+    def episodes(self) -> list[slice]:
+        ends = np.cumsum(self.episode_lengths)
+        return [slice(int(e - n), int(e)) for e, n in zip(ends, self.episode_lengths, strict=True)]
+
+    def to_trajectories(self) -> list[Any]:
+        """imitation's `TrajectoryWithRew` per episode (obs has one more row than acts)."""
+        from imitation.data.types import TrajectoryWithRew
+
+        return [
+            TrajectoryWithRew(
+                obs=np.concatenate([self.obs[s], self.next_obs[s][-1:]]),
+                acts=self.acts[s],
+                infos=None,
+                terminal=bool(self.terminated[s][-1]),
+                rews=self.rewards[s].astype(np.float32),
+            )
+            for s in self.episodes()
+        ]
+
+    def save(self, path: Path) -> None:
+        arrays = {k: getattr(self, k) for k in (*ARRAYS, "episode_lengths")}
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+
+        atomic_write(path, write)
+
+
+def from_episodes(episodes: list) -> Demonstrations:
+    def cat(attr: str, dtype: Any = None) -> np.ndarray:
+        return np.concatenate([np.asarray(getattr(e, attr), dtype=dtype) for e in episodes])
+
+    lengths = np.array([len(e) for e in episodes], dtype=np.int64)
+    terminated = np.zeros(lengths.sum(), dtype=bool)
+    truncated = np.zeros(lengths.sum(), dtype=bool)
+    ends = np.cumsum(lengths) - 1
+    terminated[ends] = [e.terminated for e in episodes]
+    truncated[ends] = [e.truncated for e in episodes]
+    return Demonstrations(
+        obs=cat("obs", np.float32),
+        next_obs=cat("next_obs", np.float32),
+        acts=cat("acts"),
+        rewards=cat("rewards", np.float64),
+        terminated=terminated,
+        truncated=truncated,
+        episode_lengths=lengths,
+    )
+
+
+def collect(policy: Policy, spec: EnvSpec, n_episodes: int, seeds: list[int]) -> Demonstrations:
+    demos = from_episodes(rollout(policy, spec, seeds[:n_episodes], record=True))
+    validate(demos, spec, where=f"{spec.env_id} rollout")
+    return demos
+
+
+def collect_expert(expert: Policy, spec: EnvSpec, n_episodes: int, seed: int) -> Demonstrations:
+    return collect(expert, spec, n_episodes, episode_seeds(DEMO_SEED_BASE, seed, n_episodes))
+
+
+def collect_baseline(spec: EnvSpec, n_episodes: int, seed: int) -> Demonstrations:
+    """Uniform random policy trajectories: LogReg-IRL's baseline (paper Section 4)."""
+    policy = RandomPolicy(spec.spaces[1], seed=BASELINE_SEED_BASE + seed)
+    return collect(policy, spec, n_episodes, episode_seeds(BASELINE_SEED_BASE, seed, n_episodes))
+
+
+def load(path: Path, spec: EnvSpec) -> Demonstrations:
+    """Load and validate a demonstrations file; any defect is a one-line BenchError naming the file."""
+    where = str(path)
+    if not path.exists():
+        raise BenchError(f"{where}: demonstrations file not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except ValueError as e:
+        if "pickle" in str(e).lower():
+            raise BenchError(f"{where}: holds object arrays that need pickle; store plain numeric arrays") from None
+        raise BenchError(f"{where}: not a readable .npz file ({e})") from None
+    except (zipfile.BadZipFile, EOFError, OSError) as e:
+        raise BenchError(f"{where}: not a readable .npz file, truncated or corrupt ({e})") from None
+    missing = [k for k in ARRAYS if k not in arrays]
+    if missing:
+        raise BenchError(f"{where}: missing array(s) {', '.join(missing)} (needs {', '.join(ARRAYS)})")
+    if "episode_lengths" in arrays:
+        lengths = arrays["episode_lengths"]
+    elif "episode_starts" in arrays:
+        lengths = _lengths_from_starts(arrays["episode_starts"], where)
+    else:
+        raise BenchError(f"{where}: needs episode_lengths or episode_starts")
+    demos = Demonstrations(**{k: arrays[k] for k in ARRAYS}, episode_lengths=np.asarray(lengths))
+    validate(demos, spec, where)
+    return demos
+
+
+def _lengths_from_starts(starts: np.ndarray, where: str) -> np.ndarray:
+    starts = np.asarray(starts).astype(bool).ravel()
+    if len(starts) == 0 or not starts[0]:
+        raise BenchError(f"{where}: episode_starts must be true at the first transition")
+    idx = np.flatnonzero(starts)
+    return np.diff(np.append(idx, len(starts)))
+
+
+def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
+    """Shapes against the env's spaces, finite values, episode bookkeeping, consecutive obs chaining."""
+    obs_space, act_space = spec.spaces
+    n = len(d.obs)
+    if n == 0:
+        raise BenchError(f"{where}: no transitions")
+    for name in ARRAYS:
+        arr = getattr(d, name)
+        if arr.dtype == object:
+            raise BenchError(f"{where}: array '{name}' has dtype object")
+        if len(arr) != n:
+            raise BenchError(f"{where}: array '{name}' has {len(arr)} rows, obs has {n}")
+    for name in ("obs", "next_obs"):
+        arr = getattr(d, name)
+        if arr.shape[1:] != obs_space.shape:
+            raise BenchError(
+                f"{where}: {name} has shape {arr.shape[1:]} per step, {spec.env_id} observations are {obs_space.shape}"
+            )
+    if isinstance(act_space, gym.spaces.Discrete):
+        if d.acts.ndim != 1 or not np.issubdtype(d.acts.dtype, np.integer):
+            raise BenchError(f"{where}: acts must be integers of shape (N,) for {spec.env_id}")
+        if d.acts.min() < act_space.start or d.acts.max() >= act_space.start + act_space.n:
+            raise BenchError(f"{where}: acts outside {spec.env_id}'s {act_space.n} discrete actions")
+    else:
+        if d.acts.shape[1:] != act_space.shape:
+            raise BenchError(
+                f"{where}: acts have shape {d.acts.shape[1:]} per step, {spec.env_id} actions are {act_space.shape}"
+            )
+    for name in ("obs", "next_obs", "acts", "rewards"):
+        arr = getattr(d, name)
+        if not np.issubdtype(arr.dtype, np.number):
+            raise BenchError(f"{where}: array '{name}' is not numeric ({arr.dtype})")
+        if not np.all(np.isfinite(arr)):
+            bad = int(np.flatnonzero(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0])
+            raise BenchError(f"{where}: array '{name}' has NaN or inf values (first at transition {bad})")
+    if isinstance(act_space, gym.spaces.Box) and (
+        np.any(d.acts < act_space.low - 1e-6) or np.any(d.acts > act_space.high + 1e-6)
+    ):
+        raise BenchError(f"{where}: acts outside {spec.env_id}'s action bounds")
+    lengths = np.asarray(d.episode_lengths)
+    if lengths.ndim != 1 or len(lengths) == 0 or not np.issubdtype(lengths.dtype, np.integer):
+        raise BenchError(f"{where}: episode_lengths must be a non-empty integer array")
+    if np.any(lengths <= 0):
+        raise BenchError(f"{where}: episode {int(np.flatnonzero(lengths <= 0)[0])} has length 0")
+    if int(lengths.sum()) != n:
+        raise BenchError(f"{where}: episode_lengths sum to {int(lengths.sum())}, there are {n} transitions")
+    ends = np.cumsum(lengths) - 1
+    mid = np.ones(n, dtype=bool)
+    mid[ends] = False
+    if np.any((d.terminated | d.truncated) & mid):
+        raise BenchError(f"{where}: an episode is marked terminated or truncated before its last transition")
+    chained = mid[:-1]
+    if np.any(d.next_obs[:-1][chained] != d.obs[1:][chained]):
+        raise BenchError(f"{where}: next_obs[t] != obs[t+1] inside an episode (transitions out of order?)")
+
+
+def summary(d: Demonstrations) -> dict:
+    returns = d.episode_returns
+    return {
+        "episodes": d.n_episodes,
+        "transitions": len(d),
+        "return_mean": float(np.mean(returns)),
+        "return_std": float(np.std(returns)),
+        "length_mean": float(np.mean(d.episode_lengths)),
+    }
+
+
+def demo_path(results: Path, env_id: str, source: str, n_episodes: int, seed: int) -> Path:
+    return results / "demos" / env_id / f"{source}-n{n_episodes}-seed{seed}.npz"
+
+
+def ensure(path: Path, spec: EnvSpec, make: Any) -> Demonstrations:
+    """Load the cached file, or make and save it (demonstrations are shared by every method and run seed)."""
+    if path.exists():
+        return load(path, spec)
+    demos = make()
+    demos.save(path)
+    return demos

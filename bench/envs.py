@@ -1,0 +1,248 @@
+"""Benchmark environments: one typed spec per env (expert, RL on learned rewards, evaluation, SOLO-IRL noise).
+
+The four envs of the paper's Table 1 have hand-written specs. Any other registered gymnasium id gets a spec
+built from defaults: PPO (paper Table 3) for discrete actions, TD3 (paper Table 2) for continuous ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache
+from types import MappingProxyType
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+from bench.errors import BenchError
+
+BENCHMARK_ENVS = ("CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5")
+
+
+def _frozen(d: Mapping[str, Any]) -> Mapping[str, Any]:
+    return MappingProxyType(dict(d))
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    """An SB3 algorithm with its hyperparameters, as passed to its constructor.
+
+    `hyperparams` may hold `"lin_<x>"` strings for linearly decaying schedules (rl-baselines3-zoo notation) and
+    `action_noise_std` (Gaussian exploration noise for TD3, as a fraction of the action range).
+    """
+
+    algo: Literal["PPO", "TD3", "SAC"]
+    timesteps: int
+    n_envs: int = 1
+    hyperparams: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    source: str = ""
+    """Where these settings come from (paper table, rl-baselines3-zoo), for the score card and the report."""
+
+
+# Paper Table 3 (PPO, chainerrl defaults otherwise, which equal SB3's defaults for the fields not listed).
+PAPER_PPO = AlgoSpec(
+    "PPO",
+    timesteps=1_000_000,
+    hyperparams=_frozen({"n_steps": 2048, "batch_size": 64, "ent_coef": 0.001, "gamma": 0.99}),
+    source="paper Table 3",
+)
+# Paper Table 2 (TD3, chainerrl's train_td3.py otherwise: lr 1e-3, 400-300 nets, exploration noise 0.1).
+PAPER_TD3 = AlgoSpec(
+    "TD3",
+    timesteps=1_000_000,
+    hyperparams=_frozen(
+        {
+            "learning_starts": 10_000,
+            "buffer_size": 1_000_000,
+            "batch_size": 1000,
+            "gamma": 0.99,
+            "learning_rate": 1e-3,
+            "action_noise_std": 0.1,
+        }
+    ),
+    source="paper Table 2",
+)
+
+
+@dataclass(frozen=True)
+class NormalNoise:
+    """Additive Gaussian noise ν ~ N(0, σ²). The paper writes N(μ, σ²), so its numbers are variances."""
+
+    var: float
+    kind: Literal["normal"] = "normal"
+
+    @property
+    def std(self) -> float:
+        return float(np.sqrt(self.var))
+
+
+@dataclass(frozen=True)
+class LabelNoise:
+    """Paper Appendix B.1 "Label" noise: s ← min(max(s + ν, 0), 1), ν ∈ {-1, 0, 1} with probabilities `probs`."""
+
+    probs: tuple[float, float, float]
+    kind: Literal["label"] = "label"
+
+
+NoiseDim = NormalNoise | LabelNoise
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """SOLO-IRL's additive noise ν (Eqs. 19–21): one entry per state dimension, or one entry for all."""
+
+    dims: tuple[NoiseDim, ...]
+    source: str = ""
+
+    def for_dim(self, i: int) -> NoiseDim:
+        return self.dims[0] if len(self.dims) == 1 else self.dims[i]
+
+    def check(self, obs_dim: int, env_id: str) -> None:
+        if len(self.dims) not in (1, obs_dim):
+            raise BenchError(f"noise spec for {env_id} has {len(self.dims)} dims, the env has {obs_dim}")
+
+
+def _bipedal_noise() -> NoiseSpec:
+    """Paper Table 5, dimensions 1-based there, 0-based here: 8 and 13 are the leg-contact flags."""
+    var = {4: 1e-4, 5: 1e-4, 9: 1e-4, 10: 1e-4}
+    dims: list[NoiseDim] = []
+    for i in range(24):
+        if i in (8, 13):
+            dims.append(LabelNoise((0.1, 0.8, 0.1)))
+        else:
+            dims.append(NormalNoise(var.get(i, 1e-2)))
+    return NoiseSpec(tuple(dims), source="paper Table 5")
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Everything the pipeline needs to know about one environment."""
+
+    env_id: str
+    expert: AlgoSpec
+    """How the expert is trained: settings that reach expert level on this stack (see `expert.source`)."""
+    rl: AlgoSpec
+    """RL on a learned reward at the paper budget (paper Tables 2–3, "the same settings" as the expert)."""
+    noise: NoiseSpec
+    eval_episodes: int = 1000
+    """Paper Table 1 averages 1000 episodes; budgets lower this."""
+    paper_scores: Mapping[str, float] = field(default_factory=lambda: _frozen({}))
+    """Paper Table 1 for this env, by row name."""
+
+    def make(self, **kwargs: Any) -> gym.Env:
+        return gym.make(self.env_id, **kwargs)
+
+    @property
+    def spaces(self) -> tuple[gym.Space, gym.Space]:
+        return _spaces(self.env_id)
+
+    @property
+    def obs_dim(self) -> int:
+        return int(np.prod(self.spaces[0].shape))
+
+    @property
+    def discrete(self) -> bool:
+        return isinstance(self.spaces[1], gym.spaces.Discrete)
+
+
+@cache
+def _spaces(env_id: str) -> tuple[gym.Space, gym.Space]:
+    env = gym.make(env_id)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def _zoo_td3(timesteps: int, **extra: Any) -> AlgoSpec:
+    hp = {"learning_starts": 10_000, "action_noise_std": 0.1, **extra}
+    return AlgoSpec("TD3", timesteps=timesteps, hyperparams=_frozen(hp), source="rl-baselines3-zoo TD3")
+
+
+_PAPER_ROWS = ("Expert", "Random", "LogReg-IRL", "SOLO-IRL", "Behavioral cloning", "RED")
+
+
+def _paper(*values: float | None) -> Mapping[str, float]:
+    return _frozen({k: v for k, v in zip(_PAPER_ROWS, values, strict=True) if v is not None})
+
+
+SPECS: dict[str, EnvSpec] = {
+    "CartPole-v1": EnvSpec(
+        "CartPole-v1",
+        expert=AlgoSpec(
+            "PPO",
+            timesteps=100_000,
+            n_envs=8,
+            hyperparams=_frozen(
+                {
+                    "n_steps": 32,
+                    "batch_size": 256,
+                    "gae_lambda": 0.8,
+                    "gamma": 0.98,
+                    "n_epochs": 20,
+                    "ent_coef": 0.0,
+                    "learning_rate": "lin_0.001",
+                    "clip_range": "lin_0.2",
+                }
+            ),
+            source="rl-baselines3-zoo PPO (reaches 500 in 1e5 steps)",
+        ),
+        rl=PAPER_PPO,
+        noise=NoiseSpec((NormalNoise(1e-3),), source="paper B.1: N(0, 0.001)"),
+        paper_scores=_paper(499.96, 22.50, 498.42, 449.11, 500.00, None),
+    ),
+    "BipedalWalker-v3": EnvSpec(
+        "BipedalWalker-v3",
+        expert=_zoo_td3(1_000_000, gamma=0.98, buffer_size=200_000, batch_size=256),
+        rl=PAPER_TD3,
+        noise=_bipedal_noise(),
+        paper_scores=_paper(321.69, -99.61, -118.85, 226.16, 135.13, None),
+    ),
+    "Hopper-v5": EnvSpec(
+        "Hopper-v5",
+        expert=_zoo_td3(1_000_000),
+        rl=PAPER_TD3,
+        noise=NoiseSpec((NormalNoise(1e-5),), source="paper B.1: N(0, 0.00001)"),
+        paper_scores=_paper(3682.28, 17.87, 5.30, 1084.46, 3677.99, 3633.72),
+    ),
+    "Walker2d-v5": EnvSpec(
+        "Walker2d-v5",
+        expert=_zoo_td3(1_000_000),
+        rl=PAPER_TD3,
+        noise=NoiseSpec((NormalNoise(1e-1),), source="paper B.1: N(0, 0.1)"),
+        paper_scores=_paper(5272.42, 1.87, 376.44, 774.87, 4920.64, 3868.98),
+    ),
+}
+
+
+def get_spec(env_id: str) -> EnvSpec:
+    """The spec of a benchmark env, or a default spec for any other registered gymnasium id."""
+    if env_id in SPECS:
+        return SPECS[env_id]
+    if env_id not in gym.registry:
+        known = ", ".join(BENCHMARK_ENVS)
+        raise BenchError(f"unknown env '{env_id}': not a gymnasium id (benchmark envs: {known})")
+    try:
+        obs_space, act_space = _spaces(env_id)
+    except Exception as e:  # an id can be registered but fail to build (missing extra, bad kwargs)
+        raise BenchError(f"env '{env_id}' could not be created: {e}") from e
+    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+        raise BenchError(f"env '{env_id}' has a {type(obs_space).__name__} observation space; only flat Box works")
+    if isinstance(act_space, gym.spaces.Discrete):
+        algo = PAPER_PPO
+    elif isinstance(act_space, gym.spaces.Box):
+        algo = PAPER_TD3
+    else:
+        raise BenchError(f"env '{env_id}' has a {type(act_space).__name__} action space; Discrete or Box only")
+    return EnvSpec(env_id, expert=algo, rl=algo, noise=NoiseSpec((NormalNoise(1e-3),), source="default"))
+
+
+def resolve_envs(arg: str) -> list[str]:
+    """`all` or a comma-separated list of ids; every id is checked before anything runs."""
+    ids = list(BENCHMARK_ENVS) if arg.strip() == "all" else [e.strip() for e in arg.split(",") if e.strip()]
+    if not ids:
+        raise BenchError("no env given: use --envs all or a comma-separated list of gymnasium ids")
+    for env_id in ids:
+        get_spec(env_id)
+    return ids

@@ -1,0 +1,169 @@
+"""Experts: train (resumably), load and score SB3 agents on the env's true reward.
+
+Layout: results/experts/ENV/<algo>-<steps>-seed<S>/ holds model.zip (the finished expert), scorecard.json, and,
+while training, checkpoint/ (model, replay buffer, progress) which is deleted once the expert is finished.
+A killed `bench experts train` rerun with the same arguments continues from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from bench.agents import build_agent, load_agent, make_env
+from bench.config import Budget
+from bench.envs import AlgoSpec, EnvSpec
+from bench.errors import BenchError
+from bench.evaluate import evaluate
+from bench.policies import SB3Policy
+from bench.seeding import seed_everything
+from bench.store import atomic_write, read_json, versions, write_json
+
+log = logging.getLogger(__name__)
+
+CHECKPOINTS_PER_RUN = 20
+
+
+@dataclass(frozen=True)
+class ExpertKey:
+    """Which expert: env, algorithm settings, steps and seed (a smoke expert never replaces a real one)."""
+
+    spec: EnvSpec
+    timesteps: int
+    seed: int
+
+    @property
+    def algo(self) -> AlgoSpec:
+        return self.spec.expert
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo.algo.lower()}-{self.timesteps}-seed{self.seed}"
+
+    def dir(self, results: Path) -> Path:
+        return results / "experts" / self.spec.env_id / self.name
+
+
+def expert_key(spec: EnvSpec, budget: Budget, seed: int | None = None) -> ExpertKey:
+    steps = budget.expert_timesteps or spec.expert.timesteps
+    return ExpertKey(spec, steps, budget.expert_seed if seed is None else seed)
+
+
+def _device(algo: AlgoSpec) -> str:
+    # SB3's MLP policies run faster on CPU for PPO; off-policy algorithms profit from a GPU's big batches.
+    return "cpu" if algo.algo == "PPO" else "auto"
+
+
+class _Checkpoint(BaseCallback):
+    """Saves model, replay buffer and progress every `every` env steps, each file atomically."""
+
+    def __init__(self, ckpt: Path, every: int, wall_before: float) -> None:
+        super().__init__()
+        self.ckpt, self.every, self.wall_before = ckpt, every, wall_before
+        self.last = 0
+        self.t0 = time.monotonic()
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.every:
+            self.save()
+        return True
+
+    def save(self) -> None:
+        self.last = self.num_timesteps
+        model = self.model
+        if isinstance(model, OffPolicyAlgorithm):
+            atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
+        atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
+        wall = self.wall_before + time.monotonic() - self.t0
+        write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "wall_s": wall})
+
+
+def train_expert(key: ExpertKey, results: Path, eval_episodes: int, progress: bool = False) -> dict:
+    """Train the expert (or continue a killed run), save it, score it; returns the score card."""
+    out = key.dir(results)
+    if (out / "scorecard.json").exists() and (out / "model.zip").exists():
+        log.info("expert %s/%s already trained", key.spec.env_id, key.name)
+        return read_json(out / "scorecard.json")
+    seed_everything(key.seed)
+    env = make_env(key.spec, key.algo.n_envs, key.seed)
+    ckpt = out / "checkpoint"
+    wall_before, done = 0.0, 0
+    if (ckpt / "progress.json").exists() and (ckpt / "model.zip").exists():
+        state = read_json(ckpt / "progress.json")
+        done, wall_before = int(state["num_timesteps"]), float(state["wall_s"])
+        model = load_agent(key.algo.algo, ckpt / "model.zip", env=env, device=_device(key.algo))
+        if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        log.info("resuming expert %s/%s at %d of %d steps", key.spec.env_id, key.name, done, key.timesteps)
+    else:
+        model = build_agent(key.algo, env, key.timesteps, key.seed, device=_device(key.algo))
+    callback = _Checkpoint(ckpt, max(key.timesteps // CHECKPOINTS_PER_RUN, 1000), wall_before)
+    remaining = key.timesteps - done
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=done == 0, progress_bar=progress)
+    wall = wall_before + time.monotonic() - callback.t0
+    atomic_write(out / "model.zip", lambda p: model.save(p))
+    env.close()
+    card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=done)
+    shutil.rmtree(ckpt, ignore_errors=True)
+    return card
+
+
+def load_expert(key: ExpertKey, results: Path) -> SB3Policy:
+    path = key.dir(results) / "model.zip"
+    if not path.exists():
+        raise BenchError(
+            f"no expert at {path}: train it with `bench experts train {key.spec.env_id} --seed {key.seed}`"
+        )
+    return SB3Policy(load_agent(key.algo.algo, path, device=_device(key.algo)))
+
+
+def score_card(
+    key: ExpertKey, results: Path, eval_episodes: int, train_wall_s: float | None = None, resumed_at: int = 0
+) -> dict:
+    """Evaluate the saved expert on the true reward and write scorecard.json beside it."""
+    out = key.dir(results)
+    previous = read_json(out / "scorecard.json") if (out / "scorecard.json").exists() else {}
+    result = evaluate(load_expert(key, results), key.spec, eval_episodes, seed=key.seed)
+    card = {
+        "env": key.spec.env_id,
+        "algo": key.algo.algo,
+        "algo_source": key.algo.source,
+        "hyperparams": dict(key.algo.hyperparams),
+        "n_envs": key.algo.n_envs,
+        "timesteps": key.timesteps,
+        "seed": key.seed,
+        "train_wall_s": train_wall_s if train_wall_s is not None else previous.get("train_wall_s"),
+        "resumed_at_step": resumed_at or previous.get("resumed_at_step", 0),
+        "eval": result.to_dict(),
+        "versions": versions(),
+    }
+    write_json(out / "scorecard.json", card)
+    return card
+
+
+def ensure_expert(key: ExpertKey, results: Path, eval_episodes: int) -> SB3Policy:
+    """The expert, trained first if it does not exist yet (shared by every method and seed of a grid)."""
+    if not (key.dir(results) / "model.zip").exists():
+        train_expert(key, results, eval_episodes)
+    return load_expert(key, results)
+
+
+def all_score_cards(results: Path) -> list[dict]:
+    root = results / "experts"
+    cards = []
+    for path in sorted(root.glob("*/*/scorecard.json")):
+        try:
+            cards.append(read_json(path))
+        except (OSError, ValueError) as e:
+            raise BenchError(f"unreadable score card {path}: {e}") from e
+    return cards

@@ -1,0 +1,77 @@
+"""Run a policy for whole episodes on several env copies at once, one batched policy call per step.
+
+Episode i is reset with `seeds[i]`; the result does not depend on which env copy ran it. Shared by evaluation
+(returns only) and demonstration collection (every transition).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bench.envs import EnvSpec
+from bench.policies import Policy
+
+
+@dataclass
+class Episode:
+    obs: list[np.ndarray] = field(default_factory=list)
+    acts: list[np.ndarray] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    next_obs: list[np.ndarray] = field(default_factory=list)
+    terminated: bool = False
+    truncated: bool = False
+
+    @property
+    def ret(self) -> float:
+        return float(np.sum(self.rewards))
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+
+def rollout(
+    policy: Policy, spec: EnvSpec, seeds: list[int], record: bool = False, n_envs: int = 8
+) -> list[Episode]:
+    """One episode per seed, in seed order. `record=False` keeps only rewards and end flags."""
+    n_envs = max(1, min(n_envs, len(seeds)))
+    envs = [spec.make() for _ in range(n_envs)]
+    episodes = [Episode() for _ in seeds]
+    current: dict[int, int] = {}  # env slot -> episode index
+    obs: dict[int, np.ndarray] = {}
+    next_episode = 0
+
+    def start(slot: int) -> None:
+        nonlocal next_episode
+        if next_episode >= len(seeds):
+            current.pop(slot, None)
+            return
+        i = next_episode
+        next_episode += 1
+        envs[slot].action_space.seed(seeds[i])
+        obs[slot], _ = envs[slot].reset(seed=seeds[i])
+        current[slot] = i
+
+    try:
+        for slot in range(n_envs):
+            start(slot)
+        while current:
+            slots = sorted(current)
+            actions = policy.act(np.stack([obs[s] for s in slots]))
+            for slot, action in zip(slots, actions, strict=True):
+                ep = episodes[current[slot]]
+                nxt, reward, terminated, truncated, _ = envs[slot].step(action)
+                ep.rewards.append(float(reward))
+                if record:
+                    ep.obs.append(obs[slot])
+                    ep.acts.append(np.asarray(action))
+                    ep.next_obs.append(nxt)
+                obs[slot] = nxt
+                if terminated or truncated:
+                    ep.terminated, ep.truncated = bool(terminated), bool(truncated)
+                    start(slot)
+    finally:
+        for env in envs:
+            env.close()
+    return episodes

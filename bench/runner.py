@@ -1,0 +1,193 @@
+"""Compose the pipeline stages for each (method, env, seed): expert → demos → method.fit → (RL) → evaluate → store.
+
+Experts and demonstrations are shared by every method and seed of a grid (they depend on the env and budget
+only). Every run also gets Expert and Random reference rows, evaluated under the same protocol.
+A finished run (its record.json exists) is skipped on a rerun; nothing finished is overwritten.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench import demos as demos_mod
+from bench.config import Budget, build_config, config_dict
+from bench.demos import Demonstrations
+from bench.envs import EnvSpec, get_spec
+from bench.errors import BenchError
+from bench.evaluate import evaluate
+from bench.experts import ensure_expert, expert_key
+from bench.policies import Policy, RandomPolicy
+from bench.seeding import seed_everything
+from bench.store import RECORD, config_hash, git_commit, read_json, run_dir, versions, write_json
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.nets import pick_device
+
+log = logging.getLogger(__name__)
+
+REFERENCE_ROWS = ("expert", "random")
+
+
+@dataclass(frozen=True)
+class Job:
+    method: str
+    env_id: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the shared stages produced for one env under one budget."""
+
+    spec: EnvSpec
+    budget: Budget
+    expert: Policy
+    expert_name: str
+    demos: Demonstrations
+    demos_source: str
+
+
+def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
+    """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
+    spec = get_spec(env_id)
+    budget = budget.for_env(env_id)
+    user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
+    key = expert_key(spec, budget)
+    expert = ensure_expert(key, results, _eval_episodes(spec, budget))
+    if user_demos is not None:
+        demos, source = user_demos, str(demos_file)
+    else:
+        path = demos_mod.demo_path(results, env_id, f"expert-{key.name}", budget.demo_episodes, key.seed)
+        demos = demos_mod.ensure(
+            path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
+        )
+        source = str(path.relative_to(results))
+    return Inputs(spec, budget, expert, key.name, demos, source)
+
+
+def baseline(inputs: Inputs, results: Path) -> Demonstrations:
+    spec, budget = inputs.spec, inputs.budget
+    n, seed = budget.baseline_episodes, budget.expert_seed
+    path = demos_mod.demo_path(results, spec.env_id, "random", n, seed)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect_baseline(spec, n, seed))
+
+
+def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
+    return budget.eval_episodes or spec.eval_episodes
+
+
+def _record_base(job: Job, inputs: Inputs, cfg: dict) -> dict:
+    return {
+        "method": job.method,
+        "env": job.env_id,
+        "seed": job.seed,
+        "budget": inputs.budget.name,
+        "config": cfg,
+        "expert": inputs.expert_name,
+        "demos": {"source": inputs.demos_source, **demos_mod.summary(inputs.demos)},
+        "command": sys.argv,
+        "versions": versions(),
+        "git_commit": git_commit(),
+    }
+
+
+def _finished(out: Path) -> dict | None:
+    path = out / RECORD
+    return read_json(path) if path.exists() else None
+
+
+def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> dict:
+    """The Expert and Random rows of every table, evaluated like any method."""
+    spec = inputs.spec
+    n_eval = _eval_episodes(spec, inputs.budget)
+    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None}
+    out = run_dir(results, row, job_env, inputs.budget.name, seed, config_hash(cfg))
+    if (done := _finished(out)) is not None:
+        return done
+    policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
+    t0 = time.monotonic()
+    result = evaluate(policy, spec, n_eval, seed)
+    record = _record_base(Job(row, job_env, seed), inputs, cfg)
+    record.update(eval=result.to_dict(), cost={"eval": {"wall_s": time.monotonic() - t0}})
+    write_json(out / RECORD, record)
+    return record
+
+
+def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
+    """One method on one env with one seed; returns its record (the existing one if already finished)."""
+    method = get_method(job.method)
+    budget = inputs.budget
+    cfg = build_config(method.config_cls, budget.method_overrides(job.method), where=f"method '{job.method}'")
+    key_data = {
+        "method": config_dict(cfg),
+        "eval_episodes": _eval_episodes(inputs.spec, budget),
+        "expert": inputs.expert_name,
+        "demos": inputs.demos_source,
+        "demo_transitions": len(inputs.demos),
+        "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
+        "rl_timesteps": budget.rl_timesteps,
+    }
+    out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
+    if (done := _finished(out)) is not None:
+        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
+        return done
+
+    seed_everything(job.seed)
+    task = Task(
+        spec=inputs.spec,
+        demos=inputs.demos,
+        baseline=baseline(inputs, results) if "baseline" in method.needs else None,
+        device=pick_device(),
+        workdir=out / "work",
+    )
+    run_log = RunLog()
+    learned = method.fit(task, cfg, job.seed, run_log)
+    run_log.stop()
+    if learned.policy is None:
+        raise BenchError(f"method '{job.method}' returned a reward; RL on learned rewards is not available yet")
+
+    t0 = time.monotonic()
+    result = evaluate(learned.policy, inputs.spec, key_data["eval_episodes"], job.seed)
+    eval_wall = time.monotonic() - t0
+    write_json(out / "curves.json", run_log.curves)
+    record = _record_base(job, inputs, key_data)
+    record.update(
+        needs=sorted(method.needs),
+        eval=result.to_dict(),
+        cost={
+            "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
+            "rl": {"env_steps": 0, "wall_s": 0.0},
+            "eval": {"wall_s": eval_wall},
+        },
+    )
+    write_json(out / RECORD, record)  # last: the run counts as finished only now
+    return record
+
+
+def run_grid(
+    methods: list[str],
+    envs: list[str],
+    seeds: list[int],
+    budget: Budget,
+    results: Path,
+    demos_file: Path | None = None,
+    on_record=None,
+) -> list[dict]:
+    """Every (method, env, seed) job plus the Expert and Random rows, inline, in a fixed order."""
+    records = []
+    for env_id in envs:
+        inputs = prepare(env_id, budget, results, demos_file)
+        for seed in seeds:
+            for row in REFERENCE_ROWS:
+                records.append(run_reference(row, env_id, seed, inputs, results))
+                if on_record:
+                    on_record(records[-1])
+            for method in methods:
+                records.append(run_job(Job(method, env_id, seed), inputs, results))
+                if on_record:
+                    on_record(records[-1])
+    return records

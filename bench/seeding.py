@@ -1,0 +1,28 @@
+"""One integer per run derives every RNG. Evaluation and demonstration episodes get seeds of their own range,
+so that they never reuse a training seed."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import torch
+
+EVAL_SEED_BASE = 1_000_000
+DEMO_SEED_BASE = 2_000_000
+BASELINE_SEED_BASE = 3_000_000
+EPISODES_PER_SEED = 100_000
+
+
+def episode_seeds(base: int, seed: int, n_episodes: int) -> list[int]:
+    """Seeds for `n_episodes` env resets: disjoint across bases and run seeds."""
+    start = base + seed * EPISODES_PER_SEED
+    return list(range(start, start + n_episodes))
+
+
+def seed_everything(seed: int) -> torch.Generator:
+    """Seed the global RNGs libraries use behind our back (SB3, torch init), return a torch generator."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    return torch.Generator().manual_seed(seed)

@@ -1,0 +1,89 @@
+"""The method interface: what a method is given (`Task`), what it returns (`Learned`), what it logs (`RunLog`).
+
+A method is one class in one file under methods/, registered with `@register`. It never imports the runner,
+the store or the report.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+import torch
+
+from bench.demos import Demonstrations
+from bench.envs import EnvSpec
+from bench.policies import Policy
+
+NEEDS: dict[str, str] = {
+    "expert_states": "expert states (s, s')",
+    "expert_actions": "expert state-action pairs",
+    "env": "env interaction while learning",
+    "baseline": "baseline (random-policy) trajectories",
+}
+
+
+@runtime_checkable
+class RewardModel(Protocol):
+    """A learned reward, evaluated in batches: obs (n, |S|), next_obs (n, |S|) → rewards (n,)."""
+
+    def reward(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class Learned:
+    """What `fit` returns: exactly one of a policy (evaluated directly) or a reward (RL is run on it)."""
+
+    policy: Policy | None = None
+    reward: RewardModel | None = None
+
+    def __post_init__(self) -> None:
+        if (self.policy is None) == (self.reward is None):
+            raise ValueError("Learned needs exactly one of policy or reward")
+
+
+@dataclass(frozen=True)
+class Task:
+    """Everything a method may use. A method reads only what its `needs` declare."""
+
+    spec: EnvSpec
+    demos: Demonstrations
+    baseline: Demonstrations | None
+    device: torch.device
+    workdir: Path
+    """A directory of the method's own for checkpoints (resumable reward learning)."""
+
+
+@dataclass
+class RunLog:
+    """Curves (name → [(step, value)]) and the cost of learning: env steps used and wall time."""
+
+    curves: dict[str, list[tuple[int, float]]] = field(default_factory=lambda: defaultdict(list))
+    env_steps: int = 0
+    started: float = field(default_factory=time.monotonic)
+    wall_s: float = 0.0
+
+    def log(self, step: int, **values: float) -> None:
+        for name, value in values.items():
+            self.curves[name].append((step, float(value)))
+
+    def stop(self) -> None:
+        self.wall_s = time.monotonic() - self.started
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"curves": dict(self.curves), "env_steps": self.env_steps, "wall_s": self.wall_s}
+
+
+class Method(Protocol):
+    """A registered method. `config_cls` is a frozen dataclass whose defaults are the paper's settings."""
+
+    name: ClassVar[str]
+    needs: ClassVar[frozenset[str]]
+    config_cls: ClassVar[type]
+    description: ClassVar[str]
+
+    def fit(self, task: Task, cfg: Any, seed: int, log: RunLog) -> Learned: ...

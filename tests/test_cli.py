@@ -1,0 +1,131 @@
+"""The CLI: every bad input is one line on stderr, exit code 2, and leaves what was written untouched."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from bench.cli import app
+
+runner = CliRunner()
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in root.rglob("*") if p.is_file()
+    }
+
+
+@pytest.fixture
+def results(tmp_path):
+    """A results dir that already holds a finished record, which no failing command may touch."""
+    root = tmp_path / "results"
+    rec = root / "runs" / "bc" / "CartPole-v1" / "smoke" / "seed0-abc" / "record.json"
+    rec.parent.mkdir(parents=True)
+    rec.write_text(json.dumps({"eval": {"mean": 1.0}}))
+    return root
+
+
+def _bad_demos(tmp_path, cartpole_demos, kind):
+    path = tmp_path / f"{kind}.npz"
+    arrays = {k: getattr(cartpole_demos, k) for k in ("obs", "next_obs", "acts", "rewards", "terminated",
+                                                       "truncated", "episode_lengths")}
+    if kind == "shape":
+        arrays["obs"] = np.zeros((len(cartpole_demos), 7), dtype=np.float32)
+    elif kind == "nan":
+        arrays["next_obs"] = arrays["next_obs"].copy()
+        arrays["next_obs"][3, 1] = np.nan
+    elif kind == "empty-episode":
+        arrays["episode_lengths"] = np.array([0, *arrays["episode_lengths"]])
+    elif kind == "pickle":
+        arrays["acts"] = np.array([None] * len(cartpole_demos), dtype=object)
+    with open(path, "wb") as fh:
+        np.savez(fh, allow_pickle=True, **arrays)
+    if kind == "truncated":
+        path.write_bytes(path.read_bytes()[:1000])
+    return path
+
+
+BAD = {
+    "unknown env": (["run", "--envs", "NoSuchEnv-v0"], "unknown env 'NoSuchEnv-v0'"),
+    "unknown method": (["run", "--methods", "bc,nosuch"], "unknown method 'nosuch'"),
+    "unknown budget": (["run", "--budget", "huge"], "unknown budget 'huge'"),
+    "bad seeds": (["run", "--seeds", "0,x"], "--seeds"),
+    "unknown field": (["run", "--set", "eval_episodez=3"], "unknown field"),
+    "expert missing": (["experts", "eval", "CartPole-v1"], "no expert at"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_arguments(results, case):
+    args, message = BAD[case]
+    before = _snapshot(results)
+    res = runner.invoke(app, [*args, "--results", str(results)])
+    assert res.exit_code == 2, res.output
+    assert message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert _snapshot(results) == before
+
+
+def test_config_that_does_not_parse(tmp_path, results):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("eval_episodes = = 3\n")
+    before = _snapshot(results)
+    res = runner.invoke(app, ["run", "--config", str(bad), "--results", str(results)])
+    assert res.exit_code == 2 and "does not parse as TOML" in res.stderr
+    assert _snapshot(results) == before
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("shape", "obs has shape"), ("nan", "NaN or inf"), ("empty-episode", "has length 0"),
+    ("pickle", "pickle"), ("truncated", "truncated or corrupt"),
+])
+def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, message):
+    path = _bad_demos(tmp_path, cartpole_demos, kind)
+    before = _snapshot(results)
+    res = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                              "--demos", str(path), "--results", str(results)])
+    assert res.exit_code == 2, res.output
+    assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert _snapshot(results) == before  # failed before training any expert
+
+
+def test_list_shows_needs():
+    res = runner.invoke(app, ["list"])
+    assert res.exit_code == 0 and "bc" in res.stdout and "state-action" in res.stdout
+
+
+def _bench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "CI": "true", "BENCH_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "bench.cli", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_smoke_run_end_to_end_and_deterministic(tmp_path):
+    """Expert → demos → BC → evaluation → record, through a real subprocess; twice, with the same numbers."""
+    records = []
+    for name in ("a", "b"):
+        res = _bench("run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke", "--seeds", "0",
+                     "--results", str(tmp_path / name), cwd=tmp_path)
+        assert res.returncode == 0, res.stderr
+        found = sorted((tmp_path / name / "runs").glob("*/CartPole-v1/smoke/*/record.json"))
+        assert [p.parts[-5] for p in found] == ["bc", "expert", "random"]
+        records.append({p.parts[-5]: json.loads(p.read_text()) for p in found})
+    for row in ("bc", "expert", "random"):
+        assert records[0][row]["eval"]["returns"] == records[1][row]["eval"]["returns"]
+    bc = records[0]["bc"]
+    assert bc["cost"]["reward_or_policy_learning"]["env_steps"] == 0
+    assert bc["versions"]["stable-baselines3"] and bc["config"]["method"]["hidden"] == 64
+    # A rerun finds every run finished and rewrites nothing.
+    before = _snapshot(tmp_path / "a")
+    res = _bench("run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke", "--results",
+                 str(tmp_path / "a"), cwd=tmp_path)
+    assert res.returncode == 0 and _snapshot(tmp_path / "a") == before

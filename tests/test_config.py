@@ -1,0 +1,40 @@
+from dataclasses import dataclass
+
+import pytest
+
+from bench.config import budget_names, build_config, load_budget, parse_set
+from bench.errors import BenchError
+
+
+def test_budgets_exist_and_differ():
+    assert budget_names() == ["smoke", "quick", "paper"]
+    smoke, paper = load_budget("smoke"), load_budget("paper")
+    assert smoke.eval_episodes < paper.eval_episodes == 1000
+    assert paper.methods == {}  # the paper budget runs every method at its paper defaults
+
+
+def test_unknown_budget():
+    with pytest.raises(BenchError, match="unknown budget 'huge'"):
+        load_budget("huge")
+
+
+def test_overrides_and_unknown_fields():
+    b = load_budget("smoke", parse_set(["eval_episodes=7", "methods.bc.lr=0.5", "envs.Hopper-v5.demo_episodes=2"]))
+    assert b.eval_episodes == 7 and b.methods["bc"]["lr"] == 0.5
+    assert b.for_env("Hopper-v5").demo_episodes == 2 and b.for_env("CartPole-v1").demo_episodes == b.demo_episodes
+    with pytest.raises(BenchError, match="unknown field"):
+        load_budget("smoke", {"eval_episodez": 3})
+    with pytest.raises(BenchError, match="expects an integer"):
+        load_budget("smoke", {"eval_episodes": "many"})
+
+
+@dataclass(frozen=True)
+class _Cfg:
+    width: int = 4
+    rates: tuple[float, ...] = (0.1,)
+
+
+def test_build_config_coerces_and_rejects():
+    assert build_config(_Cfg, {"rates": [1, 2]}, "t").rates == (1.0, 2.0)
+    with pytest.raises(BenchError):
+        build_config(_Cfg, {"width": 1.5}, "t")

@@ -1,0 +1,31 @@
+import numpy as np
+
+from bench.envs import get_spec
+from bench.evaluate import evaluate
+from bench.policies import RandomPolicy
+from bench.seeding import DEMO_SEED_BASE, EVAL_SEED_BASE, episode_seeds
+
+CART = get_spec("CartPole-v1")
+
+
+def test_expert_scores_500(cartpole_pd):
+    result = evaluate(cartpole_pd, CART, 6, seed=0)
+    assert result.mean == 500 and len(result.returns) == 6
+
+
+def test_random_policy_scores_like_the_paper():
+    result = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 100, seed=0)
+    assert 15 < result.mean < 30  # paper Table 1: 22.50
+
+
+def test_same_seed_same_numbers_other_seed_other_numbers():
+    a = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 20, seed=0)
+    b = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 20, seed=0)
+    c = evaluate(RandomPolicy(CART.spaces[1], 1), CART, 20, seed=1)
+    np.testing.assert_array_equal(a.returns, b.returns)
+    assert not np.array_equal(a.returns, c.returns)
+
+
+def test_eval_and_demo_seeds_never_overlap():
+    for seed in range(3):
+        assert not set(episode_seeds(EVAL_SEED_BASE, seed, 1000)) & set(episode_seeds(DEMO_SEED_BASE, seed, 1000))

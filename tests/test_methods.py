@@ -1,0 +1,70 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from bench.envs import get_spec
+from bench.evaluate import evaluate
+from methods import available, get_method, register
+from methods.base import NEEDS, RunLog, Task
+from methods.nets import table4_mlp
+
+
+@pytest.mark.parametrize("name", list(available()))
+def test_registered_methods_conform(name):
+    method = get_method(name)
+    assert method.name == name and method.needs <= set(NEEDS) and method.description
+    cfg = method.config_cls()  # paper defaults need no arguments
+    assert dataclasses.is_dataclass(cfg)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(cfg, dataclasses.fields(cfg)[0].name, None)
+
+
+def test_duplicate_registration_is_refused():
+    cls = type(get_method("bc"))
+    clone = type("Clone", (), {"name": "bc", "needs": frozenset(), "config_cls": cls.config_cls})
+    with pytest.raises(ValueError, match="registered twice"):
+        register(clone)
+    bogus = type("Bogus", (), {"name": "bogus", "needs": frozenset({"telepathy"})})
+    with pytest.raises(ValueError, match="unknown needs"):
+        register(bogus)
+
+
+def test_table4_network_shape_and_dropout():
+    net = table4_mlp(4, 1, 1024, (0.0, 0.7, 0.7, 0.0))
+    linear = [m for m in net if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in linear] == [(4, 1024), (1024, 1024), (1024, 1024), (1024, 1)]
+    assert [m.p for m in net if isinstance(m, torch.nn.Dropout)] == [0.7, 0.7]
+
+
+def _task(demos, tmp_path, env_id="CartPole-v1"):
+    return Task(spec=get_spec(env_id), demos=demos, baseline=None, device=torch.device("cpu"), workdir=tmp_path)
+
+
+def test_bc_clones_a_perfect_cartpole_controller(tmp_path, cartpole_demos):
+    bc = get_method("bc")
+    cfg = bc.config_cls(hidden=64, epochs=15, steps_per_epoch=20, batch_size=256, lr=1e-3)
+    log = RunLog()
+    learned = bc.fit(_task(cartpole_demos, tmp_path), cfg, seed=0, log=log)
+    losses = [v for _, v in log.curves["loss"]]
+    assert losses[-1] < 0.5 * losses[0]
+    assert evaluate(learned.policy, get_spec("CartPole-v1"), 5, seed=0).mean > 400
+
+
+def test_bc_continuous_regresses_and_clips(tmp_path):
+    """A linear Pendulum 'expert' a = clip(-2θ̇ ...) is learned; outputs stay inside the action bounds."""
+    from bench.demos import Demonstrations
+
+    rng = np.random.default_rng(0)
+    n = 2048
+    obs = rng.uniform(-1, 1, size=(n, 3)).astype(np.float32)
+    acts = np.clip(obs[:, :1] * 1.5, -2, 2).astype(np.float32)
+    nxt = np.roll(obs, -1, axis=0)
+    demos = Demonstrations(obs, nxt, acts, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), np.array([n]))
+    bc = get_method("bc")
+    cfg = bc.config_cls(hidden=64, epochs=20, steps_per_epoch=25, batch_size=256, lr=1e-3, dropout=(0, 0, 0, 0))
+    learned = bc.fit(_task(demos, tmp_path, "Pendulum-v1"), cfg, seed=0, log=RunLog())
+    pred = learned.policy.act(obs)
+    assert np.mean((pred - acts) ** 2) < 0.01
+    assert np.all(np.abs(learned.policy.act(obs * 100)) <= 2.0)
