@@ -211,6 +211,20 @@ def experts_show(results: Results = Path("results")) -> None:
     _print_cards(cards)
 
 
+@app.command()
+@guarded
+def report(
+    results: Results = Path("results"),
+    out: Annotated[Path, typer.Option(help="Where to write the report.")] = Path("REPORT.md"),
+) -> None:
+    """Write REPORT.md from the finished runs under results/ (never trains anything)."""
+    from bench.report import write_report
+
+    for problem in write_report(results, out):
+        err.print(f"warning: {problem}")
+    console.print(f"wrote {out}")
+
+
 def _print_cards(cards: list[dict]) -> None:
     table = Table("env", "algo", "steps", "seed", "return", "episodes", "train wall", "sb3", "gymnasium")
     for c in cards:

@@ -1,0 +1,32 @@
+import json
+
+from bench.report import build, write_report
+
+
+def _record(root, method, env, seed, mean, budget="quick"):
+    path = root / "runs" / method / env / budget / f"seed{seed}-x" / "record.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({"method": method, "env": env, "seed": seed, "budget": budget,
+                                "eval": {"mean": mean, "std": 0.0, "n_episodes": 10}}))
+
+
+def test_table_shows_numbers_dashes_and_paper(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
+    _record(tmp_path, "bc", "CartPole-v1", 1, 500.0)
+    _record(tmp_path, "expert", "Hopper-v5", 0, 3500.0)
+    text = build(tmp_path)
+    bc = next(line for line in text.splitlines() if line.startswith("| bc |"))
+    assert "490.00 ± 10.00 (n=2×10)" in bc and "| 500.00 |" in bc  # ours, then the paper's BC number
+    assert "| – |" in bc  # no BC run on Hopper
+    expert = next(line for line in text.splitlines() if line.startswith("| expert |"))
+    assert "3500.00 ± 0.00 (n=1×10)" in expert and "3682.28" in expert
+
+
+def test_corrupted_record_is_named_not_fatal(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
+    bad = tmp_path / "runs" / "bc" / "CartPole-v1" / "quick" / "seed1-x" / "record.json"
+    bad.parent.mkdir(parents=True)
+    bad.write_text("{not json")
+    problems = write_report(tmp_path, tmp_path / "REPORT.md")
+    assert problems and "seed1-x/record.json" in problems[0]
+    assert "seed1-x/record.json" in (tmp_path / "REPORT.md").read_text()
