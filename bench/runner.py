@@ -16,12 +16,13 @@ from pathlib import Path
 from bench import demos as demos_mod
 from bench.config import Budget, build_config, config_dict
 from bench.demos import Demonstrations
+from bench.diagnostics import reward_diagnostics
 from bench.envs import EnvSpec, get_spec
-from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.experts import ensure_expert, expert_key
 from bench.policies import Policy, RandomPolicy
-from bench.seeding import seed_everything
+from bench.rl import train_on_reward
+from bench.seeding import HELD_OUT_SEED_BASE, episode_seeds, seed_everything
 from bench.store import RECORD, config_hash, git_commit, read_json, run_dir, versions, write_json
 from methods import get_method
 from methods.base import RunLog, Task
@@ -74,6 +75,14 @@ def baseline(inputs: Inputs, results: Path) -> Demonstrations:
     n, seed = budget.baseline_episodes, budget.expert_seed
     path = demos_mod.demo_path(results, spec.env_id, "random", n, seed)
     return demos_mod.ensure(path, spec, lambda: demos_mod.collect_baseline(spec, n, seed))
+
+
+def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
+    """Expert episodes no method saw (their own seed range), for the reward diagnostics."""
+    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
+    path = demos_mod.demo_path(results, spec.env_id, f"heldout-{inputs.expert_name}", n, seed)
+    seeds = episode_seeds(HELD_OUT_SEED_BASE, seed, n)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(inputs.expert, spec, n, seeds))
 
 
 def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
@@ -147,20 +156,31 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
     run_log = RunLog()
     learned = method.fit(task, cfg, job.seed, run_log)
     run_log.stop()
-    if learned.policy is None:
-        raise BenchError(f"method '{job.method}' returned a reward; RL on learned rewards is not available yet")
+
+    rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
+    diagnostics: dict = {}
+    if learned.reward is not None:
+        diagnostics = reward_diagnostics(learned.reward, held_out_expert(inputs, results), baseline(inputs, results))
+        rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
+                             tensorboard=str(out / "tb"))
+        policy = rl.policy
+        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
+        run_log.curves["rl_true_return"] = rl.curve
+    else:
+        policy = learned.policy
 
     t0 = time.monotonic()
-    result = evaluate(learned.policy, inputs.spec, key_data["eval_episodes"], job.seed)
+    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
     eval_wall = time.monotonic() - t0
     write_json(out / "curves.json", run_log.curves)
     record = _record_base(job, inputs, key_data)
     record.update(
         needs=sorted(method.needs),
         eval=result.to_dict(),
+        diagnostics={**run_log.metrics, **diagnostics},
         cost={
             "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
-            "rl": {"env_steps": 0, "wall_s": 0.0},
+            "rl": rl_cost,
             "eval": {"wall_s": eval_wall},
         },
     )

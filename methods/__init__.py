@@ -9,7 +9,7 @@ from typing import Any
 
 from bench.errors import BenchError
 
-BUILTIN_MODULES = ("methods.bc",)
+BUILTIN_MODULES = ("methods.bc", "methods.solo_irl", "methods.logreg_irl")
 ENTRY_POINT_GROUP = "bench.methods"
 
 _REGISTRY: dict[str, type] = {}

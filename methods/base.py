@@ -40,6 +40,8 @@ class Learned:
 
     policy: Policy | None = None
     reward: RewardModel | None = None
+    reward_source: str = "r"
+    """Which quantity of the reward model RL trains on (see `bench.rl.learned_reward`)."""
 
     def __post_init__(self) -> None:
         if (self.policy is None) == (self.reward is None):
@@ -63,6 +65,8 @@ class RunLog:
     """Curves (name → [(step, value)]) and the cost of learning: env steps used and wall time."""
 
     curves: dict[str, list[tuple[int, float]]] = field(default_factory=lambda: defaultdict(list))
+    metrics: dict[str, Any] = field(default_factory=dict)
+    """Scalar or per-dimension diagnostics the method computes about itself."""
     env_steps: int = 0
     started: float = field(default_factory=time.monotonic)
     wall_s: float = 0.0
@@ -75,7 +79,7 @@ class RunLog:
         self.wall_s = time.monotonic() - self.started
 
     def to_dict(self) -> dict[str, Any]:
-        return {"curves": dict(self.curves), "env_steps": self.env_steps, "wall_s": self.wall_s}
+        return {"curves": dict(self.curves), "metrics": self.metrics, "env_steps": self.env_steps, "wall_s": self.wall_s}
 
 
 class Method(Protocol):

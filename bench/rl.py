@@ -1,0 +1,103 @@
+"""RL on a learned reward: SB3 PPO (discrete, paper Table 3) or TD3 (continuous, Table 2) where the env's reward
+is replaced by the learned one, evaluated in batches inside a VecEnv wrapper (one forward pass per vector step).
+
+Termination and truncation stay the env's. That matters: on an env that ends episodes early (CartPole, Hopper,
+Walker2d, a fallen BipedalWalker) a learned reward that is positive on average pays the agent to survive and one
+that is negative pays it to die, whatever it says about the expert — the constant-reward control measures this.
+Learning curves record the *true* episode returns (SB3's Monitor sits below the wrapper and sees the env reward).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from bench.agents import build_agent, make_env
+from bench.envs import EnvSpec
+from bench.policies import SB3Policy
+from methods.base import RewardModel
+
+RewardSource = Literal["r", "shaped", "logit"]
+
+
+def learned_reward(model: RewardModel, source: RewardSource, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    """The quantity RL trains on. "r": r̃(s_t) (the paper's reward); "shaped": r̃(s) + γṼ(s') − Ṽ(s);
+    "logit": f(s) + r̃(s) + γṼ(s') − Ṽ(s), the log density ratio of Eq. (16) (AIRL's choice of reward)."""
+    if source == "r":
+        return model.reward(obs, next_obs)
+    if source == "shaped":
+        return model.shaped(obs, next_obs)  # type: ignore[attr-defined]
+    return model.shaped(obs, next_obs) + model.state_score(obs)  # type: ignore[attr-defined]
+
+
+class LearnedRewardVecEnv(VecEnvWrapper):
+    """Replaces rewards with `learned_reward(model, source, s_t, s_{t+1})`, one batched call per step.
+
+    At an episode end s_{t+1} is the true final observation (SB3 puts the reset observation in `obs`).
+    """
+
+    def __init__(self, venv: VecEnv, model: RewardModel, source: RewardSource = "r") -> None:
+        super().__init__(venv)
+        self.model, self.source = model, source
+        self.last_obs: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_wait(self):
+        obs, true_rewards, dones, infos = self.venv.step_wait()
+        next_obs = obs.copy()
+        for i, done in enumerate(dones):
+            if done and "terminal_observation" in infos[i]:
+                next_obs[i] = infos[i]["terminal_observation"]
+        rewards = learned_reward(self.model, self.source, self.last_obs, next_obs).astype(np.float32)
+        for i, info in enumerate(infos):
+            info["true_reward"] = float(true_rewards[i])
+        self.last_obs = obs
+        return obs, rewards, dones, infos
+
+
+class _TrueReturnCurve(BaseCallback):
+    """(env steps, true episode return) for every finished training episode, from SB3's Monitor infos."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.points: list[tuple[int, float]] = []
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.points.append((self.num_timesteps, float(info["episode"]["r"])))
+        return True
+
+
+@dataclass
+class RLResult:
+    policy: SB3Policy
+    curve: list[tuple[int, float]]
+    env_steps: int
+    wall_s: float
+
+
+def train_on_reward(
+    spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, source: RewardSource = "r",
+    tensorboard: str | None = None,
+) -> RLResult:
+    """Train the env's RL algorithm (Tables 2–3) on the learned reward; the policy is evaluated elsewhere."""
+    algo = spec.rl
+    steps = timesteps or algo.timesteps
+    env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model, source)
+    agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",
+                        tensorboard=tensorboard)
+    curve = _TrueReturnCurve()
+    t0 = time.monotonic()
+    agent.learn(steps, callback=curve)
+    wall = time.monotonic() - t0
+    env.close()
+    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall)

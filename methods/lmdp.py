@@ -1,0 +1,68 @@
+"""What SOLO-IRL and LogReg-IRL share: the LMDP density-ratio discriminators and the reward they return.
+
+Eq. (12)  D1(s) = σ(f(s)),                f(s) ≈ log u*(s)/p̄(s)                              (Eqs. 13–14)
+Eq. (16)  log u*(s, s')/p̄(s, s') = f(s) + r̃(s) + γṼ(s') − Ṽ(s)
+Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from methods.nets import table4_mlp
+
+
+def d2_logit(
+    f: nn.Module, r: nn.Module, v: nn.Module, s: torch.Tensor, s_next: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """Eq. (16): the logit of D2 (Eq. 17), shape (batch,)."""
+    return (f(s) + r(s) + gamma * v(s_next) - v(s)).squeeze(-1)
+
+
+def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...]) -> nn.Module:
+    """f, r̃ or Ṽ: the Table 4 network with one output."""
+    return table4_mlp(n_in, 1, hidden, dropout)
+
+
+class ExpertSampler:
+    """Uniform minibatches of (s_t, s_{t+1}) from the expert's transitions, on the training device."""
+
+    def __init__(self, obs: np.ndarray, next_obs: np.ndarray, device: torch.device, seed: int) -> None:
+        self.s = torch.as_tensor(obs, dtype=torch.float32, device=device)
+        self.s_next = torch.as_tensor(next_obs, dtype=torch.float32, device=device)
+        self.gen = torch.Generator(device=device).manual_seed(seed)
+
+    def sample(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.randint(len(self.s), (batch,), generator=self.gen, device=self.s.device)
+        return self.s[idx], self.s_next[idx]
+
+
+class StateReward:
+    """The learned reward r̃(s) (with f and Ṽ for diagnostics and shaping), evaluated in batches.
+
+    `reward` is what RL trains on by default: r̃(s_t) alone. `shaped` is r̃(s) + γṼ(s') − Ṽ(s).
+    """
+
+    def __init__(self, f: nn.Module, r: nn.Module, v: nn.Module, gamma: float, device: torch.device) -> None:
+        self.f, self.r, self.v = f.eval(), r.eval(), v.eval()
+        self.gamma, self.device = gamma, device
+
+    def _net(self, net: nn.Module, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            x = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
+            return net(x).squeeze(-1).double().cpu().numpy()
+
+    def reward(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        return self._net(self.r, obs)
+
+    def shaped(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        return self._net(self.r, obs) + self.gamma * self._net(self.v, next_obs) - self._net(self.v, obs)
+
+    def state_score(self, obs: np.ndarray) -> np.ndarray:
+        """f(s): the stage-1 log density ratio, "expertness" of a state."""
+        return self._net(self.f, obs)
+
+    def value(self, obs: np.ndarray) -> np.ndarray:
+        return self._net(self.v, obs)

@@ -1,0 +1,162 @@
+"""LogReg-IRL (Uchibe, 2018) as the paper describes it (Section 2.3, Section 4).
+
+Stage 1: D1(s) = σ(f(s)) (Eq. 12) separates expert states s* ~ τ* from baseline states s̄ ~ τ̄ (a uniform random
+policy) with the cross-entropy L1 (Eq. 15); f(s) then estimates log u*(s)/p̄(s) (Eqs. 13–14).
+Stage 2: f frozen, D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s)) (Eq. 17) separates expert from baseline
+transitions with L2 (Eq. 18). r̃ is the reward (Eq. 16).
+"The same as SOLO-IRL with the generator removed, cross-entropy losses, and weight decay 1e-3" (Section 4).
+
+Sample ratio (Eq. 11): log p_a/p_b = f(x) + log(N_b/N_a), where N are the class counts the classifier sees.
+With `batching = "balanced"` each minibatch holds as many baseline as expert samples, so the correction is 0;
+with `"pooled"` minibatches are drawn from the union and the correction is log(N_baseline/N_expert). Both
+stages see the same ratio, so in Eq. (17) the corrections of stage 1 and stage 2 cancel and r̃ is unaffected;
+the corrected f (`state_score`) is the density-ratio estimate of Eq. (14).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from methods import register
+from methods.base import Learned, RunLog, Task
+from methods.lmdp import StateReward, d2_logit, scalar_net
+from methods.nets import PAPER_DROPOUT
+
+
+@dataclass(frozen=True)
+class LogRegIRLConfig:
+    hidden: int = 1024
+    disc_dropout: tuple[float, ...] = PAPER_DROPOUT
+    lr_f: float = 4e-5
+    lr_r: float = 4e-5
+    lr_v: float = 4e-5
+    weight_decay: float = 1e-3
+    """L2 term added to the gradient (Adam weight_decay; Chainer's WeightDecay hook), Section 4."""
+    epochs_stage1: int = 1000
+    steps_per_epoch_stage1: int = 100
+    epochs_stage2: int = 1000
+    steps_per_epoch_stage2: int = 100
+    batch_size: int = 1024
+    """Expert samples per minibatch (and as many baseline samples with balanced batching)."""
+    gamma: float = 0.99
+    batching: Literal["balanced", "pooled"] = "balanced"
+    reward_source: Literal["r", "shaped", "logit"] = "r"
+    """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    log_every: int = 10
+
+
+class _LabelledSampler:
+    """Minibatches of (s, s', label) with label 1 for expert, 0 for baseline."""
+
+    def __init__(self, expert, baseline, batching: str, device: torch.device, seed: int) -> None:
+        def t(x: np.ndarray) -> torch.Tensor:
+            return torch.as_tensor(x, dtype=torch.float32, device=device)
+
+        self.e, self.e_next = t(expert.obs), t(expert.next_obs)
+        self.b, self.b_next = t(baseline.obs), t(baseline.next_obs)
+        self.batching, self.device = batching, device
+        self.gen = torch.Generator(device=device).manual_seed(seed)
+
+    @property
+    def log_ratio_correction(self) -> float:
+        """Eq. (11)'s log(N_b/N_a) for the class counts the classifier sees."""
+        return 0.0 if self.batching == "balanced" else math.log(len(self.b) / len(self.e))
+
+    def sample(self, batch: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if self.batching == "balanced":
+            ie = torch.randint(len(self.e), (batch,), generator=self.gen, device=self.device)
+            ib = torch.randint(len(self.b), (batch,), generator=self.gen, device=self.device)
+        else:
+            pick = torch.randint(len(self.e) + len(self.b), (2 * batch,), generator=self.gen, device=self.device)
+            ie, ib = pick[pick < len(self.e)], pick[pick >= len(self.e)] - len(self.e)
+        s = torch.cat([self.e[ie], self.b[ib]])
+        s_next = torch.cat([self.e_next[ie], self.b_next[ib]])
+        label = torch.cat([torch.ones(len(ie), device=self.device), torch.zeros(len(ib), device=self.device)])
+        return s, s_next, label
+
+
+def cross_entropy(logit: torch.Tensor, label: torch.Tensor, batching: str) -> torch.Tensor:
+    """Eqs. (15)/(18): −E_baseline[log(1 − D)] − E_expert[log D].
+
+    Balanced: the two expectations as written, one per class. Pooled: the mean over the pooled batch, whose
+    class prior is the count ratio that Eq. (11) corrects for.
+    """
+    if batching == "pooled":
+        return F.binary_cross_entropy_with_logits(logit, label)
+    expert, base = label == 1, label == 0
+    return F.binary_cross_entropy_with_logits(logit[expert], label[expert]) + F.binary_cross_entropy_with_logits(
+        logit[base], label[base]
+    )
+
+
+class _CorrectedStateReward(StateReward):
+    """StateReward whose f includes Eq. (11)'s sample-ratio correction."""
+
+    def __init__(self, *args, correction: float, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.correction = correction
+
+    def state_score(self, obs: np.ndarray) -> np.ndarray:
+        return super().state_score(obs) + self.correction
+
+
+@register
+class LogRegIRL:
+    name = "logreg-irl"
+    needs = frozenset({"expert_states", "baseline"})
+    config_cls = LogRegIRLConfig
+    description = "LogReg-IRL (Uchibe 2018, paper Sec. 2.3): logistic density-ratio IRL vs random-policy baseline"
+
+    def fit(self, task: Task, cfg: LogRegIRLConfig, seed: int, log: RunLog) -> Learned:
+        if task.baseline is None:
+            raise ValueError("LogReg-IRL needs baseline trajectories")
+        dev = task.device
+        torch.manual_seed(seed)
+        n = task.demos.obs.shape[1]
+        data = _LabelledSampler(task.demos, task.baseline, cfg.batching, dev, seed)
+
+        # ---- Stage 1: D1 = σ(f(s)), cross-entropy L1 (Eq. 15) ----
+        f = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
+        opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f, weight_decay=cfg.weight_decay)
+        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
+        for step in range(steps1):
+            s, _, label = data.sample(cfg.batch_size)
+            logit = f(s).squeeze(-1)
+            loss = cross_entropy(logit, label, cfg.batching)  # Eq. (15)
+            opt_f.zero_grad(set_to_none=True)
+            loss.backward()
+            opt_f.step()
+            if step % cfg.log_every == 0 or step == steps1 - 1:
+                d = torch.sigmoid(logit.detach())
+                log.log(step, stage1_loss_d=loss.item(), stage1_d_true=d[label == 1].mean().item(),
+                        stage1_d_fake=d[label == 0].mean().item())
+
+        # ---- Stage 2: f frozen, D2 = σ(f + r̃ + γṼ' − Ṽ), cross-entropy L2 (Eq. 18) ----
+        f.eval().requires_grad_(False)
+        r = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
+        v = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
+        opt = torch.optim.Adam(
+            [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}],
+            weight_decay=cfg.weight_decay,
+        )
+        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
+        for step in range(steps2):
+            s, s_next, label = data.sample(cfg.batch_size)
+            logit = d2_logit(f, r, v, s, s_next, cfg.gamma)
+            loss = cross_entropy(logit, label, cfg.batching)  # Eq. (18)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if step % cfg.log_every == 0 or step == steps2 - 1:
+                d = torch.sigmoid(logit.detach())
+                log.log(step, stage2_loss_d=loss.item(), stage2_d_true=d[label == 1].mean().item(),
+                        stage2_d_fake=d[label == 0].mean().item())
+        log.metrics["log_ratio_correction"] = data.log_ratio_correction
+        reward = _CorrectedStateReward(f, r, v, cfg.gamma, dev, correction=data.log_ratio_correction)
+        return Learned(reward=reward, reward_source=cfg.reward_source)

@@ -1,0 +1,232 @@
+"""SOLO-IRL: State-Only Learned One-class classifier for IRL (the paper's Algorithm 1, Sections 3.1–3.4).
+
+Stage 1 (Algorithm 1, lines 1–8):
+    D1(s) = σ(f(s))                                       Eq. (12)
+    s̄_t = R1(s*_t + ν1)                                   Eq. (19)
+    D1 minimises L_adv(D) (Eq. 22); R1 minimises L_adv(G) + L_rec(G1) (Eqs. 23, 24).
+Stage 2 (lines 9–18), f frozen:
+    D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))           Eq. (17)
+    s̄_t = R2(s*_t + ν2),  s̄_{t+1} = R3(s*_t + ν2)         Eqs. (20), (21)
+    D2 minimises L_adv(D) (Eq. 22); R2, R3 minimise L_adv(G) + L_rec(G2) (Eqs. 23, 25).
+Returns r̃ (and Ṽ, f). Needs expert states only: no actions, no baseline, no env.
+
+Ambiguities the paper leaves open, each resolved by a named config field (listed in the report):
+`d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample),
+`rec_weight` (1), dropout as drop probability after each layer, `gen_hidden`/`gen_latent` (encoder and decoder
+are three-layer MLPs of unstated width), one noise draw shared by R2 and R3, D step before G step, f in eval
+mode once frozen, `normalize_obs` (off: raw observations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from bench.envs import LabelNoise, NoiseSpec, NormalNoise
+from methods import register
+from methods.base import Learned, RunLog, Task
+from methods.lmdp import ExpertSampler, StateReward, d2_logit, scalar_net
+from methods.nets import PAPER_DROPOUT
+
+
+@dataclass(frozen=True)
+class SoloIRLConfig:
+    hidden: int = 1024
+    """Width of f, r̃, Ṽ (Table 4: (|S|,1024), (1024,1024), (1024,1024), (1024,1))."""
+    disc_dropout: tuple[float, ...] = PAPER_DROPOUT
+    """Drop probability after each discriminator layer (Table 4)."""
+    gen_hidden: int = 1024
+    """Hidden width of the generators' encoder and decoder (not in the paper: chosen equal to `hidden`)."""
+    gen_latent: int = 128
+    """Encoder output / decoder input width (not in the paper)."""
+    lr_f: float = 4e-5
+    lr_r: float = 4e-5
+    lr_v: float = 4e-5
+    lr_gen: float = 1e-4
+    """Learning rate of R1, R2, R3 (Table 4)."""
+    epochs_stage1: int = 1000
+    steps_per_epoch_stage1: int = 100
+    epochs_stage2: int = 1000
+    steps_per_epoch_stage2: int = 100
+    batch_size: int = 1024
+    gamma: float = 0.99
+    noise_std: float = -1.0
+    """Override the std of every Normal noise dim (Fig. 8 sweep); negative: the env's spec (paper B.1)."""
+    rec_weight: float = 1.0
+    """Weight of L_rec against L_adv(G): the paper adds them (1)."""
+    rec_norm: Literal["l2", "squared"] = "l2"
+    """Eq. (24): "l2" = per-sample ‖·‖₂ as written; "squared" = ‖·‖₂² (ALOCC's implementation)."""
+    d_is_probability: bool = True
+    """Eqs. (22–23) on D = σ(logit), as LSGAN-on-probability; False: on the logit (classic LSGAN)."""
+    noisy_negatives: bool = False
+    """Variant (not in the paper): D also sees the generator's noisy inputs s* + ν as fakes in Eq. (22), so it
+    learns to reject states off the expert manifold in every direction, not only along the generator's bias."""
+    normalize_obs: bool = False
+    """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
+    reward_source: Literal["r", "shaped", "logit"] = "r"
+    """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    log_every: int = 10
+    """Log curves every this many steps."""
+
+
+class Noise:
+    """s* + ν per dimension (paper App. B.1): "Normal" adds N(0, σ²); "Label" is min(max(s + ν, 0), 1) with
+    ν ∈ {-1, 0, 1} drawn with the given probabilities. `std_override` >= 0 replaces every Normal σ (Fig. 8)."""
+
+    def __init__(self, spec: NoiseSpec, n: int, std_override: float, device: torch.device, seed: int) -> None:
+        kinds = [spec.for_dim(i) for i in range(n)]
+        self.std = torch.tensor(
+            [(std_override if std_override >= 0 else k.std) if isinstance(k, NormalNoise) else 0.0 for k in kinds],
+            device=device,
+        )
+        self.label_dims = [i for i, k in enumerate(kinds) if isinstance(k, LabelNoise)]
+        self.label_probs = [torch.tensor(kinds[i].probs, device=device) for i in self.label_dims]
+        self.gen = torch.Generator(device=device).manual_seed(seed)
+
+    def __call__(self, s: torch.Tensor) -> torch.Tensor:
+        out = s + self.std * torch.randn(s.shape, generator=self.gen, device=s.device)
+        for i, probs in zip(self.label_dims, self.label_probs, strict=True):
+            nu = torch.multinomial(probs, len(s), replacement=True, generator=self.gen).to(s.dtype) - 1.0
+            out[:, i] = torch.clamp(s[:, i] + nu, 0.0, 1.0)
+        return out
+
+
+def encoder_decoder(n: int, hidden: int, latent: int) -> nn.Module:
+    """R: a three-layer MLP encoder and a three-layer MLP decoder, leaky ReLU, no dropout (Table 4)."""
+    act = nn.LeakyReLU
+    return nn.Sequential(
+        nn.Linear(n, hidden), act(), nn.Linear(hidden, hidden), act(), nn.Linear(hidden, latent), act(),
+        nn.Linear(latent, hidden), act(), nn.Linear(hidden, hidden), act(), nn.Linear(hidden, n),
+    )
+
+
+def lsgan_d_loss(d_true: torch.Tensor, d_fake: torch.Tensor) -> torch.Tensor:
+    """Eq. (22): ½E[(D(x) − 1)²] + ½E[D(x̃)²]."""
+    return 0.5 * ((d_true - 1) ** 2).mean() + 0.5 * (d_fake**2).mean()
+
+
+def lsgan_g_loss(d_fake: torch.Tensor) -> torch.Tensor:
+    """Eq. (23): ½E[(D(x̃) − 1)²]."""
+    return 0.5 * ((d_fake - 1) ** 2).mean()
+
+
+def reconstruction(target: torch.Tensor, fake: torch.Tensor, norm: str) -> torch.Tensor:
+    """Eqs. (24–25), one term: E‖s* − R(s* + ν)‖₂ (or its square)."""
+    sq = ((target - fake) ** 2).sum(dim=1)
+    return (sq if norm == "squared" else torch.sqrt(sq + 1e-12)).mean()
+
+
+class _Standardise(nn.Module):
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+
+@register
+class SoloIRL:
+    name = "solo-irl"
+    needs = frozenset({"expert_states"})
+    config_cls = SoloIRLConfig
+    description = "SOLO-IRL (Algorithm 1): LMDP IRL with adversarial one-class classification, expert states only"
+
+    def fit(self, task: Task, cfg: SoloIRLConfig, seed: int, log: RunLog) -> Learned:
+        dev = task.device
+        torch.manual_seed(seed)
+        obs, next_obs = task.demos.obs, task.demos.next_obs
+        n = obs.shape[1]
+        task.spec.noise.check(n, task.spec.env_id)
+        sampler = ExpertSampler(obs, next_obs, dev, seed)
+
+        def disc(net: nn.Module) -> nn.Module:
+            if not cfg.normalize_obs:
+                return net
+            states = np.concatenate([obs, next_obs])
+            return nn.Sequential(_Standardise(states.mean(0), states.std(0) + 1e-6), net)
+
+        def prob(logit: torch.Tensor) -> torch.Tensor:
+            return torch.sigmoid(logit) if cfg.d_is_probability else logit
+
+        noisy = Noise(task.spec.noise, n, cfg.noise_std, dev, seed + 1)
+
+        # ---- Stage 1: D1 = σ(f(s)) against G1 = R1 (Algorithm 1, lines 1–8) ----
+        f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
+        r1 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
+        opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f)
+        opt_r1 = torch.optim.Adam(r1.parameters(), lr=cfg.lr_gen)
+        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
+        for step in range(steps1):
+            s_true, _ = sampler.sample(cfg.batch_size)
+            s_in = noisy(s_true)
+            s_fake = r1(s_in)  # Eq. (19)
+            fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
+            d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
+            loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
+            opt_f.zero_grad(set_to_none=True)
+            loss_d.backward()
+            opt_f.step()
+            d_gen = prob(f(s_fake).squeeze(-1))
+            loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
+            loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
+            opt_r1.zero_grad(set_to_none=True)
+            loss_g.backward()
+            opt_r1.step()
+            if step % cfg.log_every == 0 or step == steps1 - 1:
+                log.log(step, stage1_d_true=d_true.mean().item(), stage1_d_fake=d_fake.mean().item(),
+                        stage1_loss_d=loss_d.item(), stage1_loss_g=loss_g.item(), stage1_rec=loss_rec.item())
+
+        # ---- Stage 2: f frozen; D2 = σ(f + r̃ + γṼ' − Ṽ) against G2 = (R2, R3) (lines 9–18) ----
+        f.eval().requires_grad_(False)  # line 11: disable f updates (and its dropout)
+        r = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
+        v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
+        r2 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
+        r3 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
+        opt_d2 = torch.optim.Adam(
+            [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}]
+        )
+        opt_g2 = torch.optim.Adam([*r2.parameters(), *r3.parameters()], lr=cfg.lr_gen)
+        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
+        for step in range(steps2):
+            s_true, s_next_true = sampler.sample(cfg.batch_size)
+            s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
+            s_fake, s_next_fake = r2(s_in), r3(s_in)  # Eqs. (20), (21)
+            d_true = prob(d2_logit(f, r, v, s_true, s_next_true, cfg.gamma))
+            fake, fake_next = s_fake.detach(), s_next_fake.detach()
+            if cfg.noisy_negatives:
+                fake, fake_next = torch.cat([fake, s_in]), torch.cat([fake_next, noisy(s_next_true)])
+            d_fake = prob(d2_logit(f, r, v, fake, fake_next, cfg.gamma))
+            loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
+            opt_d2.zero_grad(set_to_none=True)
+            loss_d.backward()
+            opt_d2.step()
+            d_gen = prob(d2_logit(f, r, v, s_fake, s_next_fake, cfg.gamma))
+            loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
+                s_next_true, s_next_fake, cfg.rec_norm
+            )  # Eq. (25)
+            loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (25)
+            opt_g2.zero_grad(set_to_none=True)
+            loss_g.backward()
+            opt_g2.step()
+            if step % cfg.log_every == 0 or step == steps2 - 1:
+                log.log(step, stage2_d_true=d_true.mean().item(), stage2_d_fake=d_fake.mean().item(),
+                        stage2_loss_d=loss_d.item(), stage2_loss_g=loss_g.item(), stage2_rec=loss_rec.item())
+
+        # Diagnostics: do the generators' fakes spread like the expert data, per dimension?
+        with torch.no_grad():
+            s_true, s_next_true = sampler.sample(min(cfg.batch_size, 4096))
+            fakes = r1(noisy(s_true))
+            log.metrics["fake_std_over_expert_std_stage1"] = (
+                fakes.std(0) / (s_true.std(0) + 1e-8)
+            ).cpu().tolist()
+            log.metrics["fake_std_over_expert_std_stage2_next"] = (
+                r3(noisy(s_true)).std(0) / (s_next_true.std(0) + 1e-8)
+            ).cpu().tolist()
+        log.metrics["noise_std"] = noisy.std.cpu().tolist()
+        return Learned(reward=StateReward(f, r, v, cfg.gamma, dev), reward_source=cfg.reward_source)

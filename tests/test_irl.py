@@ -1,0 +1,123 @@
+"""SOLO-IRL and LogReg-IRL on tasks with known answers, the RL reward wrapper, and the noise of App. B.1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.env_util import make_vec_env
+from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
+
+from bench.diagnostics import auc
+from bench.envs import get_spec
+from bench.rl import LearnedRewardVecEnv
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.solo_irl import Noise
+
+CPU = torch.device("cpu")
+
+
+def _fit(name, demos, baseline, spec, seed=0, **cfg):
+    method = get_method(name)
+    log = RunLog()
+    learned = method.fit(Task(spec, demos, baseline, CPU, None), method.config_cls(**cfg), seed, log)
+    return learned.reward, log
+
+
+LOGREG_SMALL = dict(hidden=64, disc_dropout=(0, 0, 0, 0), epochs_stage1=10, epochs_stage2=10, batch_size=512,
+                    lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
+SOLO_SMALL = dict(hidden=64, gen_hidden=64, gen_latent=16, disc_dropout=(0, 0, 0, 0), epochs_stage1=8,
+                  epochs_stage2=8, batch_size=256, lr_f=1e-3, lr_r=1e-3, lr_v=1e-3, lr_gen=1e-3)
+
+
+def test_logreg_irl_recovers_the_lmdp_reward():
+    """Expert from the optimal control u* (Eq. 7), baseline from p̄: r̃ = r up to a constant (Eq. 16)."""
+    mdp = ChainLMDP()
+    expert = mdp.sample(mdp.u_star, 200, 30, seed=0)
+    baseline = mdp.sample(mdp.p_bar, 200, 30, seed=1)
+    reward, log = _fit("logreg-irl", expert, baseline, get_spec("CartPole-v1"), **LOGREG_SMALL)  # spec unused
+    states = np.eye(mdp.k, dtype=np.float32)
+    assert np.corrcoef(reward.reward(states, states), mdp.r)[0, 1] >= 0.9
+    losses = [v for _, v in log.curves["stage1_loss_d"]]
+    assert np.mean(losses[-5:]) < np.mean(losses[:5])
+
+
+@pytest.fixture(scope="module")
+def ring_rewards():
+    demos = ring(50, 60, seed=0)
+    faithful = _fit("solo-irl", demos, None, toy_spec(0.3), **SOLO_SMALL)
+    variant = _fit("solo-irl", demos, None, toy_spec(0.3), noisy_negatives=True, **SOLO_SMALL)
+    held_out, far = ring(10, 60, seed=1).obs, far_from_ring(600, seed=2)
+    return faithful, variant, held_out, far
+
+
+def test_solo_irl_variant_ranks_expert_states_above_far_ones(ring_rewards):
+    """With the generator's noisy inputs as extra negatives, f + r̃ separates the expert ring (no baseline)."""
+    _, (reward, _), held_out, far = ring_rewards
+    score = lambda x: reward.state_score(x) + reward.reward(x, x)  # noqa: E731
+    assert auc(score(held_out), score(far)) >= 0.9
+    assert auc(reward.state_score(held_out), reward.state_score(far)) >= 0.9
+
+
+def test_faithful_solo_irl_reward_is_inverted_on_the_ring(ring_rewards):
+    """A finding, kept as a test so a change to it is noticed: the faithful reading's fakes R1(s + ν) are
+    shrunk toward the data's centre, so D learns "further out is more real" and r̃ ranks the ring *below*
+    far-away states (the planning prototype saw the same on CartPole, AUC 0.18)."""
+    (reward, _), _, held_out, far = ring_rewards
+    assert auc(reward.reward(held_out, held_out), reward.reward(far, far)) < 0.5
+
+
+def test_solo_irl_losses_fall_and_generator_approaches_expert(ring_rewards):
+    (_, log), _, _, _ = ring_rewards
+    for key in ("stage1_rec", "stage2_rec"):
+        values = [v for _, v in log.curves[key]]
+        assert np.mean(values[-5:]) < 0.5 * values[0]
+    d_fake = [v for _, v in log.curves["stage2_d_fake"]]
+    assert abs(d_fake[-1] - 0.5) < abs(d_fake[0] - 0.5)  # the fakes move toward the 0.5 equilibrium
+    assert len(log.metrics["fake_std_over_expert_std_stage1"]) == 2
+
+
+def test_same_seed_same_reward():
+    demos = ring(5, 20, seed=0)
+    cfg = {**SOLO_SMALL, "epochs_stage1": 1, "epochs_stage2": 1, "steps_per_epoch_stage1": 5,
+           "steps_per_epoch_stage2": 5, "disc_dropout": (0, 0.7, 0.7, 0)}
+    x = far_from_ring(50, seed=3)
+    a, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=4, **cfg)
+    b, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=4, **cfg)
+    c, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=5, **cfg)
+    np.testing.assert_array_equal(a.reward(x, x), b.reward(x, x))
+    assert not np.array_equal(a.reward(x, x), c.reward(x, x))
+
+
+def test_noise_follows_appendix_b1():
+    spec = get_spec("BipedalWalker-v3")
+    noise = Noise(spec.noise, 24, -1.0, CPU, seed=0)
+    s = torch.zeros(20_000, 24)
+    s[:, 8] = 1.0  # one leg on the ground, the other (dim 13) in the air
+    out = noise(s)
+    assert set(out[:, 8].unique().tolist()) <= {0.0, 1.0} and set(out[:, 13].unique().tolist()) <= {0.0, 1.0}
+    assert (out[:, 8] == 0).float().mean().item() == pytest.approx(0.1, abs=0.01)  # ν = -1 with p = 0.1
+    assert out[:, 0].std().item() == pytest.approx(0.1, rel=0.05)  # N(0, 0.01): variance 0.01
+    assert out[:, 4].std().item() == pytest.approx(0.01, rel=0.05)  # N(0, 0.0001)
+    swept = Noise(spec.noise, 24, 0.5, CPU, seed=0)(s)
+    assert swept[:, 0].std().item() == pytest.approx(0.5, rel=0.05)
+
+
+class _FirstCoordinate:
+    def reward(self, obs, next_obs):
+        return obs[:, 0] * 10 + next_obs[:, 0]
+
+
+def test_learned_reward_wrapper_batches_and_uses_the_final_observation():
+    venv = LearnedRewardVecEnv(make_vec_env("CartPole-v1", n_envs=3, seed=0), _FirstCoordinate())
+    obs = venv.reset()
+    for _ in range(200):
+        prev = obs.copy()
+        obs, rewards, dones, infos = venv.step(np.ones(3, dtype=np.int64))  # push right until it falls
+        nxt = np.array([i["terminal_observation"] if d else o for o, d, i in zip(obs, dones, infos, strict=True)])
+        np.testing.assert_allclose(rewards, prev[:, 0] * 10 + nxt[:, 0], rtol=1e-5)
+        assert all(i["true_reward"] == 1.0 for i in infos)
+        if dones.any():
+            break
+    assert dones.any()
