@@ -225,6 +225,33 @@ def report(
     console.print(f"wrote {out}")
 
 
+@app.command()
+@guarded
+def perf(
+    hidden: Annotated[int, typer.Option(help="Network width (Table 4: 1024).")] = 1024,
+    batch: Annotated[int, typer.Option(help="Batch size (Table 4: 1024).")] = 1024,
+    steps: Annotated[int, typer.Option(help="Timed training steps per stage.")] = 10,
+) -> None:
+    """SOLO-IRL training FLOP/s against this machine's matmul peak, fp32 and bf16, measured in one run."""
+    from bench import perf as perf_mod
+
+    res = perf_mod.run(hidden=hidden, batch=batch, steps=steps)
+    console.print(f"device {res['device']}, {res['threads']} threads; |S| = {res['obs_dim']}, width {hidden}, "
+                  f"batch {batch}")
+    table = Table("", "matmul peak", "SOLO-IRL step", "achieved", "÷ own peak", "÷ bf16 peak")
+    for amp, name in (("off", "fp32"), ("bf16", "bf16")):
+        s = res[f"solo_{amp}"]
+        table.add_row(
+            name, f"{res[f'peak_{name}'] / 1e9:.0f} GFLOP/s", f"{s['seconds_per_step'] * 1e3:.1f} ms",
+            f"{s['flops'] / 1e9:.0f} GFLOP/s", f"{s['flops'] / res[f'peak_{name}']:.2f}",
+            f"{s['flops'] / res['peak_bf16']:.2f}",
+        )
+    console.print(table)
+    agree = res["agreement"]
+    console.print(f"loss curves, mean |Δ|: bf16 vs fp32 {agree['bf16_vs_fp32']:.4f}, "
+                  f"fp32 seed 0 vs seed 1 {agree['seed_vs_seed']:.4f} (width 256, batch 256)")
+
+
 def _print_cards(cards: list[dict]) -> None:
     table = Table("env", "algo", "steps", "seed", "return", "episodes", "train wall", "sb3", "gymnasium")
     for c in cards:

@@ -69,6 +69,8 @@ class SoloIRLConfig:
     """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
     reward_source: Literal["r", "shaped", "logit"] = "r"
     """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    amp: Literal["off", "bf16"] = "off"
+    """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
     log_every: int = 10
     """Log curves every this many steps."""
 
@@ -152,7 +154,11 @@ class SoloIRL:
             return nn.Sequential(_Standardise(states.mean(0), states.std(0) + 1e-6), net)
 
         def prob(logit: torch.Tensor) -> torch.Tensor:
+            logit = logit.float()
             return torch.sigmoid(logit) if cfg.d_is_probability else logit
+
+        def autocast() -> torch.autocast:
+            return torch.autocast(dev.type, dtype=torch.bfloat16, enabled=cfg.amp == "bf16")
 
         noisy = Noise(task.spec.noise, n, cfg.noise_std, dev, seed + 1)
 
@@ -165,14 +171,16 @@ class SoloIRL:
         for step in range(steps1):
             s_true, _ = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)
-            s_fake = r1(s_in)  # Eq. (19)
-            fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
-            d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
+            with autocast():
+                s_fake = r1(s_in).float()  # Eq. (19)
+                fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
+                d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             opt_f.zero_grad(set_to_none=True)
             loss_d.backward()
             opt_f.step()
-            d_gen = prob(f(s_fake).squeeze(-1))
+            with autocast():
+                d_gen = prob(f(s_fake).squeeze(-1))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
             loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
             opt_r1.zero_grad(set_to_none=True)
@@ -196,17 +204,19 @@ class SoloIRL:
         for step in range(steps2):
             s_true, s_next_true = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
-            s_fake, s_next_fake = r2(s_in), r3(s_in)  # Eqs. (20), (21)
-            d_true = prob(d2_logit(f, r, v, s_true, s_next_true, cfg.gamma))
-            fake, fake_next = s_fake.detach(), s_next_fake.detach()
-            if cfg.noisy_negatives:
-                fake, fake_next = torch.cat([fake, s_in]), torch.cat([fake_next, noisy(s_next_true)])
-            d_fake = prob(d2_logit(f, r, v, fake, fake_next, cfg.gamma))
+            with autocast():
+                s_fake, s_next_fake = r2(s_in).float(), r3(s_in).float()  # Eqs. (20), (21)
+                d_true = prob(d2_logit(f, r, v, s_true, s_next_true, cfg.gamma))
+                fake, fake_next = s_fake.detach(), s_next_fake.detach()
+                if cfg.noisy_negatives:
+                    fake, fake_next = torch.cat([fake, s_in]), torch.cat([fake_next, noisy(s_next_true)])
+                d_fake = prob(d2_logit(f, r, v, fake, fake_next, cfg.gamma))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             opt_d2.zero_grad(set_to_none=True)
             loss_d.backward()
             opt_d2.step()
-            d_gen = prob(d2_logit(f, r, v, s_fake, s_next_fake, cfg.gamma))
+            with autocast():
+                d_gen = prob(d2_logit(f, r, v, s_fake, s_next_fake, cfg.gamma))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm
             )  # Eq. (25)

@@ -1,0 +1,124 @@
+"""`bench perf`: SOLO-IRL's training throughput at paper network sizes against this machine's own matmul peak,
+both measured in the same run (the machine is noisy; only ratios within one run mean anything).
+
+- peak: best-of-rounds FLOP/s of a square matmul, fp32 and bf16;
+- SOLO-IRL: FLOPs per training step counted by torch's FlopCounterMode on the real `fit`, divided by the wall
+  time per step of the real `fit` (|S| = 24 as BipedalWalker, Table 4 widths, batch 1024);
+- bf16 agreement: the loss curves of fp32 and bf16 runs from the same seed differ by no more than two fp32 runs
+  with different seeds do ("within noise").
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from bench.demos import Demonstrations
+from bench.envs import get_spec
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.nets import pick_device
+
+
+def matmul_peak(dtype: torch.dtype, device: torch.device, n: int = 2048, reps: int = 8, rounds: int = 3) -> float:
+    a = torch.randn(n, n, dtype=dtype, device=device)
+    b = torch.randn(n, n, dtype=dtype, device=device)
+    best = 0.0
+    for _ in range(rounds + 1):  # the first round warms up
+        _sync(device)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            a @ b
+        _sync(device)
+        best = max(best, 2 * n**3 * reps / (time.perf_counter() - t0))
+    return best
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def _synthetic_task(obs_dim: int, n: int, device: torch.device) -> Task:
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((n + 1, obs_dim)).astype(np.float32)
+    demos = Demonstrations(obs[:-1], obs[1:], np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n, bool),
+                           np.zeros(n, bool), np.array([n]))
+    return Task(get_spec("BipedalWalker-v3"), demos, None, device, None)
+
+
+def _fit(task: Task, cfg, seed: int = 0) -> RunLog:
+    log = RunLog()
+    get_method("solo-irl").fit(task, cfg, seed, log)
+    return log
+
+
+@dataclass(frozen=True)
+class Throughput:
+    flops_per_step: float
+    seconds_per_step: float
+
+    @property
+    def flops(self) -> float:
+        return self.flops_per_step / self.seconds_per_step
+
+
+def solo_throughput(task: Task, cfg, steps: int) -> Throughput:
+    """Per training step (stage 1 and 2 alike), averaged over `steps` steps of each stage."""
+    one = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        _fit(task, one)
+    flops = counter.get_total_flops() / 2
+    _fit(task, one)  # warm-up
+    many = replace(one, steps_per_epoch_stage1=steps, steps_per_epoch_stage2=steps)
+    _sync(task.device)
+    t0 = time.perf_counter()
+    _fit(task, many)
+    _sync(task.device)
+    t_many = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _fit(task, one)
+    _sync(task.device)
+    t_one = time.perf_counter() - t0
+    # Subtract set-up (network construction), which a 1-step fit costs as well.
+    return Throughput(flops, max(t_many - t_one, 1e-9) / (2 * (steps - 1)))
+
+
+def loss_agreement(task: Task, cfg, steps: int) -> dict[str, float]:
+    """Mean |Δ| of the logged losses: bf16 vs fp32 (same seed), and fp32 seed 0 vs fp32 seed 1 (the noise)."""
+    short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
+                    steps_per_epoch_stage2=steps, log_every=1)
+    keys = ("stage1_loss_d", "stage1_loss_g", "stage2_loss_d", "stage2_loss_g")
+
+    def curves(c, seed):
+        log = _fit(task, c, seed)
+        return np.concatenate([[v for _, v in log.curves[k]] for k in keys])
+
+    fp32 = curves(replace(short, amp="off"), 0)
+    return {
+        "bf16_vs_fp32": float(np.mean(np.abs(curves(replace(short, amp="bf16"), 0) - fp32))),
+        "seed_vs_seed": float(np.mean(np.abs(curves(replace(short, amp="off"), 1) - fp32))),
+    }
+
+
+def run(obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10, agreement_steps: int = 200,
+        device: torch.device | None = None) -> dict:
+    device = device or pick_device()
+    task = _synthetic_task(obs_dim, 20_000, device)
+    base = get_method("solo-irl").config_cls(hidden=hidden, gen_hidden=hidden, batch_size=batch)
+    out: dict = {"device": str(device), "threads": torch.get_num_threads(), "obs_dim": obs_dim, "hidden": hidden,
+                 "batch": batch}
+    for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+        out[f"peak_{name}"] = matmul_peak(dtype, device)
+    for amp in ("off", "bf16"):
+        tp = solo_throughput(task, replace(base, amp=amp), steps)
+        out[f"solo_{amp}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
+                              "flops": tp.flops}
+    small = replace(base, hidden=256, gen_hidden=256, batch_size=256)
+    out["agreement"] = loss_agreement(task, small, agreement_steps)
+    return out
