@@ -34,9 +34,9 @@ def resolve_hyperparams(algo: AlgoSpec, action_space: gym.Space, timesteps: int)
             kwargs["action_noise"] = NormalActionNoise(np.zeros(action_space.shape), value * half_range)
         else:
             kwargs[key] = value
-    if "learning_starts" in kwargs:
-        # A short (smoke) budget still makes gradient updates: start learning by half of it at the latest.
-        kwargs["learning_starts"] = min(kwargs["learning_starts"], timesteps // 2)
+    if kwargs.get("learning_starts", 0) >= timesteps:
+        # A short (smoke) budget still makes gradient updates: start learning half-way.
+        kwargs["learning_starts"] = timesteps // 2
     if "buffer_size" in kwargs:
         kwargs["buffer_size"] = min(kwargs["buffer_size"], max(timesteps, 1))
     return kwargs

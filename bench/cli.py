@@ -81,6 +81,8 @@ def _setup(
 ) -> None:
     import torch
 
+    if quiet():
+        os.environ.setdefault("TQDM_DISABLE", "1")  # imitation's per-round bars
     if threads > 0:
         # Oversubscribed cores make torch's OpenMP threads spin: 10x slower steps seen on a busy 2-core machine.
         torch.set_num_threads(threads)

@@ -44,6 +44,10 @@ class Budget:
     """Evaluation episodes per policy; 0: the env spec's (1000, as in the paper)."""
     rl_timesteps: int = 0
     """RL steps on a learned reward; 0: the env spec's (paper Tables 2–3)."""
+    expert_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Overrides of the expert's hyperparameters, by algorithm: {"TD3": {"batch_size": 64}}."""
+    rl_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Overrides of the RL-on-learned-reward hyperparameters, by algorithm."""
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     envs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 

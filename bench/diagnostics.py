@@ -21,8 +21,8 @@ def auc(expert_scores: np.ndarray, other_scores: np.ndarray) -> float:
 
 def reward_diagnostics(model, held_out: Demonstrations, random: Demonstrations) -> dict:
     """AUC and means of r̃ (and f where the model has one), Pearson/Spearman of r̃ with the true reward."""
-    e_r = model.reward(held_out.obs, held_out.next_obs)
-    b_r = model.reward(random.obs, random.next_obs)
+    e_r = model.reward(held_out.obs, held_out.acts, held_out.next_obs)
+    b_r = model.reward(random.obs, random.acts, random.next_obs)
     out = {
         "auc_reward_expert_vs_random": auc(e_r, b_r),
         "mean_reward_expert": float(np.mean(e_r)),

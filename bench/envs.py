@@ -7,7 +7,7 @@ built from defaults: PPO (paper Table 3) for discrete actions, TD3 (paper Table 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 from types import MappingProxyType
 from typing import Any, Literal
@@ -38,6 +38,13 @@ class AlgoSpec:
     hyperparams: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
     source: str = ""
     """Where these settings come from (paper table, rl-baselines3-zoo), for the score card and the report."""
+
+    def with_overrides(self, by_algo: Mapping[str, Mapping[str, Any]]) -> AlgoSpec:
+        """This spec with a budget's hyperparameter overrides for its algorithm (`{"TD3": {...}}`) applied."""
+        extra = by_algo.get(self.algo, {})
+        if not extra:
+            return self
+        return replace(self, hyperparams=_frozen({**self.hyperparams, **extra}), source=f"{self.source} + budget")
 
 
 # Paper Table 3 (PPO, chainerrl defaults otherwise, which equal SB3's defaults for the fields not listed).

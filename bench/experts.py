@@ -23,7 +23,7 @@ from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.policies import SB3Policy
 from bench.seeding import seed_everything
-from bench.store import atomic_write, read_json, versions, write_json
+from bench.store import atomic_write, config_hash, read_json, versions, write_json
 
 log = logging.getLogger(__name__)
 
@@ -37,14 +37,14 @@ class ExpertKey:
     spec: EnvSpec
     timesteps: int
     seed: int
-
-    @property
-    def algo(self) -> AlgoSpec:
-        return self.spec.expert
+    algo: AlgoSpec
 
     @property
     def name(self) -> str:
-        return f"{self.algo.algo.lower()}-{self.timesteps}-seed{self.seed}"
+        base = f"{self.algo.algo.lower()}-{self.timesteps}-seed{self.seed}"
+        if self.algo.hyperparams != self.spec.expert.hyperparams:  # a budget changed them: a different expert
+            base += "-" + config_hash(dict(self.algo.hyperparams))[:6]
+        return base
 
     def dir(self, results: Path) -> Path:
         return results / "experts" / self.spec.env_id / self.name
@@ -52,7 +52,8 @@ class ExpertKey:
 
 def expert_key(spec: EnvSpec, budget: Budget, seed: int | None = None) -> ExpertKey:
     steps = budget.expert_timesteps or spec.expert.timesteps
-    return ExpertKey(spec, steps, budget.expert_seed if seed is None else seed)
+    algo = spec.expert.with_overrides(budget.expert_hyperparams)
+    return ExpertKey(spec, steps, budget.expert_seed if seed is None else seed, algo)
 
 
 def _device(algo: AlgoSpec) -> str:

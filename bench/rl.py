@@ -18,25 +18,27 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from bench.agents import build_agent, make_env
-from bench.envs import EnvSpec
+from bench.envs import AlgoSpec, EnvSpec
 from bench.policies import SB3Policy
 from methods.base import RewardModel
 
 RewardSource = Literal["r", "shaped", "logit"]
 
 
-def learned_reward(model: RewardModel, source: RewardSource, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+def learned_reward(
+    model: RewardModel, source: RewardSource, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray
+) -> np.ndarray:
     """The quantity RL trains on. "r": r̃(s_t) (the paper's reward); "shaped": r̃(s) + γṼ(s') − Ṽ(s);
     "logit": f(s) + r̃(s) + γṼ(s') − Ṽ(s), the log density ratio of Eq. (16) (AIRL's choice of reward)."""
     if source == "r":
-        return model.reward(obs, next_obs)
+        return model.reward(obs, acts, next_obs)
     if source == "shaped":
-        return model.shaped(obs, next_obs)  # type: ignore[attr-defined]
-    return model.shaped(obs, next_obs) + model.state_score(obs)  # type: ignore[attr-defined]
+        return model.shaped(obs, acts, next_obs)  # type: ignore[attr-defined]
+    return model.shaped(obs, acts, next_obs) + model.state_score(obs)  # type: ignore[attr-defined]
 
 
 class LearnedRewardVecEnv(VecEnvWrapper):
-    """Replaces rewards with `learned_reward(model, source, s_t, s_{t+1})`, one batched call per step.
+    """Replaces rewards with `learned_reward(model, source, s_t, a_t, s_{t+1})`, one batched call per step.
 
     At an episode end s_{t+1} is the true final observation (SB3 puts the reset observation in `obs`).
     """
@@ -45,10 +47,15 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         super().__init__(venv)
         self.model, self.source = model, source
         self.last_obs: np.ndarray | None = None
+        self.last_actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
         self.last_obs = self.venv.reset()
         return self.last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.last_actions = np.asarray(actions)
+        self.venv.step_async(actions)
 
     def step_wait(self):
         obs, true_rewards, dones, infos = self.venv.step_wait()
@@ -56,7 +63,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         for i, done in enumerate(dones):
             if done and "terminal_observation" in infos[i]:
                 next_obs[i] = infos[i]["terminal_observation"]
-        rewards = learned_reward(self.model, self.source, self.last_obs, next_obs).astype(np.float32)
+        rewards = learned_reward(self.model, self.source, self.last_obs, self.last_actions, next_obs).astype(np.float32)
         for i, info in enumerate(infos):
             info["true_reward"] = float(true_rewards[i])
         self.last_obs = obs
@@ -87,10 +94,10 @@ class RLResult:
 
 def train_on_reward(
     spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, source: RewardSource = "r",
-    tensorboard: str | None = None,
+    tensorboard: str | None = None, algo: AlgoSpec | None = None,
 ) -> RLResult:
-    """Train the env's RL algorithm (Tables 2–3) on the learned reward; the policy is evaluated elsewhere."""
-    algo = spec.rl
+    """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward; evaluated elsewhere."""
+    algo = algo or spec.rl
     steps = timesteps or algo.timesteps
     env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model, source)
     agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",

@@ -139,6 +139,7 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
         "demo_transitions": len(inputs.demos),
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
         "rl_timesteps": budget.rl_timesteps,
+        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams),
     }
     out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
     if (done := _finished(out)) is not None:
@@ -162,7 +163,7 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
     if learned.reward is not None:
         diagnostics = reward_diagnostics(learned.reward, held_out_expert(inputs, results), baseline(inputs, results))
         rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
-                             tensorboard=str(out / "tb"))
+                             tensorboard=str(out / "tb"), algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
         policy = rl.policy
         rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
         run_log.curves["rl_true_return"] = rl.curve

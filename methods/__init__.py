@@ -9,7 +9,14 @@ from typing import Any
 
 from bench.errors import BenchError
 
-BUILTIN_MODULES = ("methods.bc", "methods.solo_irl", "methods.logreg_irl")
+BUILTIN_MODULES = (
+    "methods.bc",
+    "methods.solo_irl",
+    "methods.logreg_irl",
+    "methods.red",
+    "methods.constant",
+    "methods.adversarial",
+)
 ENTRY_POINT_GROUP = "bench.methods"
 
 _REGISTRY: dict[str, type] = {}

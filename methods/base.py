@@ -29,9 +29,11 @@ NEEDS: dict[str, str] = {
 
 @runtime_checkable
 class RewardModel(Protocol):
-    """A learned reward, evaluated in batches: obs (n, |S|), next_obs (n, |S|) → rewards (n,)."""
+    """A learned reward, evaluated in batches: obs (n, |S|), acts (n,) or (n, |A|), next_obs (n, |S|) → (n,).
 
-    def reward(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray: ...
+    State-only rewards ignore `acts`."""
+
+    def reward(self, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

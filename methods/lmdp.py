@@ -54,10 +54,10 @@ class StateReward:
             x = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
             return net(x).squeeze(-1).double().cpu().numpy()
 
-    def reward(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    def reward(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray:
         return self._net(self.r, obs)
 
-    def shaped(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    def shaped(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray:
         return self._net(self.r, obs) + self.gamma * self._net(self.v, next_obs) - self._net(self.v, obs)
 
     def state_score(self, obs: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ def test_logreg_irl_recovers_the_lmdp_reward():
     baseline = mdp.sample(mdp.p_bar, 200, 30, seed=1)
     reward, log = _fit("logreg-irl", expert, baseline, get_spec("CartPole-v1"), **LOGREG_SMALL)  # spec unused
     states = np.eye(mdp.k, dtype=np.float32)
-    assert np.corrcoef(reward.reward(states, states), mdp.r)[0, 1] >= 0.9
+    assert np.corrcoef(reward.reward(states, None, states), mdp.r)[0, 1] >= 0.9
     losses = [v for _, v in log.curves["stage1_loss_d"]]
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
 
@@ -55,7 +55,7 @@ def ring_rewards():
 def test_solo_irl_variant_ranks_expert_states_above_far_ones(ring_rewards):
     """With the generator's noisy inputs as extra negatives, f + r̃ separates the expert ring (no baseline)."""
     _, (reward, _), held_out, far = ring_rewards
-    score = lambda x: reward.state_score(x) + reward.reward(x, x)  # noqa: E731
+    score = lambda x: reward.state_score(x) + reward.reward(x, None, x)  # noqa: E731
     assert auc(score(held_out), score(far)) >= 0.9
     assert auc(reward.state_score(held_out), reward.state_score(far)) >= 0.9
 
@@ -65,7 +65,7 @@ def test_faithful_solo_irl_reward_is_inverted_on_the_ring(ring_rewards):
     shrunk toward the data's centre, so D learns "further out is more real" and r̃ ranks the ring *below*
     far-away states (the planning prototype saw the same on CartPole, AUC 0.18)."""
     (reward, _), _, held_out, far = ring_rewards
-    assert auc(reward.reward(held_out, held_out), reward.reward(far, far)) < 0.5
+    assert auc(reward.reward(held_out, None, held_out), reward.reward(far, None, far)) < 0.5
 
 
 def test_solo_irl_losses_fall_and_generator_approaches_expert(ring_rewards):
@@ -86,8 +86,8 @@ def test_same_seed_same_reward():
     a, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=4, **cfg)
     b, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=4, **cfg)
     c, _ = _fit("solo-irl", demos, None, toy_spec(0.3), seed=5, **cfg)
-    np.testing.assert_array_equal(a.reward(x, x), b.reward(x, x))
-    assert not np.array_equal(a.reward(x, x), c.reward(x, x))
+    np.testing.assert_array_equal(a.reward(x, None, x), b.reward(x, None, x))
+    assert not np.array_equal(a.reward(x, None, x), c.reward(x, None, x))
 
 
 def test_noise_follows_appendix_b1():
@@ -105,8 +105,8 @@ def test_noise_follows_appendix_b1():
 
 
 class _FirstCoordinate:
-    def reward(self, obs, next_obs):
-        return obs[:, 0] * 10 + next_obs[:, 0]
+    def reward(self, obs, acts, next_obs):
+        return obs[:, 0] * 10 + next_obs[:, 0] + 100 * acts
 
 
 def test_learned_reward_wrapper_batches_and_uses_the_final_observation():
@@ -116,7 +116,7 @@ def test_learned_reward_wrapper_batches_and_uses_the_final_observation():
         prev = obs.copy()
         obs, rewards, dones, infos = venv.step(np.ones(3, dtype=np.int64))  # push right until it falls
         nxt = np.array([i["terminal_observation"] if d else o for o, d, i in zip(obs, dones, infos, strict=True)])
-        np.testing.assert_allclose(rewards, prev[:, 0] * 10 + nxt[:, 0], rtol=1e-5)
+        np.testing.assert_allclose(rewards, prev[:, 0] * 10 + nxt[:, 0] + 100, rtol=1e-5)
         assert all(i["true_reward"] == 1.0 for i in infos)
         if dones.any():
             break

@@ -1,0 +1,94 @@
+"""RED, GAIL, AIRL and the constant control behind the same interface, on the installed stack."""
+
+from __future__ import annotations
+
+from importlib.metadata import version
+
+import numpy as np
+import pytest
+import torch
+from conftest import CartPolePD
+from packaging.version import Version
+
+from bench import demos
+from bench.config import build_config, load_budget
+from bench.diagnostics import auc
+from bench.envs import get_spec
+from bench.evaluate import evaluate
+from methods import get_method
+from methods.base import RunLog, Task
+
+CART = get_spec("CartPole-v1")
+
+
+def test_stack_was_not_downgraded_by_imitation():
+    assert Version(version("gymnasium")) >= Version("1.0")  # imitation 1.0.1 would pin 0.29 (no Hopper-v5)
+    assert Version(version("stable-baselines3")) >= Version("2.9")
+    assert version("imitation") == "1.0.1"
+    from imitation.algorithms.adversarial.airl import AIRL  # noqa: F401  imports on this stack
+    from imitation.algorithms.adversarial.gail import GAIL  # noqa: F401
+
+
+def test_red_rewards_expert_pairs_above_random_ones(tmp_path, cartpole_demos):
+    held_out = demos.collect(CartPolePD(), CART, 2, seeds=[777, 778])
+    random = demos.collect_baseline(CART, 20, seed=0)
+    red = get_method("red")
+    log = RunLog()
+    learned = red.fit(Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path), red.config_cls(epochs=10),
+                      0, log)
+    reward = learned.reward
+    assert auc(reward.reward(held_out.obs, held_out.acts, None), reward.reward(random.obs, random.acts, None)) >= 0.9
+    losses = [v for _, v in log.curves["loss"]]
+    assert losses[-1] < 0.1 * losses[0]
+    r = reward.reward(cartpole_demos.obs, cartpole_demos.acts, None)
+    assert np.all((r > 0) & (r <= 1))
+
+
+def test_red_target_network_stays_fixed(tmp_path, cartpole_demos):
+    red = get_method("red")
+    torch.manual_seed(0)
+    learned = red.fit(Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path), red.config_cls(epochs=1),
+                      3, RunLog())
+    target = learned.reward.target
+    assert not any(p.requires_grad for p in target.parameters())
+
+
+def test_constant_control_learns_to_survive():
+    """+1 per step and CartPole's early termination: surviving is the whole task, no demonstrations needed."""
+    from bench.rl import train_on_reward
+
+    learned = get_method("constant").fit(None, get_method("constant").config_cls(), 0, RunLog())
+    short = train_on_reward(CART, learned.reward, timesteps=4096, seed=0)
+    assert short.env_steps >= 4096 and short.curve
+    assert evaluate(short.policy, CART, 3, seed=0).mean > 0
+
+
+@pytest.mark.parametrize("name", ["gail", "airl", "airl-transfer"])
+def test_adversarial_methods_train_on_this_stack(tmp_path, cartpole_demos, name):
+    method = get_method(name)
+    cfg = build_config(method.config_cls, load_budget("smoke").method_overrides(name), where=name)
+    log = RunLog()
+    learned = method.fit(Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path), cfg, 0, log)
+    assert log.env_steps >= cfg.total_timesteps // 2
+    if name == "airl-transfer":
+        r = learned.reward.reward(cartpole_demos.obs[:10], cartpole_demos.acts[:10], cartpole_demos.next_obs[:10])
+        assert r.shape == (10,) and np.all(np.isfinite(r))
+    else:
+        assert evaluate(learned.policy, CART, 2, seed=0).returns.shape == (2,)
+
+
+def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env(tmp_path):
+    from bench.runner import run_grid
+    from methods import available
+
+    names = list(available())
+    records = run_grid(names, ["CartPole-v1", "Pendulum-v1"], [0], load_budget("smoke"), tmp_path)
+    done = {(r["method"], r["env"]) for r in records}
+    assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}
+    for r in records:
+        assert np.isfinite(r["eval"]["mean"])
+        if r["method"] in ("solo-irl", "logreg-irl", "red", "constant", "airl-transfer"):
+            assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
+            assert "auc_reward_expert_vs_random" in r["diagnostics"]
+        if r["method"] in ("gail", "airl", "airl-transfer"):
+            assert r["cost"]["reward_or_policy_learning"]["env_steps"] > 0
