@@ -72,6 +72,10 @@ def _seeds(arg: str) -> list[int]:
     return seeds
 
 
+if quiet():
+    os.environ.setdefault("TQDM_DISABLE", "1")  # imitation's per-round bars; tqdm reads this when imported
+
+
 @app.callback()
 def _setup(
     verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
@@ -81,8 +85,6 @@ def _setup(
 ) -> None:
     import torch
 
-    if quiet():
-        os.environ.setdefault("TQDM_DISABLE", "1")  # imitation's per-round bars
     if threads > 0:
         # Oversubscribed cores make torch's OpenMP threads spin: 10x slower steps seen on a busy 2-core machine.
         torch.set_num_threads(threads)
