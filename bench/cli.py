@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import os
@@ -137,6 +138,44 @@ def run(
         )
 
     run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=show)
+
+
+PARAM_ALIASES = {"noise.std": "noise_std"}
+
+
+@app.command()
+@guarded
+def sweep(
+    method: Annotated[str, typer.Option(help="Method name.")],
+    env: Annotated[str, typer.Option(help="Gymnasium id.")],
+    param: Annotated[str, typer.Option(help="field=v1,v2,... (e.g. noise.std=1e-3,1e-2,1e-1,1).")],
+    seeds: Annotated[str, typer.Option(help="Comma-separated seeds.")] = "0",
+    budget: BudgetOpt = "quick",
+    results: Results = Path("results"),
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Run one method on one env over values of one config field (Fig. 8: noise.std), through the runner."""
+    from bench.runner import Job, prepare, run_job
+    from methods import get_method, resolve_methods
+
+    resolve_methods(method)
+    name, sep, raw = param.partition("=")
+    if not sep:
+        raise BenchError(f"--param expects field=v1,v2,..., got '{param}'")
+    field = PARAM_ALIASES.get(name.strip(), name.strip())
+    fields = {f.name for f in dataclasses.fields(get_method(method).config_cls)}
+    if field not in fields:
+        raise BenchError(f"method '{method}' has no config field '{name}' (fields: {', '.join(sorted(fields))})")
+    try:
+        values = [float(v) for v in raw.split(",") if v.strip()]
+    except ValueError:
+        raise BenchError(f"--param values must be numbers, got '{raw}'") from None
+    inputs = prepare(env, _budget(budget, config, set_), results)
+    for value in values:
+        for seed in _seeds(seeds):
+            rec = run_job(Job(method, env, seed), inputs, results, sweep={"param": field, "value": value})
+            console.print(f"{method} {env} {field}={value:g} seed {seed}: {rec['eval']['mean']:.2f}")
 
 
 @app.command("demos")

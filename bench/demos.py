@@ -22,7 +22,7 @@ from bench.errors import BenchError
 from bench.policies import Policy, RandomPolicy
 from bench.rollout import rollout
 from bench.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
-from bench.store import atomic_write
+from bench.store import write_npz
 
 ARRAYS = ("obs", "next_obs", "acts", "rewards", "terminated", "truncated")
 
@@ -76,13 +76,7 @@ class Demonstrations:
         ]
 
     def save(self, path: Path) -> None:
-        arrays = {k: getattr(self, k) for k in (*ARRAYS, "episode_lengths")}
-
-        def write(tmp: Path) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-
-        atomic_write(path, write)
+        write_npz(path, {k: getattr(self, k) for k in (*ARRAYS, "episode_lengths")})
 
 
 def from_episodes(episodes: list) -> Demonstrations:

@@ -12,6 +12,8 @@ from scipy import stats
 from sklearn.metrics import roc_auc_score
 
 from bench.demos import Demonstrations
+from bench.envs import EnvSpec
+from bench.policies import Policy
 
 
 def auc(expert_scores: np.ndarray, other_scores: np.ndarray) -> float:
@@ -19,8 +21,48 @@ def auc(expert_scores: np.ndarray, other_scores: np.ndarray) -> float:
     return float(roc_auc_score(y, np.r_[expert_scores, other_scores]))
 
 
-def reward_diagnostics(model, held_out: Demonstrations, random: Demonstrations) -> dict:
-    """AUC and means of r̃ (and f where the model has one), Pearson/Spearman of r̃ with the true reward."""
+class NoisyPolicy:
+    """The expert with probability 1 − ε, a uniform random action otherwise: "noisy expert" states and rewards."""
+
+    def __init__(self, expert: Policy, random: Policy, epsilon: float, seed: int) -> None:
+        self.expert, self.random, self.epsilon = expert, random, epsilon
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a, b = np.asarray(self.expert.act(obs)), np.asarray(self.random.act(obs))
+        pick = self.rng.random(len(obs)) < self.epsilon
+        return np.where(pick.reshape(-1, *([1] * (a.ndim - 1))), b.astype(a.dtype), a)
+
+
+def _correlations(model, sets: list[Demonstrations]) -> dict:
+    learned = np.concatenate([model.reward(d.obs, d.acts, d.next_obs) for d in sets])
+    true = np.concatenate([d.rewards for d in sets])
+    if np.std(true) == 0 or np.std(learned) == 0:
+        return {}  # e.g. CartPole: the true reward is 1 on every step, nothing to correlate with
+    return {"pearson_true_reward": float(stats.pearsonr(learned, true).statistic),
+            "spearman_true_reward": float(stats.spearmanr(learned, true).statistic)}
+
+
+def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, states: np.ndarray, n: int = 41) -> dict:
+    """The learned reward over a grid of the env's two map dimensions, all others fixed at a start state
+    (the paper's Figs. 4–5); actions, where the reward needs them, are the expert's at each grid state."""
+    i, j = spec.map_dims
+    lo = np.percentile(states[:, [i, j]], 0.5, axis=0)
+    hi = np.percentile(states[:, [i, j]], 99.5, axis=0)
+    pad = 0.1 * np.maximum(hi - lo, 1e-3)
+    xs, ys = np.linspace(lo[0] - pad[0], hi[0] + pad[0], n), np.linspace(lo[1] - pad[1], hi[1] + pad[1], n)
+    grid = np.tile(start.astype(np.float32), (n * n, 1))
+    gx, gy = np.meshgrid(xs, ys)
+    grid[:, i], grid[:, j] = gx.ravel(), gy.ravel()
+    values = model.reward(grid, expert.act(grid), grid).reshape(n, n)
+    return {"x": xs, "y": ys, "reward": values, "start": start, "dims": np.array([i, j])}
+
+
+def reward_diagnostics(
+    model, held_out: Demonstrations, random: Demonstrations, noisy: Demonstrations | None = None
+) -> dict:
+    """AUC and means of the reward (and of f where the model has one) on held-out expert vs random-policy
+    transitions; Pearson/Spearman with the true reward over expert, random and noisy-expert transitions."""
     e_r = model.reward(held_out.obs, held_out.acts, held_out.next_obs)
     b_r = model.reward(random.obs, random.acts, random.next_obs)
     out = {
@@ -30,9 +72,4 @@ def reward_diagnostics(model, held_out: Demonstrations, random: Demonstrations) 
     }
     if hasattr(model, "state_score"):
         out["auc_f_expert_vs_random"] = auc(model.state_score(held_out.obs), model.state_score(random.obs))
-    pooled_r = np.r_[e_r, b_r]
-    true_r = np.r_[held_out.rewards, random.rewards]
-    if np.std(true_r) > 0 and np.std(pooled_r) > 0:
-        out["pearson_true_reward"] = float(stats.pearsonr(pooled_r, true_r).statistic)
-        out["spearman_true_reward"] = float(stats.spearmanr(pooled_r, true_r).statistic)
-    return out
+    return {**out, **_correlations(model, [held_out, random] + ([noisy] if noisy is not None else []))}

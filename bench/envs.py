@@ -136,6 +136,11 @@ class EnvSpec:
     """Paper Table 1 averages 1000 episodes; budgets lower this."""
     paper_scores: Mapping[str, float] = field(default_factory=lambda: _frozen({}))
     """Paper Table 1 for this env, by row name."""
+    map_dims: tuple[int, int] = (0, 1)
+    """Two observation dimensions for the state-distribution and reward-map figures (Figs. 3–5)."""
+    map_labels: tuple[str, str] = ("obs[0]", "obs[1]")
+    terminates_early: bool = True
+    """Episodes can end before the time limit, so a positive reward alone pays for survival."""
 
     def make(self, **kwargs: Any) -> gym.Env:
         return gym.make(self.env_id, **kwargs)
@@ -198,6 +203,8 @@ SPECS: dict[str, EnvSpec] = {
         rl=PAPER_PPO,
         noise=NoiseSpec((NormalNoise(1e-3),), source="paper B.1: N(0, 0.001)"),
         paper_scores=_paper(499.96, 22.50, 498.42, 449.11, 500.00, None),
+        map_dims=(2, 3),
+        map_labels=("pole angle θ", "pole angular velocity θ̇"),
     ),
     "BipedalWalker-v3": EnvSpec(
         "BipedalWalker-v3",
@@ -205,6 +212,8 @@ SPECS: dict[str, EnvSpec] = {
         rl=PAPER_TD3,
         noise=_bipedal_noise(),
         paper_scores=_paper(321.69, -99.61, -118.85, 226.16, 135.13, None),
+        map_dims=(2, 4),  # as the paper's Figs. 3-5
+        map_labels=("x-velocity", "hip 1 angle"),
     ),
     "Hopper-v5": EnvSpec(
         "Hopper-v5",
@@ -212,6 +221,8 @@ SPECS: dict[str, EnvSpec] = {
         rl=PAPER_TD3,
         noise=NoiseSpec((NormalNoise(1e-5),), source="paper B.1: N(0, 0.00001)"),
         paper_scores=_paper(3682.28, 17.87, 5.30, 1084.46, 3677.99, 3633.72),
+        map_dims=(5, 1),
+        map_labels=("x-velocity", "torso angle"),
     ),
     "Walker2d-v5": EnvSpec(
         "Walker2d-v5",
@@ -219,6 +230,8 @@ SPECS: dict[str, EnvSpec] = {
         rl=PAPER_TD3,
         noise=NoiseSpec((NormalNoise(1e-1),), source="paper B.1: N(0, 0.1)"),
         paper_scores=_paper(5272.42, 1.87, 376.44, 774.87, 4920.64, 3868.98),
+        map_dims=(8, 1),
+        map_labels=("x-velocity", "torso angle"),
     ),
 }
 

@@ -1,27 +1,31 @@
-"""REPORT.md from whatever finished runs exist under results/ (it never trains anything).
+"""REPORT.md and results/figures/*.png from whatever finished runs exist under results/ (never trains anything).
 
-Table 1 per budget: rows Expert, Random and each method; per env our mean ± std over seeds (each seed's mean
-over its evaluation episodes) beside the paper's number; "–" where no run exists.
+Sections: Table 1 beside the paper (per budget), the survival-bias control, normalised scores with rliable
+aggregates, costs, reward quality without RL, figures (Figs. 3–8, RL learning curves, performance profile),
+expert score cards, deviations from the paper, library versions. A corrupted record is named, not fatal.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from bench.envs import BENCHMARK_ENVS, SPECS
+from bench.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.experts import all_score_cards
-from bench.store import RECORD, versions
+from bench.store import RECORD, atomic_write, versions
 
 # Our method names → the paper's Table 1 row names.
 PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL", "solo-irl": "SOLO-IRL",
              "bc": "Behavioral cloning", "red": "RED"}
 ROW_ORDER = ("expert", "random", "solo-irl", "logreg-irl", "bc", "red", "gail", "airl", "airl-transfer",
              "constant")
+REWARD_METHODS = ("solo-irl", "logreg-irl", "red", "airl-transfer", "constant")
 
 
 @dataclass
@@ -36,41 +40,195 @@ def collect(results: Path) -> Collected:
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         try:
             rec = json.loads(path.read_text())
-            rec["eval"]["mean"], rec["eval"]["n_episodes"]  # noqa: B018 - the fields the table needs
-            rec["_path"] = str(path.relative_to(results))
+            rec["eval"]["mean"], rec["eval"]["n_episodes"], rec["method"], rec["env"], rec["budget"]  # noqa: B018
+            rec["_dir"] = path.parent
             out.records.append(rec)
         except (OSError, ValueError, KeyError, TypeError) as e:
             out.problems.append(f"{path.relative_to(results)}: unreadable record ({type(e).__name__}: {e})")
     return out
 
 
+def _ordered(names) -> list[str]:
+    names = set(names)
+    return [m for m in ROW_ORDER if m in names] + sorted(names - set(ROW_ORDER))
+
+
+def _envs(recs: list[dict]) -> list[str]:
+    present = {r["env"] for r in recs}
+    return [e for e in BENCHMARK_ENVS if e in present] + sorted(present - set(BENCHMARK_ENVS))
+
+
 def _cell(recs: list[dict]) -> str:
     if not recs:
         return "–"
     means = np.array([r["eval"]["mean"] for r in recs])
-    episodes = sorted({r["eval"]["n_episodes"] for r in recs})
-    eps = "/".join(str(e) for e in episodes)
+    eps = "/".join(str(e) for e in sorted({r["eval"]["n_episodes"] for r in recs}))
     return f"{means.mean():.2f} ± {means.std():.2f} (n={len(recs)}×{eps})"
 
 
+def _main_runs(recs: list[dict]) -> list[dict]:
+    """Runs of the grid proper (sweep runs are reported in Fig. 8 only)."""
+    return [r for r in recs if "sweep" not in r]
+
+
 def table1(records: list[dict], budget: str) -> str:
-    recs = [r for r in records if r["budget"] == budget]
-    envs = [e for e in BENCHMARK_ENVS if any(r["env"] == e for r in recs)]
-    envs += sorted({r["env"] for r in recs} - set(envs))
+    recs = _main_runs([r for r in records if r["budget"] == budget])
+    envs = _envs(recs)
     by = defaultdict(list)
     for r in recs:
         by[(r["method"], r["env"])].append(r)
-    methods = [m for m in ROW_ORDER if any(k[0] == m for k in by)]
-    methods += sorted({k[0] for k in by} - set(methods))
-    head = "| method | " + " | ".join(f"{e} | paper" for e in envs) + " |"
-    lines = [head, "|---|" + "---|---|" * len(envs)]
-    for m in methods:
+    lines = ["| method | " + " | ".join(f"{e} | paper" for e in envs) + " |", "|---|" + "---|---|" * len(envs)]
+    for m in _ordered(k[0] for k in by):
         cells = []
         for e in envs:
-            paper = SPECS[e].paper_scores.get(PAPER_ROW.get(m, ""), None) if e in SPECS else None
+            paper = SPECS[e].paper_scores.get(PAPER_ROW.get(m, "")) if e in SPECS else None
             cells += [_cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    survival = [f"{e}: {_cell(by[('constant', e)])}" for e in envs if get_spec(e).terminates_early]
+    if survival:
+        lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
+                      "what a reward earns from termination alone: " + "; ".join(survival) + "."]
     return "\n".join(lines)
+
+
+def normalised_section(records: list[dict], budget: str, figures: Path) -> list[str]:
+    from bench import plots, stats
+
+    recs = _main_runs([r for r in records if r["budget"] == budget])
+    scores, envs = stats.normalised(recs)
+    if not scores:
+        return []
+    agg = stats.aggregates(scores)
+    lines = [f"Normalised score (expert = 1, random = 0, per env and seed) over {', '.join(envs)}; 95% "
+             "stratified-bootstrap confidence intervals (rliable, 2000 resamples).", "",
+             "| method | runs × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|"]
+    for m in _ordered(scores):
+        mean, iqm = agg[m]["mean"], agg[m]["iqm"]
+        lines.append(f"| {m} | {scores[m].shape[0]} × {scores[m].shape[1]} | {mean[0]:.2f} [{mean[1]:.2f}, "
+                     f"{mean[2]:.2f}] | {iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] |")
+    taus = np.linspace(-0.25, 1.25, 61)
+    path = plots.performance_profile(taus, stats.performance_profiles(scores, taus),
+                                     figures / f"profile-{budget}.png")
+    return [*lines, "", _img(path, figures, "Performance profile")]
+
+
+def cost_table(records: list[dict], budget: str) -> str:
+    recs = _main_runs([r for r in records if r["budget"] == budget and "cost" in r and r["method"] not in
+                       ("expert", "random")])
+    by = defaultdict(list)
+    for r in recs:
+        by[(r["method"], r["env"])].append(r["cost"])
+    lines = ["| method | env | env steps learning reward/policy | wall s learning | env steps RL | wall s RL |",
+             "|---|---|---|---|---|---|"]
+    for m in _ordered(k[0] for k in by):
+        for e in _envs([{"env": k[1]} for k in by if k[0] == m]):
+            costs = by[(m, e)]
+            learn = [c["reward_or_policy_learning"] for c in costs]
+            rl = [c.get("rl", {}) for c in costs]
+            lines.append(
+                f"| {m} | {e} | {np.mean([c['env_steps'] for c in learn]):,.0f} | "
+                f"{np.mean([c['wall_s'] for c in learn]):.0f} | {np.mean([c.get('env_steps', 0) for c in rl]):,.0f}"
+                f" | {np.mean([c.get('wall_s', 0.0) for c in rl]):.0f} |"
+            )
+    return "\n".join(lines)
+
+
+def _fmt(x) -> str:
+    return f"{x:.2f}" if isinstance(x, int | float) else "–"
+
+
+def reward_quality(records: list[dict], budget: str) -> str:
+    recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
+        "auc_reward_expert_vs_random") is not None]
+    lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | Pearson | "
+             "Spearman |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
+                                         r["env"], r["seed"])):
+        d = r["diagnostics"]
+        lines.append(
+            f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
+            f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
+            f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('pearson_true_reward'))} | "
+            f"{_fmt(d.get('spearman_true_reward'))} |"
+        )
+    return "\n".join(lines)
+
+
+FIGDIR = "{FIGDIR}"
+
+
+def _img(path: Path, figures: Path, alt: str) -> str:
+    """A Markdown image; `write_report` makes the folder relative to REPORT.md."""
+    return f"![{alt}]({FIGDIR}/{path.name})"
+
+
+def _first(recs: list[dict], method: str, env: str) -> dict | None:
+    found = sorted((r for r in recs if r["method"] == method and r["env"] == env), key=lambda r: r["seed"])
+    return found[0] if found else None
+
+
+def figures_section(records: list[dict], budget: str, results: Path, figures: Path) -> list[str]:
+    from bench import plots
+    from bench.demos import load as load_demos
+
+    recs = _main_runs([r for r in records if r["budget"] == budget])
+    out: list[str] = []
+    for env in _envs(recs):
+        spec = get_spec(env)
+        solo = _first(recs, "solo-irl", env)
+        if solo and (solo["_dir"] / "curves.json").exists():
+            curves = json.loads((solo["_dir"] / "curves.json").read_text())
+            p = plots.training_dynamics(curves, f"SOLO-IRL {env} seed {solo['seed']}",
+                                        figures / f"dynamics-{budget}-{env}.png")
+            out.append(_img(p, figures, f"Figs 6-7 {env}"))
+        irl = [r for r in (solo, _first(recs, "logreg-irl", env)) if r]
+        base_src = next((r.get("baseline_source") for r in irl if r.get("baseline_source")), None)
+        if irl and base_src and (results / base_src).exists():
+            i, j = spec.map_dims
+            expert = load_demos(results / irl[0]["demos"]["source"], spec).obs[:, [i, j]]
+            base = load_demos(results / base_src, spec).obs[:, [i, j]]
+            p = plots.state_distribution(expert, base, spec.map_labels, f"{env}: expert vs baseline states",
+                                         figures / f"states-{budget}-{env}.png")
+            out.append(_img(p, figures, f"Fig 3 {env}"))
+        maps = {}
+        for r in irl:
+            path = r["_dir"] / "reward_map.npz"
+            if path.exists():
+                with np.load(path, allow_pickle=False) as z:
+                    maps[r["method"]] = {k: z[k] for k in z.files}
+        if maps:
+            p = plots.reward_maps(maps, spec.map_labels, f"{env}: learned reward at a start state",
+                                  figures / f"reward-maps-{budget}-{env}.png")
+            out.append(_img(p, figures, f"Figs 4-5 {env}"))
+        rl = {}
+        for m in REWARD_METHODS:
+            r = _first(recs, m, env)
+            if r and (r["_dir"] / "curves.json").exists():
+                rl[m] = json.loads((r["_dir"] / "curves.json").read_text()).get("rl_true_return", [])
+        if any(rl.values()):
+            p = plots.rl_curves(rl, f"{env}: RL on each learned reward (true return)",
+                                figures / f"rl-curves-{budget}-{env}.png")
+            out.append(_img(p, figures, f"RL curves {env}"))
+    return out
+
+
+def sweep_section(records: list[dict], figures: Path) -> list[str]:
+    import pandas as pd
+
+    from bench import plots
+
+    sweeps = defaultdict(list)
+    for r in records:
+        if "sweep" in r:
+            sweeps[(r["method"], r["env"], r["budget"], r["sweep"]["param"])].append(r)
+    out = []
+    for (method, env, budget, param), recs in sorted(sweeps.items()):
+        df = pd.DataFrame([{"noise std": r["sweep"]["value"], "score": r["eval"]["mean"]} for r in recs])
+        p = plots.noise_sweep(df, f"{method} on {env} ({budget}): score vs {param}",
+                              figures / f"sweep-{method}-{env}-{budget}.png")
+        out += [f"{method} on {env}, budget `{budget}`, {len(recs)} runs; bars: std over seeds.", "",
+                _img(p, figures, "Fig 8"), ""]
+    return out
 
 
 def expert_cards(results: Path) -> str:
@@ -85,33 +243,72 @@ def expert_cards(results: Path) -> str:
     return "\n".join(lines)
 
 
-def build(results: Path) -> str:
+def deviations(records: list[dict]) -> list[str]:
+    """Each method-config field a run used that differs from the method's paper default, per budget."""
+    from methods import available
+
+    methods = available()
+    diffs: dict[tuple[str, str], set[str]] = defaultdict(set)
+    for r in records:
+        cls = methods.get(r["method"])
+        cfg = r.get("config", {}).get("method")
+        if cls is None or not isinstance(cfg, dict):
+            continue
+        default = dataclasses.asdict(cls.config_cls())
+        for k, v in cfg.items():
+            d = default.get(k)
+            if (list(d) if isinstance(d, tuple) else d) != v:
+                diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {d})")
+    return [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
+
+
+def build(results: Path, figures: Path) -> tuple[str, list[str]]:
+    import methods.solo_irl as solo
+
     got = collect(results)
     budgets = [b for b in ("smoke", "quick", "paper") if any(r["budget"] == b for r in got.records)]
     parts = [
-        "# Benchmark report",
-        "",
-        "Generated by `bench report` from the finished runs under `results/`; every number below comes from a "
-        "run record there. Cells: mean ± std over seeds of each seed's mean true return, "
-        "(n = seeds × evaluation episodes per seed). \"paper\" is the paper's Table 1 (1000 episodes).",
-        "",
+        "# Benchmark report", "",
+        "Generated by `bench report` from the finished runs under `results/`; every number comes from a run "
+        "record there. Table cells: mean ± std over seeds of each seed's mean true return "
+        "(n = seeds × evaluation episodes per seed). \"paper\" is the paper's Table 1 (1000 episodes). "
+        "No checkpoint is selected by true reward: every policy is the last one its training produced.", "",
     ]
-    for b in budgets:
-        parts += [f"## Table 1 — budget `{b}`", "", table1(got.records, b), ""]
     if not budgets:
         parts += ["No finished runs yet: `bench run …` writes them.", ""]
+    for b in budgets:
+        parts += [f"## Budget `{b}`", "", "### Table 1", "", table1(got.records, b), ""]
+        parts += ["### Normalised scores", "", *normalised_section(got.records, b, figures), ""]
+        parts += ["### Cost", "", cost_table(got.records, b), ""]
+        parts += ["### Reward quality without RL", "",
+                  "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between held-out expert and "
+                  "random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman with the env's "
+                  "reward over expert, random and noisy-expert transitions (– where the true reward is constant).",
+                  "", reward_quality(got.records, b), ""]
+        figs = figures_section(got.records, b, results, figures)
+        if figs:
+            parts += ["### Figures", "", *[f"{f}\n" for f in figs]]
+    sweep = sweep_section(got.records, figures)
+    if sweep:
+        parts += ["## Fig. 8: noise sensitivity", "", *sweep]
     parts += ["## Experts", "", expert_cards(results), ""]
+    parts += ["## Deviations from the paper", "",
+              "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
+              *(deviations(got.records) or ["- none"]), "",
+              "SOLO-IRL ambiguities the paper leaves open, each a named config field (methods/solo_irl.py):", "",
+              "> " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), ""]
     if got.problems:
-        parts += ["## Records that could not be read", ""] + [f"- {p}" for p in got.problems] + [""]
-    parts += ["## Library versions (of this report's process)", ""]
-    parts += [f"- {k}: {v}" for k, v in versions().items()] + [""]
-    return "\n".join(parts)
+        parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
+    parts += ["## Library versions (of this report's process)", "", *[f"- {k}: {v}" for k, v in versions().items()],
+              ""]
+    return "\n".join(parts), got.problems
 
 
-def write_report(results: Path, out: Path) -> list[str]:
-    """Write REPORT.md; returns the problems found (corrupted records)."""
-    from bench.store import atomic_write
-
-    text = build(results)
+def write_report(results: Path, out: Path, figures: Path | None = None) -> list[str]:
+    """Write REPORT.md (figures beside it under `figures`); returns the problems found (corrupted records)."""
+    figures = figures or results / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    text, problems = build(results, figures)
+    text = text.replace(FIGDIR, Path(os.path.relpath(figures.resolve(), out.parent.resolve())).as_posix())
     atomic_write(out, lambda p: p.write_text(text))
-    return collect(results).problems
+    return problems

@@ -7,23 +7,26 @@ A finished run (its record.json exists) is skipped on a rerun; nothing finished 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from bench import demos as demos_mod
 from bench.config import Budget, build_config, config_dict
 from bench.demos import Demonstrations
-from bench.diagnostics import reward_diagnostics
+from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.envs import EnvSpec, get_spec
 from bench.evaluate import evaluate
 from bench.experts import ensure_expert, expert_key
 from bench.policies import Policy, RandomPolicy
 from bench.rl import train_on_reward
-from bench.seeding import HELD_OUT_SEED_BASE, episode_seeds, seed_everything
-from bench.store import RECORD, config_hash, git_commit, read_json, run_dir, versions, write_json
+from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
+from bench.store import RECORD, config_hash, git_commit, read_json, run_dir, versions, write_json, write_npz
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.nets import pick_device
@@ -70,11 +73,15 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     return Inputs(spec, budget, expert, key.name, demos, source)
 
 
+def baseline_path(inputs: Inputs, results: Path) -> Path:
+    budget = inputs.budget
+    return demos_mod.demo_path(results, inputs.spec.env_id, "random", budget.baseline_episodes, budget.expert_seed)
+
+
 def baseline(inputs: Inputs, results: Path) -> Demonstrations:
-    spec, budget = inputs.spec, inputs.budget
-    n, seed = budget.baseline_episodes, budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, "random", n, seed)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect_baseline(spec, n, seed))
+    """Uniform-random-policy trajectories, shared by every method and seed."""
+    spec, n, seed = inputs.spec, inputs.budget.baseline_episodes, inputs.budget.expert_seed
+    return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
 
 
 def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
@@ -83,6 +90,15 @@ def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
     path = demos_mod.demo_path(results, spec.env_id, f"heldout-{inputs.expert_name}", n, seed)
     seeds = episode_seeds(HELD_OUT_SEED_BASE, seed, n)
     return demos_mod.ensure(path, spec, lambda: demos_mod.collect(inputs.expert, spec, n, seeds))
+
+
+def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
+    """The expert taking a random action 30% of the time: states between expert and random, true rewards."""
+    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
+    path = demos_mod.demo_path(results, spec.env_id, f"noisy-{inputs.expert_name}", n, seed)
+    policy = NoisyPolicy(inputs.expert, RandomPolicy(spec.spaces[1], seed), 0.3, seed)
+    seeds = episode_seeds(HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2, seed, n)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
 
 
 def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
@@ -126,10 +142,16 @@ def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Pa
     return record
 
 
-def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
-    """One method on one env with one seed; returns its record (the existing one if already finished)."""
+def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) -> dict:
+    """One method on one env with one seed; returns its record (the existing one if already finished).
+
+    `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
+    """
     method = get_method(job.method)
     budget = inputs.budget
+    if sweep is not None:
+        overrides = {**budget.method_overrides(job.method), sweep["param"]: sweep["value"]}
+        budget = dataclasses.replace(budget, methods={**budget.methods, job.method: overrides})
     cfg = build_config(method.config_cls, budget.method_overrides(job.method), where=f"method '{job.method}'")
     key_data = {
         "method": config_dict(cfg),
@@ -140,6 +162,7 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
         "rl_timesteps": budget.rl_timesteps,
         "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams),
+        **({"sweep": sweep} if sweep is not None else {}),
     }
     out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
     if (done := _finished(out)) is not None:
@@ -159,9 +182,15 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
     run_log.stop()
 
     rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
+    baseline_source = None
     diagnostics: dict = {}
     if learned.reward is not None:
-        diagnostics = reward_diagnostics(learned.reward, held_out_expert(inputs, results), baseline(inputs, results))
+        held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
+        diagnostics = reward_diagnostics(learned.reward, held_out, base, noisy_expert(inputs, results))
+        start = held_out.obs[0]  # an initial state the methods never saw
+        grid = reward_map(learned.reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
+        write_npz(out / "reward_map.npz", grid)
+        baseline_source = str(baseline_path(inputs, results).relative_to(results))
         rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
                              tensorboard=str(out / "tb"), algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
         policy = rl.policy
@@ -179,6 +208,8 @@ def run_job(job: Job, inputs: Inputs, results: Path) -> dict:
         needs=sorted(method.needs),
         eval=result.to_dict(),
         diagnostics={**run_log.metrics, **diagnostics},
+        baseline_source=baseline_source,
+        **({"sweep": sweep} if sweep is not None else {}),
         cost={
             "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
             "rl": rl_cost,

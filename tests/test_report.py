@@ -3,6 +3,10 @@ import json
 from bench.report import build, write_report
 
 
+def _text(root):
+    return build(root, root / "figures")[0]
+
+
 def _record(root, method, env, seed, mean, budget="quick"):
     path = root / "runs" / method / env / budget / f"seed{seed}-x" / "record.json"
     path.parent.mkdir(parents=True)
@@ -14,7 +18,7 @@ def test_table_shows_numbers_dashes_and_paper(tmp_path):
     _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
     _record(tmp_path, "bc", "CartPole-v1", 1, 500.0)
     _record(tmp_path, "expert", "Hopper-v5", 0, 3500.0)
-    text = build(tmp_path)
+    text = _text(tmp_path)
     bc = next(line for line in text.splitlines() if line.startswith("| bc |"))
     assert "490.00 ± 10.00 (n=2×10)" in bc and "| 500.00 |" in bc  # ours, then the paper's BC number
     assert "| – |" in bc  # no BC run on Hopper
@@ -30,3 +34,26 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
     problems = write_report(tmp_path, tmp_path / "REPORT.md")
     assert problems and "seed1-x/record.json" in problems[0]
     assert "seed1-x/record.json" in (tmp_path / "REPORT.md").read_text()
+
+
+def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path):
+    from bench.config import load_budget
+    from bench.runner import Job, prepare, run_grid, run_job
+
+    budget = load_budget("smoke")
+    records = run_grid(["solo-irl", "logreg-irl", "constant"], ["CartPole-v1"], [0], budget, tmp_path)
+    inputs = prepare("CartPole-v1", budget, tmp_path)
+    for v in (0.01, 0.1):
+        run_job(Job("solo-irl", "CartPole-v1", 0), inputs, tmp_path, sweep={"param": "noise_std", "value": v})
+    out = tmp_path / "REPORT.md"
+    assert write_report(tmp_path, out) == []
+    text = out.read_text()
+    solo = next(r for r in records if r["method"] == "solo-irl")
+    row = next(line for line in text.splitlines() if line.startswith("| solo-irl |"))
+    assert f"{solo['eval']['mean']:.2f} ± 0.00 (n=1×3)" in row and "449.11" in row
+    assert "Survival-bias control" in text and "Fig. 8" in text
+    figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    assert {"dynamics-smoke-CartPole-v1.png", "states-smoke-CartPole-v1.png",
+            "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png", "profile-smoke.png",
+            "sweep-solo-irl-CartPole-v1-smoke.png"} <= figures
+    assert "](figures/dynamics-smoke-CartPole-v1.png)" in text

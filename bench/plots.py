@@ -1,0 +1,97 @@
+"""The report's figures (seaborn), each a function from plain data to a PNG. Figure numbers are the paper's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+
+from bench.store import atomic_write  # noqa: E402
+
+sns.set_theme(style="whitegrid", context="paper")
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def training_dynamics(curves: dict, title: str, path: Path) -> Path:
+    """Figs. 6–7: D(true), D(fake) and the reconstruction loss over training, per stage."""
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex="col")
+    for col, stage in enumerate(("stage1", "stage2")):
+        rows = []
+        for key, label in ((f"{stage}_d_true", "D(true)"), (f"{stage}_d_fake", "D(fake)")):
+            rows += [{"step": s, "value": v, "series": label} for s, v in curves.get(key, [])]
+        if rows:
+            sns.lineplot(pd.DataFrame(rows), x="step", y="value", hue="series", ax=axes[0, col])
+        axes[0, col].axhline(0.5, color="grey", lw=0.8, ls=":")
+        axes[0, col].set(title=f"{title}: {stage.replace('stage', 'stage ')}", ylabel="probability of true")
+        rec = curves.get(f"{stage}_rec", [])
+        if rec:
+            sns.lineplot(x=[s for s, _ in rec], y=[v for _, v in rec], ax=axes[1, col])
+        axes[1, col].set(xlabel="training step", ylabel="reconstruction loss")
+    return _save(fig, path)
+
+
+def state_distribution(expert: np.ndarray, baseline: np.ndarray, labels: tuple[str, str], title: str,
+                       path: Path) -> Path:
+    """Fig. 3: expert (blue) and baseline (black) states on two dimensions."""
+    fig, ax = plt.subplots(figsize=(5, 4.2))
+    ax.scatter(baseline[:, 0], baseline[:, 1], s=3, c="black", alpha=0.3, label="baseline (random policy)")
+    ax.scatter(expert[:, 0], expert[:, 1], s=3, c="tab:blue", alpha=0.3, label="expert")
+    ax.set(xlabel=labels[0], ylabel=labels[1], title=title)
+    ax.legend(loc="best", markerscale=4)
+    return _save(fig, path)
+
+
+def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path: Path) -> Path:
+    """Figs. 4–5: each method's learned reward over the two dimensions at a start state."""
+    fig, axes = plt.subplots(1, len(maps), figsize=(4.6 * len(maps), 4), squeeze=False)
+    for ax, (method, grid) in zip(axes[0], maps.items(), strict=True):
+        mesh = ax.pcolormesh(grid["x"], grid["y"], grid["reward"], shading="auto", cmap="viridis")
+        fig.colorbar(mesh, ax=ax)
+        ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{method}: learned reward")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def rl_curves(curves: dict[str, list[tuple[int, float]]], title: str, path: Path) -> Path:
+    """True episode return against env steps while RL trains on each learned reward."""
+    rows = []
+    for method, points in curves.items():
+        if not points:
+            continue
+        steps, returns = np.array(points).T
+        smooth = pd.Series(returns).rolling(20, min_periods=1).mean()
+        rows += [{"env steps": s, "true return": v, "method": method} for s, v in zip(steps, smooth, strict=True)]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if rows:
+        sns.lineplot(pd.DataFrame(rows), x="env steps", y="true return", hue="method", ax=ax)
+    ax.set(title=title)
+    return _save(fig, path)
+
+
+def noise_sweep(df: pd.DataFrame, title: str, path: Path) -> Path:
+    """Fig. 8: score against noise σ (log x), error bars the std over seeds."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    sns.lineplot(df, x="noise std", y="score", marker="o", errorbar="sd", err_style="bars", ax=ax)
+    ax.set(xscale="log", title=title, ylabel="true return")
+    return _save(fig, path)
+
+
+def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for method, prof in profiles.items():
+        ax.plot(taus, prof, label=method)
+    ax.set(xlabel="normalised score τ", ylabel="fraction of runs with score > τ", title="Performance profile")
+    ax.legend()
+    return _save(fig, path)
