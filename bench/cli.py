@@ -119,25 +119,63 @@ def run(
     demos: Annotated[Path | None, typer.Option(help="User demonstrations (.npz) instead of the expert's.")] = None,
     config: ConfigOpt = None,
     set_: SetOpt = None,
+    executor: Annotated[str, typer.Option(help="inline, process or ray.")] = "inline",
+    workers: Annotated[int, typer.Option(help="Parallel jobs (process / ray executors).")] = 1,
+    ray_address: Annotated[str | None, typer.Option(help="An existing Ray cluster (default: a local one).")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the jobs and their work per stage; run none.")]
+    = False,
 ) -> None:
     """Run methods × envs × seeds: expert → demos → method → evaluation → a record under results/runs/."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     from bench.envs import resolve_envs
-    from bench.runner import run_grid
+    from bench.runner import estimate, run_grid
     from methods import resolve_methods
 
     b = _budget(budget, config, set_)
     method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
     if demos is not None and len(env_ids) != 1:
         raise BenchError("--demos gives demonstrations for one env: pass exactly one --envs id")
+    if dry_run:
+        table = Table("job", "stages", "work")
+        for row in estimate(method_names, env_ids, seed_list, b):
+            table.add_row(row["job"], row["stage"], row["work"])
+        console.print(table)
+        return
 
-    def show(rec: dict) -> None:
+    def line(rec: dict) -> str:
         ev = rec["eval"]
-        console.print(
-            f"{rec['method']:>12} {rec['env']:<18} seed {rec['seed']}: "
-            f"{ev['mean']:9.2f} ± {ev['std']:7.2f} over {ev['n_episodes']} episodes"
-        )
+        return (f"{rec['method']:>13} {rec['env']:<18} seed {rec['seed']}: "
+                f"{ev['mean']:9.2f} ± {ev['std']:7.2f} over {ev['n_episodes']} episodes")
 
-    run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=show)
+    grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
+    if quiet():
+        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(line(r)),
+                 on_phase=lambda name, n: console.print(f"-- {name}: {n}"), **grid_args)
+        return
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn())
+    with Progress(*columns, console=console) as progress:
+        tasks: dict[str, int] = {}
+
+        def phase(name: str, total: int) -> None:
+            for t in tasks.values():
+                progress.update(t, completed=progress.tasks[t].total)
+            tasks[name] = progress.add_task(name, total=total)
+
+        def record(rec: dict) -> None:
+            progress.console.print(line(rec))
+            progress.advance(tasks["runs"])
+
+        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
+                 **grid_args)
 
 
 PARAM_ALIASES = {"noise.std": "noise_std"}
@@ -156,7 +194,7 @@ def sweep(
     set_: SetOpt = None,
 ) -> None:
     """Run one method on one env over values of one config field (Fig. 8: noise.std), through the runner."""
-    from bench.runner import Job, prepare, run_job
+    from bench.pipeline import Job, prepare, run_job
     from methods import get_method, resolve_methods
 
     resolve_methods(method)
@@ -189,7 +227,7 @@ def demos_cmd(
     """Collect (or validate) demonstrations: expert trajectories and the random-policy baseline."""
     from bench import demos as demos_mod
     from bench.envs import get_spec
-    from bench.runner import baseline, prepare
+    from bench.pipeline import baseline, prepare
 
     spec = get_spec(env)
     if check is not None:

@@ -22,7 +22,7 @@ from bench.errors import BenchError
 from bench.policies import Policy, RandomPolicy
 from bench.rollout import rollout
 from bench.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
-from bench.store import write_npz
+from bench.store import locked, write_npz
 
 ARRAYS = ("obs", "next_obs", "acts", "rewards", "terminated", "truncated")
 
@@ -227,6 +227,9 @@ def ensure(path: Path, spec: EnvSpec, make: Any) -> Demonstrations:
     """Load the cached file, or make and save it (demonstrations are shared by every method and run seed)."""
     if path.exists():
         return load(path, spec)
-    demos = make()
-    demos.save(path)
-    return demos
+    with locked(path.with_name(path.name + ".lock")):  # a concurrent runner makes it once, the other loads it
+        if path.exists():
+            return load(path, spec)
+        demos = make()
+        demos.save(path)
+        return demos

@@ -28,6 +28,8 @@ from bench.store import atomic_write, config_hash, read_json, versions, write_js
 log = logging.getLogger(__name__)
 
 CHECKPOINTS_PER_RUN = 20
+MIN_CHECKPOINT_STEPS = 10_000
+"""Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same expert."""
 
 
 @dataclass(frozen=True)
@@ -107,7 +109,7 @@ def train_expert(key: ExpertKey, results: Path, eval_episodes: int, progress: bo
         log.info("resuming expert %s/%s at %d of %d steps", key.spec.env_id, key.name, done, key.timesteps)
     else:
         model = build_agent(key.algo, env, key.timesteps, key.seed, device=_device(key.algo))
-    callback = _Checkpoint(ckpt, max(key.timesteps // CHECKPOINTS_PER_RUN, 1000), wall_before)
+    callback = _Checkpoint(ckpt, max(key.timesteps // CHECKPOINTS_PER_RUN, MIN_CHECKPOINT_STEPS), wall_before)
     remaining = key.timesteps - done
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=done == 0, progress_bar=progress)

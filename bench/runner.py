@@ -1,223 +1,112 @@
-"""Compose the pipeline stages for each (method, env, seed): expert → demos → method.fit → (RL) → evaluate → store.
+"""The grid: methods × envs × seeds expanded into jobs and run on an executor — inline, local processes, or Ray.
 
-Experts and demonstrations are shared by every method and seed of a grid (they depend on the env and budget
-only). Every run also gets Expert and Random reference rows, evaluated under the same protocol.
-A finished run (its record.json exists) is skipped on a rerun; nothing finished is overwritten.
+Two phases. First the shared work, one task per env (expert training, demonstrations), so that no two jobs
+train the same expert. Then every job (the Expert and Random rows included), each a plain function call
+(`execute`) that rebuilds its inputs from the results dir: any executor runs it the same way and gets the same
+numbers. Jobs already finished are skipped by `bench.pipeline`; a rerun after a kill redoes only partial ones.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import sys
-import time
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
+from typing import Any, Literal
 
-import numpy as np
-
-from bench import demos as demos_mod
-from bench.config import Budget, build_config, config_dict
-from bench.demos import Demonstrations
-from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
-from bench.envs import EnvSpec, get_spec
-from bench.evaluate import evaluate
-from bench.experts import ensure_expert, expert_key
-from bench.policies import Policy, RandomPolicy
-from bench.rl import train_on_reward
-from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
-from bench.store import RECORD, config_hash, git_commit, read_json, run_dir, versions, write_json, write_npz
-from methods import get_method
-from methods.base import RunLog, Task
-from methods.nets import pick_device
+from bench.config import Budget
+from bench.errors import BenchError
+from bench.pipeline import REFERENCE_ROWS, Job, prepare, run_job, run_reference
 
 log = logging.getLogger(__name__)
 
-REFERENCE_ROWS = ("expert", "random")
+Executor = Literal["inline", "process", "ray"]
 
 
 @dataclass(frozen=True)
-class Job:
-    method: str
-    env_id: str
-    seed: int
+class GridSpec:
+    """Everything a worker needs to run any job of the grid (plain data: picklable for processes and Ray)."""
 
-
-@dataclass(frozen=True)
-class Inputs:
-    """What the shared stages produced for one env under one budget."""
-
-    spec: EnvSpec
     budget: Budget
-    expert: Policy
-    expert_name: str
-    demos: Demonstrations
-    demos_source: str
+    results: Path
+    demos_file: Path | None = None
+    threads: int = 1
+    """Torch threads per worker: workers × threads should not exceed the cores (OpenMP spins otherwise)."""
 
 
-def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
-    """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
-    spec = get_spec(env_id)
-    budget = budget.for_env(env_id)
-    user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
-    key = expert_key(spec, budget)
-    expert = ensure_expert(key, results, _eval_episodes(spec, budget))
-    if user_demos is not None:
-        demos, source = user_demos, str(demos_file)
+def expand(methods: list[str], envs: list[str], seeds: list[int]) -> list[Job]:
+    """Env-major, then seed, then the reference rows and methods in the order given."""
+    return [Job(m, e, s) for e in envs for s in seeds for m in (*REFERENCE_ROWS, *methods)]
+
+
+def _set_threads(threads: int) -> None:
+    import torch
+
+    if threads > 0:
+        torch.set_num_threads(threads)
+
+
+def prepare_env(env_id: str, grid: GridSpec) -> str:
+    """Phase 1: train the expert and collect demonstrations for one env (cached for phase 2)."""
+    _set_threads(grid.threads)
+    prepare(env_id, grid.budget, grid.results, grid.demos_file)
+    return env_id
+
+
+def execute(job: Job, grid: GridSpec) -> dict:
+    """Phase 2: one job; returns its record."""
+    _set_threads(grid.threads)
+    inputs = prepare(job.env_id, grid.budget, grid.results, grid.demos_file)
+    if job.method in REFERENCE_ROWS:
+        return run_reference(job.method, job.env_id, job.seed, inputs, grid.results)
+    return run_job(job, inputs, grid.results)
+
+
+def _inline(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: str | None):
+    for item in items:
+        yield fn(item, grid)
+
+
+def _processes(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: str | None):
+    # spawn, not fork: torch and OpenMP state do not survive a fork safely.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(fn, item, grid) for item in items]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def ray_init(workers: int, address: str | None) -> None:
+    """A local cluster (num_cpus = workers, no dashboard, loopback only) or an existing one at `address`."""
+    try:
+        import ray
+    except ImportError:
+        raise BenchError("--executor ray needs Ray: pip install 'irl-bench[ray]' (ray==2.60.0)") from None
+    if ray.is_initialized():
+        return
+    if address:
+        ray.init(address=address, log_to_driver=False)
     else:
-        path = demos_mod.demo_path(results, env_id, f"expert-{key.name}", budget.demo_episodes, key.seed)
-        demos = demos_mod.ensure(
-            path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
-        )
-        source = str(path.relative_to(results))
-    return Inputs(spec, budget, expert, key.name, demos, source)
+        # Ray 2.60 writes ~/.ray/auth_token for token auth unless told not to; a loopback-only local cluster
+        # needs no token. An existing cluster keeps whatever auth it was started with.
+        os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+        ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
 
 
-def baseline_path(inputs: Inputs, results: Path) -> Path:
-    budget = inputs.budget
-    return demos_mod.demo_path(results, inputs.spec.env_id, "random", budget.baseline_episodes, budget.expert_seed)
+def _ray(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: str | None):
+    import ray
+
+    ray_init(workers, address)
+    remote = ray.remote(num_cpus=1)(fn)
+    pending = [remote.remote(item, grid) for item in items]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(done[0])
 
 
-def baseline(inputs: Inputs, results: Path) -> Demonstrations:
-    """Uniform-random-policy trajectories, shared by every method and seed."""
-    spec, n, seed = inputs.spec, inputs.budget.baseline_episodes, inputs.budget.expert_seed
-    return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
-
-
-def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
-    """Expert episodes no method saw (their own seed range), for the reward diagnostics."""
-    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, f"heldout-{inputs.expert_name}", n, seed)
-    seeds = episode_seeds(HELD_OUT_SEED_BASE, seed, n)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(inputs.expert, spec, n, seeds))
-
-
-def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
-    """The expert taking a random action 30% of the time: states between expert and random, true rewards."""
-    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, f"noisy-{inputs.expert_name}", n, seed)
-    policy = NoisyPolicy(inputs.expert, RandomPolicy(spec.spaces[1], seed), 0.3, seed)
-    seeds = episode_seeds(HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2, seed, n)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
-
-
-def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
-    return budget.eval_episodes or spec.eval_episodes
-
-
-def _record_base(job: Job, inputs: Inputs, cfg: dict) -> dict:
-    return {
-        "method": job.method,
-        "env": job.env_id,
-        "seed": job.seed,
-        "budget": inputs.budget.name,
-        "config": cfg,
-        "expert": inputs.expert_name,
-        "demos": {"source": inputs.demos_source, **demos_mod.summary(inputs.demos)},
-        "command": sys.argv,
-        "versions": versions(),
-        "git_commit": git_commit(),
-    }
-
-
-def _finished(out: Path) -> dict | None:
-    path = out / RECORD
-    return read_json(path) if path.exists() else None
-
-
-def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> dict:
-    """The Expert and Random rows of every table, evaluated like any method."""
-    spec = inputs.spec
-    n_eval = _eval_episodes(spec, inputs.budget)
-    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None}
-    out = run_dir(results, row, job_env, inputs.budget.name, seed, config_hash(cfg))
-    if (done := _finished(out)) is not None:
-        return done
-    policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
-    t0 = time.monotonic()
-    result = evaluate(policy, spec, n_eval, seed)
-    record = _record_base(Job(row, job_env, seed), inputs, cfg)
-    record.update(eval=result.to_dict(), cost={"eval": {"wall_s": time.monotonic() - t0}})
-    write_json(out / RECORD, record)
-    return record
-
-
-def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) -> dict:
-    """One method on one env with one seed; returns its record (the existing one if already finished).
-
-    `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
-    """
-    method = get_method(job.method)
-    budget = inputs.budget
-    if sweep is not None:
-        overrides = {**budget.method_overrides(job.method), sweep["param"]: sweep["value"]}
-        budget = dataclasses.replace(budget, methods={**budget.methods, job.method: overrides})
-    cfg = build_config(method.config_cls, budget.method_overrides(job.method), where=f"method '{job.method}'")
-    key_data = {
-        "method": config_dict(cfg),
-        "eval_episodes": _eval_episodes(inputs.spec, budget),
-        "expert": inputs.expert_name,
-        "demos": inputs.demos_source,
-        "demo_transitions": len(inputs.demos),
-        "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
-        "rl_timesteps": budget.rl_timesteps,
-        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams),
-        **({"sweep": sweep} if sweep is not None else {}),
-    }
-    out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
-    if (done := _finished(out)) is not None:
-        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
-        return done
-
-    seed_everything(job.seed)
-    task = Task(
-        spec=inputs.spec,
-        demos=inputs.demos,
-        baseline=baseline(inputs, results) if "baseline" in method.needs else None,
-        device=pick_device(),
-        workdir=out / "work",
-    )
-    run_log = RunLog()
-    learned = method.fit(task, cfg, job.seed, run_log)
-    run_log.stop()
-
-    rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
-    baseline_source = None
-    diagnostics: dict = {}
-    if learned.reward is not None:
-        held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-        diagnostics = reward_diagnostics(learned.reward, held_out, base, noisy_expert(inputs, results))
-        start = held_out.obs[0]  # an initial state the methods never saw
-        grid = reward_map(learned.reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
-        write_npz(out / "reward_map.npz", grid)
-        baseline_source = str(baseline_path(inputs, results).relative_to(results))
-        rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
-                             tensorboard=str(out / "tb"), algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
-        policy = rl.policy
-        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
-        run_log.curves["rl_true_return"] = rl.curve
-    else:
-        policy = learned.policy
-
-    t0 = time.monotonic()
-    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
-    eval_wall = time.monotonic() - t0
-    write_json(out / "curves.json", run_log.curves)
-    record = _record_base(job, inputs, key_data)
-    record.update(
-        needs=sorted(method.needs),
-        eval=result.to_dict(),
-        diagnostics={**run_log.metrics, **diagnostics},
-        baseline_source=baseline_source,
-        **({"sweep": sweep} if sweep is not None else {}),
-        cost={
-            "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
-            "rl": rl_cost,
-            "eval": {"wall_s": eval_wall},
-        },
-    )
-    write_json(out / RECORD, record)  # last: the run counts as finished only now
-    return record
+EXECUTORS = {"inline": _inline, "process": _processes, "ray": _ray}
 
 
 def run_grid(
@@ -227,19 +116,62 @@ def run_grid(
     budget: Budget,
     results: Path,
     demos_file: Path | None = None,
-    on_record=None,
+    executor: Executor = "inline",
+    workers: int = 1,
+    ray_address: str | None = None,
+    threads: int = 0,
+    on_record: Callable[[dict], Any] | None = None,
+    on_phase: Callable[[str, int], Any] | None = None,
 ) -> list[dict]:
-    """Every (method, env, seed) job plus the Expert and Random rows, inline, in a fixed order."""
+    """Run every job; records come back in completion order (sorted into grid order at the end)."""
+    if executor not in EXECUTORS:
+        raise BenchError(f"unknown executor '{executor}' (choose from {', '.join(EXECUTORS)})")
+    if workers < 1:
+        raise BenchError(f"--workers must be at least 1, got {workers}")
+    if threads <= 0:
+        threads = max(1, (os.cpu_count() or 1) // workers) if executor != "inline" else 0
+    grid = GridSpec(budget, results, demos_file, threads)
+    run = EXECUTORS[executor]
+    if on_phase:
+        on_phase("experts and demonstrations", len(envs))
+    for env_id in run(prepare_env, envs, grid, workers, ray_address):
+        log.info("prepared %s", env_id)
+    jobs = expand(methods, envs, seeds)
+    if on_phase:
+        on_phase("runs", len(jobs))
     records = []
+    for record in run(execute, jobs, grid, workers, ray_address):
+        records.append(record)
+        if on_record:
+            on_record(record)
+    order = {(j.method, j.env_id, j.seed): i for i, j in enumerate(jobs)}
+    return sorted(records, key=lambda r: order.get((r["method"], r["env"], r["seed"]), len(order)))
+
+
+def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget) -> list[dict]:
+    """What `--dry-run` prints: per job, the work of each stage in env steps / training steps."""
+    from bench.config import build_config
+    from bench.envs import get_spec
+    from bench.experts import expert_key
+    from methods import get_method
+
+    rows = []
     for env_id in envs:
-        inputs = prepare(env_id, budget, results, demos_file)
+        spec, b = get_spec(env_id), budget.for_env(env_id)
+        key = expert_key(spec, b)
+        rows.append({"job": f"expert {env_id}", "stage": "expert training (shared)",
+                     "work": f"{key.timesteps:,} env steps ({key.algo.algo})"})
         for seed in seeds:
-            for row in REFERENCE_ROWS:
-                records.append(run_reference(row, env_id, seed, inputs, results))
-                if on_record:
-                    on_record(records[-1])
-            for method in methods:
-                records.append(run_job(Job(method, env_id, seed), inputs, results))
-                if on_record:
-                    on_record(records[-1])
-    return records
+            for m in methods:
+                method = get_method(m)
+                cfg = build_config(method.config_cls, b.method_overrides(m), where=m)
+                steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
+                         ("epochs_stage1", "epochs_stage2") if hasattr(cfg, a)]
+                learn = (f"{sum(steps):,} gradient steps" if steps else
+                         f"{getattr(cfg, 'total_timesteps', 0):,} env steps" if hasattr(cfg, "total_timesteps")
+                         else f"{getattr(cfg, 'epochs', 0)} epochs")
+                rl = (f"{b.rl_timesteps or spec.rl.timesteps:,} env steps ({spec.rl.algo})"
+                      if method.returns == "reward" else "–")
+                rows.append({"job": f"{m} {env_id} seed {seed}", "stage": "learn / RL / eval",
+                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes"})
+    return rows

@@ -3,12 +3,14 @@ file or the new one, never half of one; a run counts as finished only when its r
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -48,6 +50,18 @@ def _json_default(o: Any) -> Any:
 def write_json(path: Path, data: Any) -> None:
     text = json.dumps(data, indent=2, default=_json_default, sort_keys=True) + "\n"
     atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+@contextmanager
+def locked(lock_file: Path) -> Iterator[None]:
+    """An exclusive advisory lock (flock) held for the block: a second holder waits. Released if killed."""
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_file, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -32,6 +32,8 @@ def register(cls: type) -> type:
         raise TypeError(f"{cls.__name__} has no `name`")
     if name in _REGISTRY and _REGISTRY[name] is not cls:
         raise ValueError(f"method '{name}' is registered twice ({_REGISTRY[name].__name__}, {cls.__name__})")
+    if getattr(cls, "returns", None) not in ("policy", "reward"):
+        raise ValueError(f"method '{name}' must declare returns = 'policy' or 'reward'")
     unknown = set(cls.needs) - set(NEEDS)
     if unknown:
         raise ValueError(f"method '{name}' declares unknown needs {sorted(unknown)}; known: {sorted(NEEDS)}")

@@ -99,6 +99,7 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
 
 class _Adversarial:
     needs = frozenset({"expert_actions", "env"})
+    returns = "policy"
     config_cls = AdversarialConfig
     algorithm = "gail"
 
@@ -125,6 +126,7 @@ class AIRLMethod(_Adversarial):
 class AIRLTransfer(_Adversarial):
     name = "airl-transfer"
     algorithm = "airl"
+    returns = "reward"
     description = "AIRL's learned reward g(s, a), re-optimised by a fresh PPO/TD3 agent (reward transfer)"
 
     def fit(self, task: Task, cfg: AdversarialConfig, seed: int, log: RunLog) -> Learned:

@@ -89,6 +89,8 @@ class Method(Protocol):
 
     name: ClassVar[str]
     needs: ClassVar[frozenset[str]]
+    returns: ClassVar[str]
+    """"policy" (evaluated directly) or "reward" (the harness runs RL on it)."""
     config_cls: ClassVar[type]
     description: ClassVar[str]
 

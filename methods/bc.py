@@ -50,6 +50,7 @@ class BCPolicy:
 class BehaviouralCloning:
     name = "bc"
     needs = frozenset({"expert_actions"})
+    returns = "policy"
     config_cls = BCConfig
     description = "Behavioural cloning (paper App. B.3): supervised (s, a) regression / classification"
 

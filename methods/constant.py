@@ -33,6 +33,7 @@ class ConstantReward:
 class Constant:
     name = "constant"
     needs: frozenset[str] = frozenset()
+    returns = "reward"
     config_cls = ConstantConfig
     description = "Control: constant reward (+1) with the same RL, measures the survival bias of early termination"
 

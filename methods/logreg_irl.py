@@ -110,6 +110,7 @@ class _CorrectedStateReward(StateReward):
 class LogRegIRL:
     name = "logreg-irl"
     needs = frozenset({"expert_states", "baseline"})
+    returns = "reward"
     config_cls = LogRegIRLConfig
     description = "LogReg-IRL (Uchibe 2018, paper Sec. 2.3): logistic density-ratio IRL vs random-policy baseline"
 

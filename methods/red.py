@@ -92,6 +92,7 @@ class REDReward:
 class RED:
     name = "red"
     needs = frozenset({"expert_actions"})
+    returns = "reward"
     config_cls = REDConfig
     description = "Random Expert Distillation (Wang et al. 2019): support-estimation reward on (s, a), then RL"
 

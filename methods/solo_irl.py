@@ -136,6 +136,7 @@ class _Standardise(nn.Module):
 class SoloIRL:
     name = "solo-irl"
     needs = frozenset({"expert_states"})
+    returns = "reward"
     config_cls = SoloIRLConfig
     description = "SOLO-IRL (Algorithm 1): LMDP IRL with adversarial one-class classification, expert states only"
 

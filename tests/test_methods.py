@@ -15,6 +15,7 @@ from methods.nets import table4_mlp
 def test_registered_methods_conform(name):
     method = get_method(name)
     assert method.name == name and method.needs <= set(NEEDS) and method.description
+    assert method.returns in ("policy", "reward")
     cfg = method.config_cls()  # paper defaults need no arguments
     assert dataclasses.is_dataclass(cfg)
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -23,10 +24,10 @@ def test_registered_methods_conform(name):
 
 def test_duplicate_registration_is_refused():
     cls = type(get_method("bc"))
-    clone = type("Clone", (), {"name": "bc", "needs": frozenset(), "config_cls": cls.config_cls})
+    clone = type("Clone", (), {"name": "bc", "needs": frozenset(), "returns": "policy", "config_cls": cls.config_cls})
     with pytest.raises(ValueError, match="registered twice"):
         register(clone)
-    bogus = type("Bogus", (), {"name": "bogus", "needs": frozenset({"telepathy"})})
+    bogus = type("Bogus", (), {"name": "bogus", "needs": frozenset({"telepathy"}), "returns": "policy"})
     with pytest.raises(ValueError, match="unknown needs"):
         register(bogus)
 

@@ -38,7 +38,8 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
 
 def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path):
     from bench.config import load_budget
-    from bench.runner import Job, prepare, run_grid, run_job
+    from bench.pipeline import Job, prepare, run_job
+    from bench.runner import run_grid
 
     budget = load_budget("smoke")
     records = run_grid(["solo-irl", "logreg-irl", "constant"], ["CartPole-v1"], [0], budget, tmp_path)

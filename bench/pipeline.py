@@ -1,0 +1,248 @@
+"""One job of the grid, stage by stage: expert → demos → method.fit → (RL on a learned reward) → evaluate → store.
+
+Experts and demonstrations are shared by every method and seed (they depend on the env and budget only) and are
+made under a lock, so that two runners never train the same expert at once. Expert and Random are rows of every
+grid, evaluated under the same protocol. A job holds its run directory's lock while it runs; a finished run
+(its record.json exists, written last) is returned as it is; a partial one is redone from the start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bench import demos as demos_mod
+from bench.config import Budget, build_config, config_dict
+from bench.demos import Demonstrations
+from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
+from bench.envs import EnvSpec, get_spec
+from bench.evaluate import evaluate
+from bench.experts import ensure_expert, expert_key
+from bench.policies import Policy, RandomPolicy
+from bench.rl import train_on_reward
+from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
+from bench.store import (
+    RECORD,
+    config_hash,
+    git_commit,
+    locked,
+    read_json,
+    run_dir,
+    versions,
+    write_json,
+    write_npz,
+)
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.nets import pick_device
+
+log = logging.getLogger(__name__)
+
+REFERENCE_ROWS = ("expert", "random")
+
+
+@dataclass(frozen=True)
+class Job:
+    method: str
+    env_id: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What the shared stages produced for one env under one budget."""
+
+    spec: EnvSpec
+    budget: Budget
+    expert: Policy
+    expert_name: str
+    demos: Demonstrations
+    demos_source: str
+
+
+def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
+    """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
+    spec = get_spec(env_id)
+    budget = budget.for_env(env_id)
+    user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
+    key = expert_key(spec, budget)
+    with locked(key.dir(results) / ".lock"):
+        expert = ensure_expert(key, results, _eval_episodes(spec, budget))
+    if user_demos is not None:
+        demos, source = user_demos, str(demos_file)
+    else:
+        path = demos_mod.demo_path(results, env_id, f"expert-{key.name}", budget.demo_episodes, key.seed)
+        demos = demos_mod.ensure(
+            path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
+        )
+        source = str(path.relative_to(results))
+    return Inputs(spec, budget, expert, key.name, demos, source)
+
+
+def baseline_path(inputs: Inputs, results: Path) -> Path:
+    budget = inputs.budget
+    return demos_mod.demo_path(results, inputs.spec.env_id, "random", budget.baseline_episodes, budget.expert_seed)
+
+
+def baseline(inputs: Inputs, results: Path) -> Demonstrations:
+    """Uniform-random-policy trajectories, shared by every method and seed."""
+    spec, n, seed = inputs.spec, inputs.budget.baseline_episodes, inputs.budget.expert_seed
+    return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
+
+
+def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
+    """Expert episodes no method saw (their own seed range), for the reward diagnostics."""
+    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
+    path = demos_mod.demo_path(results, spec.env_id, f"heldout-{inputs.expert_name}", n, seed)
+    seeds = episode_seeds(HELD_OUT_SEED_BASE, seed, n)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(inputs.expert, spec, n, seeds))
+
+
+def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
+    """The expert taking a random action 30% of the time: states between expert and random, true rewards."""
+    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
+    path = demos_mod.demo_path(results, spec.env_id, f"noisy-{inputs.expert_name}", n, seed)
+    policy = NoisyPolicy(inputs.expert, RandomPolicy(spec.spaces[1], seed), 0.3, seed)
+    seeds = episode_seeds(HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2, seed, n)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
+
+
+def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
+    return budget.eval_episodes or spec.eval_episodes
+
+
+def _record_base(job: Job, inputs: Inputs, cfg: dict) -> dict:
+    return {
+        "method": job.method,
+        "env": job.env_id,
+        "seed": job.seed,
+        "budget": inputs.budget.name,
+        "config": cfg,
+        "expert": inputs.expert_name,
+        "demos": {"source": inputs.demos_source, **demos_mod.summary(inputs.demos)},
+        "command": sys.argv,
+        "versions": versions(),
+        "git_commit": git_commit(),
+    }
+
+
+def _finished(out: Path) -> dict | None:
+    path = out / RECORD
+    return read_json(path) if path.exists() else None
+
+
+def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> dict:
+    """The Expert and Random rows of every table, evaluated like any method."""
+    spec = inputs.spec
+    n_eval = _eval_episodes(spec, inputs.budget)
+    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None}
+    out = run_dir(results, row, job_env, inputs.budget.name, seed, config_hash(cfg))
+    with locked(out / ".lock"):
+        if (done := _finished(out)) is not None:
+            return done
+        return _reference(row, job_env, seed, inputs, cfg, out)
+
+
+def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out: Path) -> dict:
+    spec, n_eval = inputs.spec, cfg["eval_episodes"]
+    policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
+    t0 = time.monotonic()
+    result = evaluate(policy, spec, n_eval, seed)
+    record = _record_base(Job(row, job_env, seed), inputs, cfg)
+    record.update(eval=result.to_dict(), cost={"eval": {"wall_s": time.monotonic() - t0}})
+    write_json(out / RECORD, record)
+    return record
+
+
+def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) -> dict:
+    """One method on one env with one seed; returns its record (the existing one if already finished).
+
+    `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
+    """
+    method = get_method(job.method)
+    budget = inputs.budget
+    if sweep is not None:
+        overrides = {**budget.method_overrides(job.method), sweep["param"]: sweep["value"]}
+        budget = dataclasses.replace(budget, methods={**budget.methods, job.method: overrides})
+    cfg = build_config(method.config_cls, budget.method_overrides(job.method), where=f"method '{job.method}'")
+    key_data = {
+        "method": config_dict(cfg),
+        "eval_episodes": _eval_episodes(inputs.spec, budget),
+        "expert": inputs.expert_name,
+        "demos": inputs.demos_source,
+        "demo_transitions": len(inputs.demos),
+        "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
+        "rl_timesteps": budget.rl_timesteps,
+        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams),
+        **({"sweep": sweep} if sweep is not None else {}),
+    }
+    out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
+    if (done := _finished(out)) is not None:
+        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
+        return done
+    with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
+        if (done := _finished(out)) is not None:
+            return done
+        return _run(job, inputs, results, method, cfg, key_data, out, sweep)
+
+
+def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep) -> dict:
+    budget = inputs.budget
+    for partial in ("work", "tb"):  # left by a killed attempt: start clean
+        shutil.rmtree(out / partial, ignore_errors=True)
+    seed_everything(job.seed)
+    task = Task(
+        spec=inputs.spec,
+        demos=inputs.demos,
+        baseline=baseline(inputs, results) if "baseline" in method.needs else None,
+        device=pick_device(),
+        workdir=out / "work",
+    )
+    run_log = RunLog()
+    learned = method.fit(task, cfg, job.seed, run_log)
+    run_log.stop()
+
+    rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
+    baseline_source = None
+    diagnostics: dict = {}
+    if learned.reward is not None:
+        held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
+        diagnostics = reward_diagnostics(learned.reward, held_out, base, noisy_expert(inputs, results))
+        start = held_out.obs[0]  # an initial state the methods never saw
+        grid = reward_map(learned.reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
+        write_npz(out / "reward_map.npz", grid)
+        baseline_source = str(baseline_path(inputs, results).relative_to(results))
+        rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
+                             tensorboard=str(out / "tb"), algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
+        policy = rl.policy
+        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
+        run_log.curves["rl_true_return"] = rl.curve
+    else:
+        policy = learned.policy
+
+    t0 = time.monotonic()
+    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
+    eval_wall = time.monotonic() - t0
+    write_json(out / "curves.json", run_log.curves)
+    record = _record_base(job, inputs, key_data)
+    record.update(
+        needs=sorted(method.needs),
+        eval=result.to_dict(),
+        diagnostics={**run_log.metrics, **diagnostics},
+        baseline_source=baseline_source,
+        **({"sweep": sweep} if sweep is not None else {}),
+        cost={
+            "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
+            "rl": rl_cost,
+            "eval": {"wall_s": eval_wall},
+        },
+    )
+    write_json(out / RECORD, record)  # last: the run counts as finished only now
+    return record

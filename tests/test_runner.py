@@ -1,0 +1,91 @@
+"""The grid runner: kill -9 and rerun, concurrent runners, and the process and Ray executors agree."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bench.runner import expand
+
+GRID = ["run", "--methods", "bc,constant,solo-irl", "--envs", "CartPole-v1", "--budget", "smoke"]
+
+
+def _bench(args, results: Path, **popen) -> subprocess.Popen:
+    env = {**os.environ, "CI": "true", "BENCH_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "-m", "bench.cli", *args, "--results", str(results)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def _wait(proc: subprocess.Popen, timeout: int = 600) -> None:
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err
+
+
+def _records(results: Path) -> dict[tuple, dict]:
+    out = {}
+    for p in (results / "runs").glob("*/*/*/*/record.json"):
+        rec = json.loads(p.read_text())
+        key = (rec["method"], rec["env"], rec["seed"])
+        assert key not in out, f"two finished runs for {key}"
+        out[key] = {"returns": rec["eval"]["returns"], "mtime": p.stat().st_mtime_ns, "path": p}
+    return out
+
+
+def test_expand_orders_reference_rows_first():
+    jobs = expand(["bc"], ["CartPole-v1"], [0, 1])
+    assert [(j.method, j.seed) for j in jobs] == [("expert", 0), ("random", 0), ("bc", 0), ("expert", 1),
+                                                   ("random", 1), ("bc", 1)]
+
+
+def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
+    clean, killed = tmp_path / "clean", tmp_path / "killed"
+    _wait(_bench([*GRID, "--seeds", "0,1"], clean))
+    proc = _bench([*GRID, "--seeds", "0,1"], killed, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        finished = [k for k in _records(killed) if k[0] not in ("expert", "random")]
+        if finished:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the grid ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    before = _records(killed)
+    assert 0 < len(before) < len(_records(clean))
+    _wait(_bench([*GRID, "--seeds", "0,1"], killed))
+    after, reference = _records(killed), _records(clean)
+    assert after.keys() == reference.keys()
+    for key, rec in before.items():
+        assert after[key]["mtime"] == rec["mtime"], f"{key} was redone"
+    for key, rec in reference.items():
+        assert after[key]["returns"] == rec["returns"], key
+
+
+def test_two_runners_on_one_results_dir(tmp_path):
+    procs = [_bench([*GRID, "--seeds", "0,1"], tmp_path) for _ in range(2)]
+    for p in procs:
+        _wait(p)
+    records = _records(tmp_path)  # asserts one finished run per key
+    assert len(records) == 5 * 2
+    dirs = list((tmp_path / "runs").glob("*/*/*/*"))
+    assert len(dirs) == len(records)  # no second, half-written directory for any run
+
+
+@pytest.mark.slow
+def test_ray_executor_matches_process_executor(tmp_path):
+    pytest.importorskip("ray")
+    grid = ["run", "--methods", "bc,constant", "--envs", "CartPole-v1", "--budget", "smoke", "--seeds", "0,1",
+            "--workers", "2"]
+    _wait(_bench([*grid, "--executor", "process"], tmp_path / "process"))
+    _wait(_bench([*grid, "--executor", "ray"], tmp_path / "ray"))
+    a, b = _records(tmp_path / "process"), _records(tmp_path / "ray")
+    assert a.keys() == b.keys() and len(a) == 8
+    for key in a:
+        assert a[key]["returns"] == b[key]["returns"], key
