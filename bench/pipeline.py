@@ -171,7 +171,9 @@ def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) 
     if sweep is not None:
         overrides = {**budget.method_overrides(job.method), sweep["param"]: sweep["value"]}
         budget = dataclasses.replace(budget, methods={**budget.methods, job.method: overrides})
-    cfg = build_config(method.config_cls, budget.method_overrides(job.method), where=f"method '{job.method}'")
+    overrides = {**budget.method_overrides(getattr(method, "config_from", job.method)),
+                 **budget.method_overrides(job.method)}
+    cfg = build_config(method.config_cls, overrides, where=f"method '{job.method}'")
     key_data = {
         "method": config_dict(cfg),
         "eval_episodes": _eval_episodes(inputs.spec, budget),

@@ -23,9 +23,9 @@ from bench.store import RECORD, atomic_write, versions
 # Our method names → the paper's Table 1 row names.
 PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL", "solo-irl": "SOLO-IRL",
              "bc": "Behavioral cloning", "red": "RED"}
-ROW_ORDER = ("expert", "random", "solo-irl", "logreg-irl", "bc", "red", "gail", "airl", "airl-transfer",
+ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "logreg-irl", "bc", "red", "gail", "airl", "airl-transfer",
              "constant")
-REWARD_METHODS = ("solo-irl", "logreg-irl", "red", "airl-transfer", "constant")
+REWARD_METHODS = ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "airl-transfer", "constant")
 
 
 @dataclass

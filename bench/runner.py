@@ -164,7 +164,8 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
         for seed in seeds:
             for m in methods:
                 method = get_method(m)
-                cfg = build_config(method.config_cls, b.method_overrides(m), where=m)
+                overrides = {**b.method_overrides(getattr(method, "config_from", m)), **b.method_overrides(m)}
+                cfg = build_config(method.config_cls, overrides, where=m)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
                          ("epochs_stage1", "epochs_stage2") if hasattr(cfg, a)]
                 learn = (f"{sum(steps):,} gradient steps" if steps else

@@ -241,3 +241,26 @@ class SoloIRL:
             ).cpu().tolist()
         log.metrics["noise_std"] = noisy.std.cpu().tolist()
         return Learned(reward=StateReward(f, r, v, cfg.gamma, dev), reward_source=cfg.reward_source)
+
+
+@dataclass(frozen=True)
+class SoloIRLVariantConfig(SoloIRLConfig):
+    noisy_negatives: bool = True
+    reward_source: Literal["r", "shaped", "logit"] = "logit"
+
+
+@register
+class SoloIRLNoisyNegatives(SoloIRL):
+    """Not the paper's method: the faithful SOLO-IRL with two named options switched on, reported beside it.
+
+    Why: on the toy ring and on CartPole the faithful f and r̃ rank random-policy states *above* expert ones
+    (the generator's fakes are shrunk toward the data's centre, so "further out" looks real). With the noisy
+    inputs s* + ν as extra negatives, f learns the expert manifold (toy AUC 1.0); r̃ is then only the residual of
+    Eq. (16), so RL trains on the whole D2 logit f + r̃ + γṼ' − Ṽ, as AIRL does.
+    """
+
+    name = "solo-irl-neg"
+    config_cls = SoloIRLVariantConfig
+    config_from = "solo-irl"
+    """Budgets' solo-irl settings apply too (widths, steps), then any solo-irl-neg ones."""
+    description = "Variant (not the paper): SOLO-IRL + noisy negatives, RL on the D2 logit"

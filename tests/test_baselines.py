@@ -87,7 +87,7 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
     assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}
     for r in records:
         assert np.isfinite(r["eval"]["mean"])
-        if r["method"] in ("solo-irl", "logreg-irl", "red", "constant", "airl-transfer"):
+        if r["method"] in ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "constant", "airl-transfer"):
             assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
             assert "auc_reward_expert_vs_random" in r["diagnostics"]
         if r["method"] in ("gail", "airl", "airl-transfer"):
