@@ -26,7 +26,7 @@ from bench.envs import EnvSpec, get_spec
 from bench.evaluate import evaluate
 from bench.experts import ensure_expert, expert_key
 from bench.policies import Policy, RandomPolicy
-from bench.rl import train_on_reward
+from bench.rl import AsTrained, train_on_reward
 from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
 from bench.store import (
     RECORD,
@@ -215,14 +215,15 @@ def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, o
     baseline_source = None
     diagnostics: dict = {}
     if learned.reward is not None:
+        reward = AsTrained(learned.reward, learned.reward_source)  # what RL trains on, diagnosed as such
         held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-        diagnostics = reward_diagnostics(learned.reward, held_out, base, noisy_expert(inputs, results))
+        diagnostics = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results))
         start = held_out.obs[0]  # an initial state the methods never saw
-        grid = reward_map(learned.reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
+        grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
         write_npz(out / "reward_map.npz", grid)
         baseline_source = str(baseline_path(inputs, results).relative_to(results))
-        rl = train_on_reward(inputs.spec, learned.reward, budget.rl_timesteps, job.seed, learned.reward_source,
-                             tensorboard=str(out / "tb"), algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
+        rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
+                             algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
         policy = rl.policy
         rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
         run_log.curves["rl_true_return"] = rl.curve

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,7 +99,9 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
     scores, envs = stats.normalised(recs)
     if not scores:
         return []
-    agg = stats.aggregates(scores)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable: its random_state deprecation
+        agg = stats.aggregates(scores)
     lines = [f"Normalised score (expert = 1, random = 0, per env and seed) over {', '.join(envs)}; 95% "
              "stratified-bootstrap confidence intervals (rliable, 2000 resamples).", "",
              "| method | runs × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|"]
@@ -175,13 +178,14 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     out: list[str] = []
     for env in _envs(recs):
         spec = get_spec(env)
-        solo = _first(recs, "solo-irl", env)
-        if solo and (solo["_dir"] / "curves.json").exists():
-            curves = json.loads((solo["_dir"] / "curves.json").read_text())
-            p = plots.training_dynamics(curves, f"SOLO-IRL {env} seed {solo['seed']}",
-                                        figures / f"dynamics-{budget}-{env}.png")
-            out.append(_img(p, figures, f"Figs 6-7 {env}"))
-        irl = [r for r in (solo, _first(recs, "logreg-irl", env)) if r]
+        irl = [r for r in (_first(recs, m, env) for m in ("solo-irl", "solo-irl-neg", "logreg-irl")) if r]
+        for r in (r for r in irl if r["method"] != "logreg-irl"):  # the methods with generators
+            if (r["_dir"] / "curves.json").exists():
+                curves = json.loads((r["_dir"] / "curves.json").read_text())
+                suffix = "" if r["method"] == "solo-irl" else f"-{r['method']}"
+                p = plots.training_dynamics(curves, f"{r['method']} {env} seed {r['seed']}",
+                                            figures / f"dynamics-{budget}-{env}{suffix}.png")
+                out.append(_img(p, figures, f"Figs 6-7 {env} {r['method']}"))
         base_src = next((r.get("baseline_source") for r in irl if r.get("baseline_source")), None)
         if irl and base_src and (results / base_src).exists():
             i, j = spec.map_dims

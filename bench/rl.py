@@ -37,15 +37,29 @@ def learned_reward(
     return model.shaped(obs, acts, next_obs) + model.state_score(obs)  # type: ignore[attr-defined]
 
 
+class AsTrained:
+    """A reward model seen as RL sees it: `reward` is `learned_reward(model, source, ...)`; other attributes
+    (f's `state_score`, `value`) are the model's. Diagnostics and reward maps use this view too."""
+
+    def __init__(self, model: RewardModel, source: RewardSource = "r") -> None:
+        self.model, self.source = model, source
+
+    def reward(self, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        return learned_reward(self.model, self.source, obs, acts, next_obs)
+
+    def __getattr__(self, name: str):
+        return getattr(self.model, name)
+
+
 class LearnedRewardVecEnv(VecEnvWrapper):
-    """Replaces rewards with `learned_reward(model, source, s_t, a_t, s_{t+1})`, one batched call per step.
+    """Replaces rewards with `model.reward(s_t, a_t, s_{t+1})`, one batched call per step.
 
     At an episode end s_{t+1} is the true final observation (SB3 puts the reset observation in `obs`).
     """
 
-    def __init__(self, venv: VecEnv, model: RewardModel, source: RewardSource = "r") -> None:
+    def __init__(self, venv: VecEnv, model: RewardModel) -> None:
         super().__init__(venv)
-        self.model, self.source = model, source
+        self.model = model
         self.last_obs: np.ndarray | None = None
         self.last_actions: np.ndarray | None = None
 
@@ -63,7 +77,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         for i, done in enumerate(dones):
             if done and "terminal_observation" in infos[i]:
                 next_obs[i] = infos[i]["terminal_observation"]
-        rewards = learned_reward(self.model, self.source, self.last_obs, self.last_actions, next_obs).astype(np.float32)
+        rewards = np.asarray(self.model.reward(self.last_obs, self.last_actions, next_obs), dtype=np.float32)
         for i, info in enumerate(infos):
             info["true_reward"] = float(true_rewards[i])
         self.last_obs = obs
@@ -93,13 +107,13 @@ class RLResult:
 
 
 def train_on_reward(
-    spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, source: RewardSource = "r",
-    tensorboard: str | None = None, algo: AlgoSpec | None = None,
+    spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, tensorboard: str | None = None,
+    algo: AlgoSpec | None = None,
 ) -> RLResult:
     """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward; evaluated elsewhere."""
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
-    env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model, source)
+    env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model)
     agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",
                         tensorboard=tensorboard)
     curve = _TrueReturnCurve()
