@@ -174,8 +174,14 @@ def run(
             progress.console.print(line(rec))
             progress.advance(tasks["runs"])
 
+        stage = progress.add_task("stage", total=None, visible=False)
+
+        def on_stage(name: str, total: int | None, done: int) -> None:  # the running job's stage (inline)
+            # A stage without a step count (learning, evaluation) shows as 0/1 until the next stage starts.
+            progress.update(stage, description=f"  {name}", total=total or 1, completed=done, visible=True)
+
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
-                 **grid_args)
+                 on_stage=on_stage, **grid_args)
 
 
 PARAM_ALIASES = {"noise.std": "noise_std"}

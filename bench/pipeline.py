@@ -13,6 +13,7 @@ import logging
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -161,7 +162,17 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
     return record
 
 
-def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) -> dict:
+StageHook = Callable[[str, int | None, int], None]
+"""(stage name, total steps or None, steps done): how a job reports its progress to an inline progress bar."""
+
+
+def _no_stage(name: str, total: int | None, done: int) -> None:
+    return None
+
+
+def run_job(
+    job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = _no_stage
+) -> dict:
     """One method on one env with one seed; returns its record (the existing one if already finished).
 
     `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
@@ -192,10 +203,12 @@ def run_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None) 
     with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
         if (done := _finished(out)) is not None:
             return done
-        return _run(job, inputs, results, method, cfg, key_data, out, sweep)
+        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage)
 
 
-def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep) -> dict:
+def _run(
+    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook
+) -> dict:
     budget = inputs.budget
     for partial in ("work", "tb"):  # left by a killed attempt: start clean
         shutil.rmtree(out / partial, ignore_errors=True)
@@ -208,6 +221,7 @@ def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, o
         workdir=out / "work",
     )
     run_log = RunLog()
+    on_stage(f"{job.method}: learning", None, 0)
     learned = method.fit(task, cfg, job.seed, run_log)
     run_log.stop()
 
@@ -223,7 +237,8 @@ def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, o
         write_npz(out / "reward_map.npz", grid)
         baseline_source = str(baseline_path(inputs, results).relative_to(results))
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
-                             algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams))
+                             algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams),
+                             on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done))
         policy = rl.policy
         rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
         run_log.curves["rl_true_return"] = rl.curve
@@ -231,6 +246,7 @@ def _run(job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, o
         policy = learned.policy
 
     t0 = time.monotonic()
+    on_stage(f"{job.method}: evaluation", None, 0)
     result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
     eval_wall = time.monotonic() - t0
     write_json(out / "curves.json", run_log.curves)

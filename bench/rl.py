@@ -10,6 +10,7 @@ Learning curves record the *true* episode returns (SB3's Monitor sits below the 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -85,16 +86,21 @@ class LearnedRewardVecEnv(VecEnvWrapper):
 
 
 class _TrueReturnCurve(BaseCallback):
-    """(env steps, true episode return) for every finished training episode, from SB3's Monitor infos."""
+    """(env steps, true episode return) for every finished training episode, from SB3's Monitor infos; reports
+    progress to `on_progress(done, total)` every 1% of the run."""
 
-    def __init__(self) -> None:
+    def __init__(self, total: int, on_progress: Callable[[int, int], None] | None) -> None:
         super().__init__()
         self.points: list[tuple[int, float]] = []
+        self.total, self.on_progress, self.every, self.last = total, on_progress, max(total // 100, 1), 0
 
     def _on_step(self) -> bool:
         for info in self.locals.get("infos", []):
             if "episode" in info:
                 self.points.append((self.num_timesteps, float(info["episode"]["r"])))
+        if self.on_progress and self.num_timesteps - self.last >= self.every:
+            self.last = self.num_timesteps
+            self.on_progress(self.num_timesteps, self.total)
         return True
 
 
@@ -108,7 +114,7 @@ class RLResult:
 
 def train_on_reward(
     spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, tensorboard: str | None = None,
-    algo: AlgoSpec | None = None,
+    algo: AlgoSpec | None = None, on_progress: Callable[[int, int], None] | None = None,
 ) -> RLResult:
     """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward; evaluated elsewhere."""
     algo = algo or spec.rl
@@ -116,7 +122,7 @@ def train_on_reward(
     env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model)
     agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",
                         tensorboard=tensorboard)
-    curve = _TrueReturnCurve()
+    curve = _TrueReturnCurve(steps, on_progress)
     t0 = time.monotonic()
     agent.learn(steps, callback=curve)
     wall = time.monotonic() - t0

@@ -8,6 +8,7 @@ numbers. Jobs already finished are skipped by `bench.pipeline`; a rerun after a 
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 from collections.abc import Callable, Iterable
@@ -19,7 +20,7 @@ from typing import Any, Literal
 
 from bench.config import Budget
 from bench.errors import BenchError
-from bench.pipeline import REFERENCE_ROWS, Job, prepare, run_job, run_reference
+from bench.pipeline import REFERENCE_ROWS, Job, StageHook, prepare, run_job, run_reference
 
 log = logging.getLogger(__name__)
 
@@ -56,13 +57,13 @@ def prepare_env(env_id: str, grid: GridSpec) -> str:
     return env_id
 
 
-def execute(job: Job, grid: GridSpec) -> dict:
-    """Phase 2: one job; returns its record."""
+def execute(job: Job, grid: GridSpec, on_stage: StageHook | None = None) -> dict:
+    """Phase 2: one job; returns its record. `on_stage` (inline only) receives the job's stage progress."""
     _set_threads(grid.threads)
     inputs = prepare(job.env_id, grid.budget, grid.results, grid.demos_file)
     if job.method in REFERENCE_ROWS:
         return run_reference(job.method, job.env_id, job.seed, inputs, grid.results)
-    return run_job(job, inputs, grid.results)
+    return run_job(job, inputs, grid.results, on_stage=on_stage or (lambda *a: None))
 
 
 def _inline(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: str | None):
@@ -122,6 +123,7 @@ def run_grid(
     threads: int = 0,
     on_record: Callable[[dict], Any] | None = None,
     on_phase: Callable[[str, int], Any] | None = None,
+    on_stage: StageHook | None = None,
 ) -> list[dict]:
     """Run every job; records come back in completion order (sorted into grid order at the end)."""
     if executor not in EXECUTORS:
@@ -140,7 +142,8 @@ def run_grid(
     if on_phase:
         on_phase("runs", len(jobs))
     records = []
-    for record in run(execute, jobs, grid, workers, ray_address):
+    job_fn = functools.partial(execute, on_stage=on_stage) if executor == "inline" and on_stage else execute
+    for record in run(job_fn, jobs, grid, workers, ray_address):
         records.append(record)
         if on_record:
             on_record(record)
