@@ -210,8 +210,8 @@ def _run(
     job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook
 ) -> dict:
     budget = inputs.budget
-    for partial in ("work", "tb"):  # left by a killed attempt: start clean
-        shutil.rmtree(out / partial, ignore_errors=True)
+    # TensorBoard logs of a killed attempt would mix with this one's; work/ keeps the methods' checkpoints.
+    shutil.rmtree(out / "tb", ignore_errors=True)
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,

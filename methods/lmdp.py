@@ -7,10 +7,13 @@ Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 from torch import nn
 
+from bench.store import atomic_write
 from methods.nets import table4_mlp
 
 
@@ -66,3 +69,40 @@ class StateReward:
 
     def value(self, obs: np.ndarray) -> np.ndarray:
         return self._net(self.v, obs)
+
+
+class Checkpoint:
+    """Resumable reward learning: every module, optimiser, RNG and curve so far, in one file, every `every`
+    steps. Restored exactly, a killed fit continues to the same networks an uninterrupted one reaches."""
+
+    def __init__(self, path: Path | None, every: int, generators: dict[str, torch.Generator]) -> None:
+        self.path, self.every, self.generators = path, every, generators
+        self.state = torch.load(path, weights_only=True) if path is not None and path.exists() else None
+
+    def resume(self, stage: str, modules: dict, log) -> int:
+        """The step `stage` starts at: 0, where the checkpoint stopped, or the end if it was past `stage`."""
+        if self.state is None or self.state["stage"] < stage:  # "stage1" < "stage2"
+            return 0
+        for name, module in modules.items():
+            if name in self.state["modules"]:  # a finished stage's optimisers are not kept
+                module.load_state_dict(self.state["modules"][name])
+        if self.state["stage"] > stage:
+            return self.state["totals"][stage]
+        for name, gen in self.generators.items():
+            gen.set_state(self.state["rng"][name])
+        torch.set_rng_state(self.state["rng"]["torch"])  # dropout masks
+        log.curves.clear()
+        log.curves.update({k: [tuple(p) for p in v] for k, v in self.state["curves"].items()})
+        return self.state["step"]
+
+    def step(self, stage: str, done: int, totals: dict[str, int], modules: dict, log) -> None:
+        if self.path is None or (done % self.every and done != totals[stage]):
+            return
+        state = {
+            "stage": stage, "step": done, "totals": totals,
+            "modules": {k: m.state_dict() for k, m in modules.items()},
+            "rng": {**{k: g.get_state() for k, g in self.generators.items()}, "torch": torch.get_rng_state()},
+            "curves": {k: [list(p) for p in v] for k, v in log.curves.items()},
+        }
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.path, lambda tmp: torch.save(state, tmp))

@@ -29,7 +29,7 @@ from torch import nn
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import ExpertSampler, StateReward, d2_logit, scalar_net
+from methods.lmdp import Checkpoint, ExpertSampler, StateReward, d2_logit, scalar_net
 from methods.nets import PAPER_DROPOUT
 
 
@@ -69,6 +69,8 @@ class SoloIRLConfig:
     """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
     reward_source: Literal["r", "shaped", "logit"] = "r"
     """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    checkpoint_every: int = 1000
+    """Save the whole training state every this many steps (resumable reward learning)."""
     amp: Literal["off", "bf16"] = "off"
     """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
     log_every: int = 10
@@ -162,14 +164,19 @@ class SoloIRL:
             return torch.autocast(dev.type, dtype=torch.bfloat16, enabled=cfg.amp == "bf16")
 
         noisy = Noise(task.spec.noise, n, cfg.noise_std, dev, seed + 1)
+        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
+        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
+        totals = {"stage1": steps1, "stage2": steps2}
+        ckpt = Checkpoint(task.workdir / "solo_irl.pt" if task.workdir else None, cfg.checkpoint_every,
+                          {"sampler": sampler.gen, "noise": noisy.gen})
 
         # ---- Stage 1: D1 = σ(f(s)) against G1 = R1 (Algorithm 1, lines 1–8) ----
         f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
         r1 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
         opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f)
         opt_r1 = torch.optim.Adam(r1.parameters(), lr=cfg.lr_gen)
-        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
-        for step in range(steps1):
+        stage1 = {"f": f, "r1": r1, "opt_f": opt_f, "opt_r1": opt_r1}
+        for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s_true, _ = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)
             with autocast():
@@ -190,6 +197,7 @@ class SoloIRL:
             if step % cfg.log_every == 0 or step == steps1 - 1:
                 log.log(step, stage1_d_true=d_true.mean().item(), stage1_d_fake=d_fake.mean().item(),
                         stage1_loss_d=loss_d.item(), stage1_loss_g=loss_g.item(), stage1_rec=loss_rec.item())
+            ckpt.step("stage1", step + 1, totals, stage1, log)
 
         # ---- Stage 2: f frozen; D2 = σ(f + r̃ + γṼ' − Ṽ) against G2 = (R2, R3) (lines 9–18) ----
         f.eval().requires_grad_(False)  # line 11: disable f updates (and its dropout)
@@ -201,8 +209,8 @@ class SoloIRL:
             [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}]
         )
         opt_g2 = torch.optim.Adam([*r2.parameters(), *r3.parameters()], lr=cfg.lr_gen)
-        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
-        for step in range(steps2):
+        stage2 = {"f": f, "r1": r1, "r": r, "v": v, "r2": r2, "r3": r3, "opt_d2": opt_d2, "opt_g2": opt_g2}
+        for step in range(ckpt.resume("stage2", stage2, log), steps2):
             s_true, s_next_true = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
             with autocast():
@@ -228,6 +236,7 @@ class SoloIRL:
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 log.log(step, stage2_d_true=d_true.mean().item(), stage2_d_fake=d_fake.mean().item(),
                         stage2_loss_d=loss_d.item(), stage2_loss_g=loss_g.item(), stage2_rec=loss_rec.item())
+            ckpt.step("stage2", step + 1, totals, stage2, log)
 
         # Diagnostics: do the generators' fakes spread like the expert data, per dimension?
         with torch.no_grad():

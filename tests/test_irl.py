@@ -121,3 +121,44 @@ def test_learned_reward_wrapper_batches_and_uses_the_final_observation():
         if dones.any():
             break
     assert dones.any()
+
+
+class _KillAt(RunLog):
+    """A RunLog that dies (as a kill would) when a given curve reaches a given step."""
+
+    def __init__(self, key: str, step: int) -> None:
+        super().__init__()
+        self.key, self.at = key, step
+
+        self.logged: dict[str, list[int]] = {}
+
+    def log(self, step: int, **values: float) -> None:
+        if self.key in values and step == self.at:
+            raise KeyboardInterrupt
+        for k in values:
+            self.logged.setdefault(k, []).append(step)
+        super().log(step, **values)
+
+
+@pytest.mark.parametrize("stage", ["stage1", "stage2"])
+def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage):
+    demos = ring(5, 20, seed=0)
+    cfg = get_method("solo-irl").config_cls(**{**SOLO_SMALL, "epochs_stage1": 2, "epochs_stage2": 2,
+                                               "steps_per_epoch_stage1": 20, "steps_per_epoch_stage2": 20,
+                                               "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10})
+    method, x = get_method("solo-irl"), far_from_ring(50, seed=3)
+
+    def fit(workdir, log):
+        return method.fit(Task(toy_spec(0.3), demos, None, CPU, workdir), cfg, 7, log).reward
+
+    clean_log = RunLog()
+    clean = fit(tmp_path / "clean", clean_log)
+    with pytest.raises(KeyboardInterrupt):
+        fit(tmp_path / "killed", _KillAt(f"{stage}_d_true", 30))
+    resumed_log = _KillAt("none", -1)
+    resumed = fit(tmp_path / "killed", resumed_log)
+    np.testing.assert_array_equal(clean.reward(x, None, x), resumed.reward(x, None, x))
+    assert resumed_log.curves["stage2_loss_d"] == clean_log.curves["stage2_loss_d"]
+    # It continued from the checkpoint (step 30 of the killed stage), it did not start again.
+    first = {k: steps[0] for k, steps in resumed_log.logged.items()}
+    assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
