@@ -98,21 +98,24 @@ def baseline(inputs: Inputs, results: Path) -> Demonstrations:
     return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
 
 
-def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
-    """Expert episodes no method saw (their own seed range), for the reward diagnostics."""
+def _diagnostic_demos(inputs: Inputs, results: Path, source: str, policy: Policy, seed_base: int) -> Demonstrations:
+    """A few episodes (cached) with seeds of their own range, which no method saw: for the reward diagnostics."""
     spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, f"heldout-{inputs.expert_name}", n, seed)
-    seeds = episode_seeds(HELD_OUT_SEED_BASE, seed, n)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(inputs.expert, spec, n, seeds))
+    path = demos_mod.demo_path(results, spec.env_id, f"{source}-{inputs.expert_name}", n, seed)
+    seeds = episode_seeds(seed_base, seed, n)
+    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
+
+
+def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
+    """Expert episodes no method saw."""
+    return _diagnostic_demos(inputs, results, "heldout", inputs.expert, HELD_OUT_SEED_BASE)
 
 
 def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
     """The expert taking a random action 30% of the time: states between expert and random, true rewards."""
-    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, f"noisy-{inputs.expert_name}", n, seed)
-    policy = NoisyPolicy(inputs.expert, RandomPolicy(spec.spaces[1], seed), 0.3, seed)
-    seeds = episode_seeds(HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2, seed, n)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
+    seed = inputs.budget.expert_seed
+    policy = NoisyPolicy(inputs.expert, RandomPolicy(inputs.spec.spaces[1], seed), 0.3, seed)
+    return _diagnostic_demos(inputs, results, "noisy", policy, HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2)
 
 
 def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
