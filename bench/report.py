@@ -258,12 +258,32 @@ def deviations(records: list[dict]) -> list[str]:
         cfg = r.get("config", {}).get("method")
         if cls is None or not isinstance(cfg, dict):
             continue
-        default = dataclasses.asdict(cls.config_cls())
+        paper_cls = methods.get(getattr(cls, "config_from", r["method"]), cls).config_cls  # variants vs the paper
+        default = dataclasses.asdict(paper_cls())
         for k, v in cfg.items():
             d = default.get(k)
             if (list(d) if isinstance(d, tuple) else d) != v:
                 diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {d})")
-    return [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
+    lines = [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
+    return budget_deviations(sorted({r["budget"] for r in records})) + lines
+
+
+def budget_deviations(budgets: list[str]) -> list[str]:
+    """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...)."""
+    from bench.config import load_budget
+
+    paper = load_budget("paper")
+    out = []
+    for name in budgets:
+        if name == "paper":
+            continue
+        b = load_budget(name)
+        fields = [f.name for f in dataclasses.fields(b) if f.name not in ("name", "description", "methods")]
+        diffs = [f"`{f}` = {getattr(b, f)} (paper {getattr(paper, f) or 'env spec'})" for f in fields
+                 if getattr(b, f) != getattr(paper, f)]
+        if diffs:
+            out.append(f"- `{name}` pipeline: " + ", ".join(diffs))
+    return out
 
 
 def build(results: Path, figures: Path) -> tuple[str, list[str]]:
@@ -300,7 +320,9 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
               *(deviations(got.records) or ["- none"]), "",
               "SOLO-IRL ambiguities the paper leaves open, each a named config field (methods/solo_irl.py):", "",
-              "> " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), ""]
+              "> Ambiguities " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), "",
+              "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3) at the budget's "
+              "step count; experts use settings that reach expert level on this stack (score cards name them)."]
     if got.problems:
         parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
     parts += ["## Library versions (of this report's process)", "", *[f"- {k}: {v}" for k, v in versions().items()],
