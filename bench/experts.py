@@ -23,7 +23,7 @@ from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.policies import SB3Policy
 from bench.seeding import seed_everything
-from bench.store import atomic_write, config_hash, read_json, versions, write_json
+from bench.store import atomic_write, config_hash, locked, read_json, versions, write_json
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +91,15 @@ class _Checkpoint(BaseCallback):
 
 
 def train_expert(key: ExpertKey, results: Path, eval_episodes: int, progress: bool = False) -> dict:
-    """Train the expert (or continue a killed run), save it, score it; returns the score card."""
+    """Train the expert (or continue a killed run), save it, score it; returns the score card.
+
+    Holds the expert directory's lock throughout: a second trainer (another grid, `bench experts train`) waits,
+    then finds the finished expert."""
+    with locked(key.dir(results) / ".lock"):
+        return _train(key, results, eval_episodes, progress)
+
+
+def _train(key: ExpertKey, results: Path, eval_episodes: int, progress: bool) -> dict:
     out = key.dir(results)
     if (out / "scorecard.json").exists() and (out / "model.zip").exists():
         log.info("expert %s/%s already trained", key.spec.env_id, key.name)

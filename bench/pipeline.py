@@ -8,7 +8,6 @@ grid, evaluated under the same protocol. A job holds its run directory's lock wh
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import shutil
 import sys
@@ -74,8 +73,7 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     budget = budget.for_env(env_id)
     user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
     key = expert_key(spec, budget)
-    with locked(key.dir(results) / ".lock"):
-        expert = ensure_expert(key, results, _eval_episodes(spec, budget))
+    expert = ensure_expert(key, results, _eval_episodes(spec, budget))  # trains under the expert's lock
     if user_demos is not None:
         demos, source = user_demos, str(demos_file)
     else:
@@ -165,6 +163,15 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
     return record
 
 
+def method_config(name: str, budget: Budget, extra: dict | None = None):
+    """The method's config under a budget: paper defaults, then the budget's table for the method it derives
+    from (`config_from`, for variants), then its own table, then `extra` (a sweep point)."""
+    method = get_method(name)
+    overrides = {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name),
+                 **(extra or {})}
+    return build_config(method.config_cls, overrides, where=f"method '{name}'")
+
+
 StageHook = Callable[[str, int | None, int], None]
 """(stage name, total steps or None, steps done): how a job reports its progress to an inline progress bar."""
 
@@ -182,12 +189,7 @@ def run_job(
     """
     method = get_method(job.method)
     budget = inputs.budget
-    if sweep is not None:
-        overrides = {**budget.method_overrides(job.method), sweep["param"]: sweep["value"]}
-        budget = dataclasses.replace(budget, methods={**budget.methods, job.method: overrides})
-    overrides = {**budget.method_overrides(getattr(method, "config_from", job.method)),
-                 **budget.method_overrides(job.method)}
-    cfg = build_config(method.config_cls, overrides, where=f"method '{job.method}'")
+    cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
     key_data = {
         "method": config_dict(cfg),
         "eval_episodes": _eval_episodes(inputs.spec, budget),

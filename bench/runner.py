@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 from bench.config import Budget
 from bench.errors import BenchError
-from bench.pipeline import REFERENCE_ROWS, Job, StageHook, prepare, run_job, run_reference
+from bench.pipeline import REFERENCE_ROWS, Job, StageHook, method_config, prepare, run_job, run_reference
 
 log = logging.getLogger(__name__)
 
@@ -153,7 +153,6 @@ def run_grid(
 
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget) -> list[dict]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps."""
-    from bench.config import build_config
     from bench.envs import get_spec
     from bench.experts import expert_key
     from methods import get_method
@@ -166,9 +165,7 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                      "work": f"{key.timesteps:,} env steps ({key.algo.algo})"})
         for seed in seeds:
             for m in methods:
-                method = get_method(m)
-                overrides = {**b.method_overrides(getattr(method, "config_from", m)), **b.method_overrides(m)}
-                cfg = build_config(method.config_cls, overrides, where=m)
+                method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
                          ("epochs_stage1", "epochs_stage2") if hasattr(cfg, a)]
                 learn = (f"{sum(steps):,} gradient steps" if steps else
