@@ -326,17 +326,18 @@ def perf(
     console.print(f"device {res['device']}, {res['threads']} threads; |S| = {res['obs_dim']}, width {hidden}, "
                   f"batch {batch}")
     table = Table("", "matmul peak", "SOLO-IRL step", "achieved", "÷ own peak", "÷ bf16 peak")
-    for amp, name in (("off", "fp32"), ("bf16", "bf16")):
-        s = res[f"solo_{amp}"]
+    for name in perf_mod.VARIANTS:
+        s = res[f"solo_{name}"]
+        peak = res[f"peak_{s['peak']}"]
         table.add_row(
-            name, f"{res[f'peak_{name}'] / 1e9:.0f} GFLOP/s", f"{s['seconds_per_step'] * 1e3:.1f} ms",
-            f"{s['flops'] / 1e9:.0f} GFLOP/s", f"{s['flops'] / res[f'peak_{name}']:.2f}",
-            f"{s['flops'] / res['peak_bf16']:.2f}",
+            name, f"{peak / 1e9:.0f} GFLOP/s ({s['peak']})", f"{s['seconds_per_step'] * 1e3:.1f} ms",
+            f"{s['flops'] / 1e9:.0f} GFLOP/s", f"{s['flops'] / peak:.2f}", f"{s['flops'] / res['peak_bf16']:.2f}",
         )
     console.print(table)
     agree = res["agreement"]
-    console.print(f"loss curves, mean |Δ|: bf16 vs fp32 {agree['bf16_vs_fp32']:.4f}, "
-                  f"fp32 seed 0 vs seed 1 {agree['seed_vs_seed']:.4f} (width 256, batch 256)")
+    console.print(f"loss curves, mean |Δ| from fp32 seed 0: bf16 {agree['bf16_vs_fp32']:.4f}, bf16+bits16 "
+                  f"{agree['bf16_bits16_vs_fp32']:.4f}, fp32 seed 1 {agree['seed_vs_seed']:.4f} (the noise; width "
+                  f"{min(hidden, 256)}, batch {min(batch, 256)})")
 
 
 def _print_cards(cards: list[dict]) -> None:

@@ -180,3 +180,25 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
 def config_dict(cfg: Any) -> dict[str, Any]:
     """A config dataclass as JSON-ready data (tuples become lists)."""
     return dataclasses.asdict(cfg)
+
+
+def not_in_run_key(default: Any) -> Any:
+    """A config field that cannot change a result (e.g. how often to checkpoint): left out of the run key, so
+    changing it neither reruns nor orphans finished runs."""
+    return field(default=default, metadata={"run_key": "never"})
+
+
+def option_added_later(default: Any) -> Any:
+    """A config field added after results were recorded, whose default keeps the old behaviour: it enters the
+    run key only when set away from its default, so adding it leaves finished runs where they are."""
+    return field(default=default, metadata={"run_key": "if_changed"})
+
+
+def run_key_config(cfg: Any) -> dict[str, Any]:
+    """The part of a config that identifies a run (see `not_in_run_key`, `option_added_later`)."""
+    out = config_dict(cfg)
+    for f in dataclasses.fields(cfg):
+        rule = f.metadata.get("run_key")
+        if rule == "never" or (rule == "if_changed" and getattr(cfg, f.name) == f.default):
+            del out[f.name]
+    return out

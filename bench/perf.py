@@ -4,8 +4,10 @@ both measured in the same run (the machine is noisy; only ratios within one run 
 - peak: best-of-rounds FLOP/s of a square matmul, fp32 and bf16;
 - SOLO-IRL: FLOPs per training step counted by torch's FlopCounterMode on the real `fit`, divided by the wall
   time per step of the real `fit` (|S| = 24 as BipedalWalker, Table 4 widths, batch 1024);
-- bf16 agreement: the loss curves of fp32 and bf16 runs from the same seed differ by no more than two fp32 runs
-  with different seeds do ("within noise").
+- variants: fp32; bf16 autocast; bf16 autocast with `dropout_masks="bits16"` (the same dropout, masks drawn
+  faster: methods.nets.Bits16Dropout);
+- agreement: the loss curves of each variant differ from fp32 by no more than two fp32 runs with different seeds
+  do ("within noise").
 """
 
 from __future__ import annotations
@@ -90,7 +92,8 @@ def solo_throughput(task: Task, cfg, steps: int) -> Throughput:
 
 
 def loss_agreement(task: Task, cfg, steps: int) -> dict[str, float]:
-    """Mean |Δ| of the logged losses: bf16 vs fp32 (same seed), and fp32 seed 0 vs fp32 seed 1 (the noise)."""
+    """Mean |Δ| of the logged losses against fp32 seed 0: bf16 (same seed), bf16 with bits16 dropout masks
+    (another mask stream), and fp32 seed 1 (the noise a change must stay within)."""
     short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
                     steps_per_epoch_stage2=steps, log_every=1)
     keys = ("stage1_loss_d", "stage1_loss_g", "stage2_loss_d", "stage2_loss_g")
@@ -100,10 +103,22 @@ def loss_agreement(task: Task, cfg, steps: int) -> dict[str, float]:
         return np.concatenate([[v for _, v in log.curves[k]] for k in keys])
 
     fp32 = curves(replace(short, amp="off"), 0)
+
+    def gap(c, seed=0):
+        return float(np.mean(np.abs(curves(c, seed) - fp32)))
+
     return {
-        "bf16_vs_fp32": float(np.mean(np.abs(curves(replace(short, amp="bf16"), 0) - fp32))),
-        "seed_vs_seed": float(np.mean(np.abs(curves(replace(short, amp="off"), 1) - fp32))),
+        "bf16_vs_fp32": gap(replace(short, amp="bf16")),
+        "bf16_bits16_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16")),
+        "seed_vs_seed": gap(replace(short, amp="off"), 1),
     }
+
+
+VARIANTS = {  # name: (amp, dropout masks)
+    "fp32": ("off", "torch"),
+    "bf16": ("bf16", "torch"),
+    "bf16+bits16": ("bf16", "bits16"),
+}
 
 
 def run(obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10, agreement_steps: int = 200,
@@ -115,10 +130,10 @@ def run(obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 1
                  "batch": batch}
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
         out[f"peak_{name}"] = matmul_peak(dtype, device)
-    for amp in ("off", "bf16"):
-        tp = solo_throughput(task, replace(base, amp=amp), steps)
-        out[f"solo_{amp}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
-                              "flops": tp.flops}
-    small = replace(base, hidden=256, gen_hidden=256, batch_size=256)
+    for name, (amp, masks) in VARIANTS.items():
+        tp = solo_throughput(task, replace(base, amp=amp, dropout_masks=masks), steps)
+        out[f"solo_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
+                               "flops": tp.flops, "peak": "fp32" if amp == "off" else "bf16"}
+    small = replace(base, hidden=min(hidden, 256), gen_hidden=min(hidden, 256), batch_size=min(batch, 256))
     out["agreement"] = loss_agreement(task, small, agreement_steps)
     return out

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import demos as demos_mod
-from bench.config import Budget, build_config, config_dict
+from bench.config import Budget, build_config, config_dict, run_key_config
 from bench.demos import Demonstrations
 from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.envs import EnvSpec, get_spec
@@ -191,7 +191,7 @@ def run_job(
     budget = inputs.budget
     cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
     key_data = {
-        "method": config_dict(cfg),
+        "method": run_key_config(cfg),
         "eval_episodes": _eval_episodes(inputs.spec, budget),
         "expert": inputs.expert_name,
         "demos": inputs.demos_source,
@@ -255,7 +255,7 @@ def _run(
     result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
     eval_wall = time.monotonic() - t0
     write_json(out / "curves.json", run_log.curves)
-    record = _record_base(job, inputs, key_data)
+    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)})  # the full config
     record.update(
         needs=sorted(method.needs),
         eval=result.to_dict(),

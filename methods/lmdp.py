@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from bench.store import atomic_write
-from methods.nets import table4_mlp
+from methods.nets import DropoutMasks, table4_mlp
 
 
 def d2_logit(
@@ -24,9 +24,9 @@ def d2_logit(
     return (f(s) + r(s) + gamma * v(s_next) - v(s)).squeeze(-1)
 
 
-def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...]) -> nn.Module:
+def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...], masks: DropoutMasks = "torch") -> nn.Module:
     """f, r̃ or Ṽ: the Table 4 network with one output."""
-    return table4_mlp(n_in, 1, hidden, dropout)
+    return table4_mlp(n_in, 1, hidden, dropout, masks)
 
 
 class ExpertSampler:

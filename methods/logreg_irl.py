@@ -23,10 +23,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from bench.config import option_added_later
 from methods import register
 from methods.base import Learned, RunLog, Task
 from methods.lmdp import StateReward, d2_logit, scalar_net
-from methods.nets import PAPER_DROPOUT
+from methods.nets import PAPER_DROPOUT, DropoutMasks
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ class LogRegIRLConfig:
     batching: Literal["balanced", "pooled"] = "balanced"
     reward_source: Literal["r", "shaped", "logit"] = "r"
     """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    dropout_masks: DropoutMasks = option_added_later("torch")
+    """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
     log_every: int = 10
 
 
@@ -123,7 +126,7 @@ class LogRegIRL:
         data = _LabelledSampler(task.demos, task.baseline, cfg.batching, dev, seed)
 
         # ---- Stage 1: D1 = σ(f(s)), cross-entropy L1 (Eq. 15) ----
-        f = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
+        f = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
         opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f, weight_decay=cfg.weight_decay)
         steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
         for step in range(steps1):
@@ -140,8 +143,8 @@ class LogRegIRL:
 
         # ---- Stage 2: f frozen, D2 = σ(f + r̃ + γṼ' − Ṽ), cross-entropy L2 (Eq. 18) ----
         f.eval().requires_grad_(False)
-        r = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
-        v = scalar_net(n, cfg.hidden, cfg.disc_dropout).to(dev)
+        r = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
+        v = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
         opt = torch.optim.Adam(
             [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}],
             weight_decay=cfg.weight_decay,

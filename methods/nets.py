@@ -8,14 +8,52 @@ probability), so the paper's (0.0, 0.7, 0.7, 0.0) drops after hidden layers 2 an
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
 import torch
 from torch import nn
 
 PAPER_DROPOUT = (0.0, 0.7, 0.7, 0.0)
 
+DropoutMasks = Literal["torch", "bits16"]
+"""How dropout draws its masks: "torch" = nn.Dropout (Bernoulli draws); "bits16" = `Bits16Dropout`."""
 
-def table4_mlp(n_in: int, n_out: int, hidden: int, dropout: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> nn.Sequential:
+
+class Bits16Dropout(nn.Module):
+    """Dropout whose mask comes from 16-bit uniform integers, four per 64-bit random draw.
+
+    Why: torch's CPU dropout draws one Bernoulli variable at a time, ~11 ms for a 1024x1024 activation, five
+    times a bf16 matmul of that size; this draws the same mask in ~4 ms (`bench perf` measures the effect on a
+    SOLO-IRL step). A unit is dropped when its integer u in [0, 2^16) is below round(p * 2^16), so the drop
+    probability is p to within 2^-17 (0.7 -> 0.699997); kept units are scaled by 1 / (1 - p) as nn.Dropout does.
+    The masks come from torch's global generator like nn.Dropout's, but as another stream: same distribution,
+    different numbers.
+    """
+
+    def __init__(self, p: float) -> None:
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = p
+        self.threshold = round(p * 2**16) - 2**15  # compared with the bits read as signed int16
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return h
+        n = h.numel()
+        # All 64 bits uniform (a bare random_() leaves the sign bit 0, which would bias every fourth lane).
+        bits = torch.empty((n + 3) // 4, dtype=torch.int64, device=h.device).random_(-(2**63), 2**63 - 1)
+        keep = bits.view(torch.int16)[:n].view(h.shape) >= self.threshold
+        return h * (keep.to(h.dtype) * (1.0 / (1.0 - self.p)))
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
+
+
+def table4_mlp(
+    n_in: int, n_out: int, hidden: int, dropout: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    masks: DropoutMasks = "torch",
+) -> nn.Sequential:
     if len(dropout) != 4:
         raise ValueError(f"Table 4 networks have 4 layers, got {len(dropout)} dropout probabilities")
     sizes = [n_in, hidden, hidden, hidden, n_out]
@@ -25,7 +63,7 @@ def table4_mlp(n_in: int, n_out: int, hidden: int, dropout: Sequence[float] = (0
         if i < 3:
             layers.append(nn.LeakyReLU())
         if dropout[i] > 0:
-            layers.append(nn.Dropout(dropout[i]))
+            layers.append(nn.Dropout(dropout[i]) if masks == "torch" else Bits16Dropout(dropout[i]))
     return nn.Sequential(*layers)
 
 

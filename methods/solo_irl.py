@@ -19,6 +19,7 @@ mode once frozen, `normalize_obs` (off: raw observations).
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass
 from typing import Literal
 
@@ -26,11 +27,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from bench.config import not_in_run_key, option_added_later
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, RunLog, Task
 from methods.lmdp import Checkpoint, ExpertSampler, StateReward, d2_logit, scalar_net
-from methods.nets import PAPER_DROPOUT
+from methods.nets import PAPER_DROPOUT, DropoutMasks
 
 
 @dataclass(frozen=True)
@@ -69,10 +71,12 @@ class SoloIRLConfig:
     """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
     reward_source: Literal["r", "shaped", "logit"] = "r"
     """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
-    checkpoint_every: int = 1000
-    """Save the whole training state every this many steps (resumable reward learning)."""
+    checkpoint_every: int = not_in_run_key(1000)
+    """Save the whole training state every this many steps (resumable reward learning; resumed = uninterrupted)."""
     amp: Literal["off", "bf16"] = "off"
     """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
+    dropout_masks: DropoutMasks = option_added_later("torch")
+    """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
     log_every: int = 10
     """Log curves every this many steps."""
 
@@ -97,6 +101,20 @@ class Noise:
             nu = torch.multinomial(probs, len(s), replacement=True, generator=self.gen).to(s.dtype) - 1.0
             out[:, i] = torch.clamp(s[:, i] + nu, 0.0, 1.0)
         return out
+
+
+def _cast_once(frozen: nn.Module) -> nn.Module:
+    """A bf16 copy of a frozen network's linear layers, for use under bf16 autocast.
+
+    Autocast caches its bf16 copy of a weight only while the weight requires grad, so a frozen f would be cast
+    again on every call (stage 2 calls it three times a step); the copy holds exactly the values autocast would
+    make, so the numbers are the same. Other layers (the optional standardisation) stay as they are.
+    """
+    copy = deepcopy(frozen)
+    for m in copy.modules():
+        if isinstance(m, nn.Linear):
+            m.to(torch.bfloat16)
+    return copy
 
 
 def encoder_decoder(n: int, hidden: int, latent: int) -> nn.Module:
@@ -171,7 +189,7 @@ class SoloIRL:
                           {"sampler": sampler.gen, "noise": noisy.gen})
 
         # ---- Stage 1: D1 = σ(f(s)) against G1 = R1 (Algorithm 1, lines 1–8) ----
-        f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
+        f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         r1 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
         opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f)
         opt_r1 = torch.optim.Adam(r1.parameters(), lr=cfg.lr_gen)
@@ -201,8 +219,9 @@ class SoloIRL:
 
         # ---- Stage 2: f frozen; D2 = σ(f + r̃ + γṼ' − Ṽ) against G2 = (R2, R3) (lines 9–18) ----
         f.eval().requires_grad_(False)  # line 11: disable f updates (and its dropout)
-        r = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
-        v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout)).to(dev)
+        f_d2 = _cast_once(f) if cfg.amp == "bf16" else f
+        r = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
+        v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         r2 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
         r3 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
         opt_d2 = torch.optim.Adam(
@@ -215,17 +234,17 @@ class SoloIRL:
             s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
             with autocast():
                 s_fake, s_next_fake = r2(s_in).float(), r3(s_in).float()  # Eqs. (20), (21)
-                d_true = prob(d2_logit(f, r, v, s_true, s_next_true, cfg.gamma))
+                d_true = prob(d2_logit(f_d2, r, v, s_true, s_next_true, cfg.gamma))
                 fake, fake_next = s_fake.detach(), s_next_fake.detach()
                 if cfg.noisy_negatives:
                     fake, fake_next = torch.cat([fake, s_in]), torch.cat([fake_next, noisy(s_next_true)])
-                d_fake = prob(d2_logit(f, r, v, fake, fake_next, cfg.gamma))
+                d_fake = prob(d2_logit(f_d2, r, v, fake, fake_next, cfg.gamma))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             opt_d2.zero_grad(set_to_none=True)
             loss_d.backward()
             opt_d2.step()
             with autocast():
-                d_gen = prob(d2_logit(f, r, v, s_fake, s_next_fake, cfg.gamma))
+                d_gen = prob(d2_logit(f_d2, r, v, s_fake, s_next_fake, cfg.gamma))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm
             )  # Eq. (25)

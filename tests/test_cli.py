@@ -129,3 +129,10 @@ def test_smoke_run_end_to_end_and_deterministic(tmp_path):
     res = _bench("run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke", "--results",
                  str(tmp_path / "a"), cwd=tmp_path)
     assert res.returncode == 0 and _snapshot(tmp_path / "a") == before
+
+
+def test_perf_prints_every_variant_against_the_peak():
+    out = runner.invoke(app, ["--threads", "1", "perf", "--hidden", "32", "--batch", "32", "--steps", "3"])
+    assert out.exit_code == 0, out.output
+    for name in ("fp32", "bf16", "bf16+bits16", "÷ bf16 peak", "fp32 seed 1"):
+        assert name in out.output

@@ -2,7 +2,15 @@ from dataclasses import dataclass
 
 import pytest
 
-from bench.config import budget_names, build_config, load_budget, parse_set
+from bench.config import (
+    budget_names,
+    build_config,
+    load_budget,
+    not_in_run_key,
+    option_added_later,
+    parse_set,
+    run_key_config,
+)
 from bench.errors import BenchError
 
 
@@ -38,3 +46,16 @@ def test_build_config_coerces_and_rejects():
     assert build_config(_Cfg, {"rates": [1, 2]}, "t").rates == (1.0, 2.0)
     with pytest.raises(BenchError):
         build_config(_Cfg, {"width": 1.5}, "t")
+
+
+@dataclass(frozen=True)
+class _KeyedCfg:
+    width: int = 4
+    checkpoint_every: int = not_in_run_key(100)
+    fast: bool = option_added_later(False)
+
+
+def test_run_key_leaves_out_bookkeeping_and_unchanged_new_options():
+    assert run_key_config(_KeyedCfg()) == {"width": 4}
+    assert run_key_config(_KeyedCfg(checkpoint_every=5)) == {"width": 4}
+    assert run_key_config(_KeyedCfg(fast=True)) == {"width": 4, "fast": True}

@@ -13,6 +13,7 @@ from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
+from methods.nets import Bits16Dropout
 from methods.solo_irl import Noise
 
 CPU = torch.device("cpu")
@@ -140,12 +141,13 @@ class _KillAt(RunLog):
         super().log(step, **values)
 
 
-@pytest.mark.parametrize("stage", ["stage1", "stage2"])
-def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage):
+@pytest.mark.parametrize("stage, fast", [("stage1", {}), ("stage2", {}),
+                                         ("stage2", {"amp": "bf16", "dropout_masks": "bits16"})])
+def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage, fast):
     demos = ring(5, 20, seed=0)
     cfg = get_method("solo-irl").config_cls(**{**SOLO_SMALL, "epochs_stage1": 2, "epochs_stage2": 2,
                                                "steps_per_epoch_stage1": 20, "steps_per_epoch_stage2": 20,
-                                               "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10})
+                                               "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10, **fast})
     method, x = get_method("solo-irl"), far_from_ring(50, seed=3)
 
     def fit(workdir, log):
@@ -162,3 +164,20 @@ def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage):
     # It continued from the checkpoint (step 30 of the killed stage), it did not start again.
     first = {k: steps[0] for k, steps in resumed_log.logged.items()}
     assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
+
+
+def test_bits16_dropout_is_dropout():
+    torch.manual_seed(0)
+    drop = Bits16Dropout(0.7)
+    x = torch.ones(512, 1023, requires_grad=True)  # an odd size: the last 64-bit draw is only partly used
+    y = drop(x)
+    dropped = (y == 0).float().mean().item()
+    assert abs(dropped - 0.7) < 0.005
+    assert torch.allclose(y[y != 0], torch.tensor(1 / 0.3))  # kept units scaled like nn.Dropout
+    assert abs(y.mean().item() - 1.0) < 0.02  # expectation preserved
+    y.sum().backward()
+    torch.testing.assert_close(x.grad, y.detach())  # gradient = mask / (1 - p)
+    assert not torch.equal(drop(x), drop(x))  # a fresh mask each call
+    assert torch.equal(drop.eval()(x), x)
+    with pytest.raises(ValueError):
+        Bits16Dropout(1.0)
