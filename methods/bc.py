@@ -18,7 +18,7 @@ import torch.nn.functional as F
 
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.nets import PAPER_DROPOUT, table4_mlp
+from methods.nets import PAPER_DROPOUT, descend, table4_mlp
 
 
 @dataclass(frozen=True)
@@ -79,9 +79,7 @@ class BehaviouralCloning:
                     loss = F.cross_entropy(out, acts[idx])  # Eq. 26
                 else:
                     loss = ((out - acts[idx]) ** 2).sum(dim=1).mean()  # Eq. 28
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
+                descend(opt, loss)
                 total += loss.item()
             log.log(epoch, loss=total / cfg.steps_per_epoch)
         return Learned(policy=BCPolicy(net, space, dev))

@@ -7,14 +7,42 @@ Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
 from torch import nn
 
+from bench.config import option_added_later
 from bench.store import atomic_write
-from methods.nets import DropoutMasks, table4_mlp
+from methods.nets import PAPER_DROPOUT, DropoutMasks, table4_mlp
+
+
+@dataclass(frozen=True)
+class LMDPConfig:
+    """What SOLO-IRL and LogReg-IRL share: f, r̃, Ṽ and their two training stages (Table 4)."""
+
+    hidden: int = 1024
+    """Width of f, r̃, Ṽ (Table 4: (|S|,1024), (1024,1024), (1024,1024), (1024,1))."""
+    disc_dropout: tuple[float, ...] = PAPER_DROPOUT
+    """Drop probability after each discriminator layer (Table 4)."""
+    lr_f: float = 4e-5
+    lr_r: float = 4e-5
+    lr_v: float = 4e-5
+    epochs_stage1: int = 1000
+    steps_per_epoch_stage1: int = 100
+    epochs_stage2: int = 1000
+    steps_per_epoch_stage2: int = 100
+    batch_size: int = 1024
+    gamma: float = 0.99
+    reward_source: Literal["r", "shaped", "logit"] = "r"
+    """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
+    dropout_masks: DropoutMasks = option_added_later("torch")
+    """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
+    log_every: int = 10
+    """Log curves every this many steps."""
 
 
 def d2_logit(

@@ -23,35 +23,21 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bench.config import option_added_later
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import StateReward, d2_logit, scalar_net
-from methods.nets import PAPER_DROPOUT, DropoutMasks
+from methods.lmdp import LMDPConfig, StateReward, d2_logit, scalar_net
+from methods.nets import descend
 
 
 @dataclass(frozen=True)
-class LogRegIRLConfig:
-    hidden: int = 1024
-    disc_dropout: tuple[float, ...] = PAPER_DROPOUT
-    lr_f: float = 4e-5
-    lr_r: float = 4e-5
-    lr_v: float = 4e-5
+class LogRegIRLConfig(LMDPConfig):
+    """Table 4 (shared fields in methods.lmdp.LMDPConfig) with Section 4's weight decay and Eq. (11)'s batching."""
+
     weight_decay: float = 1e-3
     """L2 term added to the gradient (Adam weight_decay; Chainer's WeightDecay hook), Section 4."""
-    epochs_stage1: int = 1000
-    steps_per_epoch_stage1: int = 100
-    epochs_stage2: int = 1000
-    steps_per_epoch_stage2: int = 100
     batch_size: int = 1024
     """Expert samples per minibatch (and as many baseline samples with balanced batching)."""
-    gamma: float = 0.99
     batching: Literal["balanced", "pooled"] = "balanced"
-    reward_source: Literal["r", "shaped", "logit"] = "r"
-    """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
-    dropout_masks: DropoutMasks = option_added_later("torch")
-    """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
-    log_every: int = 10
 
 
 class _LabelledSampler:
@@ -133,9 +119,7 @@ class LogRegIRL:
             s, _, label = data.sample(cfg.batch_size)
             logit = f(s).squeeze(-1)
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (15)
-            opt_f.zero_grad(set_to_none=True)
-            loss.backward()
-            opt_f.step()
+            descend(opt_f, loss)
             if step % cfg.log_every == 0 or step == steps1 - 1:
                 d = torch.sigmoid(logit.detach())
                 log.log(step, stage1_loss_d=loss.item(), stage1_d_true=d[label == 1].mean().item(),
@@ -154,9 +138,7 @@ class LogRegIRL:
             s, s_next, label = data.sample(cfg.batch_size)
             logit = d2_logit(f, r, v, s, s_next, cfg.gamma)
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (18)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+            descend(opt, loss)
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 d = torch.sigmoid(logit.detach())
                 log.log(step, stage2_loss_d=loss.item(), stage2_d_true=d[label == 1].mean().item(),

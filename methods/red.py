@@ -24,6 +24,7 @@ from torch import nn
 
 from methods import register
 from methods.base import Learned, RunLog, Task
+from methods.nets import descend
 
 AUTHORS_SIGMA = {"Hopper-v5": 250_000.0, "Walker2d-v5": 250_000.0}
 
@@ -114,9 +115,7 @@ class RED:
             for i in range(0, len(x), cfg.batch_size):
                 idx = perm[i : i + cfg.batch_size]
                 loss = ((predictor(x[idx]) - y[idx]) ** 2).mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
+                descend(opt, loss)
                 total += loss.item() * len(idx)
             log.log(epoch, loss=total / len(x))
         reward = REDReward(target, predictor, features, 1.0, dev)

@@ -27,35 +27,24 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.config import not_in_run_key, option_added_later
+from bench.config import not_in_run_key
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import Checkpoint, ExpertSampler, StateReward, d2_logit, scalar_net
-from methods.nets import PAPER_DROPOUT, DropoutMasks
+from methods.lmdp import Checkpoint, ExpertSampler, LMDPConfig, StateReward, d2_logit, scalar_net
+from methods.nets import descend
 
 
 @dataclass(frozen=True)
-class SoloIRLConfig:
-    hidden: int = 1024
-    """Width of f, r̃, Ṽ (Table 4: (|S|,1024), (1024,1024), (1024,1024), (1024,1))."""
-    disc_dropout: tuple[float, ...] = PAPER_DROPOUT
-    """Drop probability after each discriminator layer (Table 4)."""
+class SoloIRLConfig(LMDPConfig):
+    """Table 4 (shared fields in methods.lmdp.LMDPConfig), the generators and Appendix B.1's noise."""
+
     gen_hidden: int = 1024
     """Hidden width of the generators' encoder and decoder (not in the paper: chosen equal to `hidden`)."""
     gen_latent: int = 128
     """Encoder output / decoder input width (not in the paper)."""
-    lr_f: float = 4e-5
-    lr_r: float = 4e-5
-    lr_v: float = 4e-5
     lr_gen: float = 1e-4
     """Learning rate of R1, R2, R3 (Table 4)."""
-    epochs_stage1: int = 1000
-    steps_per_epoch_stage1: int = 100
-    epochs_stage2: int = 1000
-    steps_per_epoch_stage2: int = 100
-    batch_size: int = 1024
-    gamma: float = 0.99
     noise_std: float = -1.0
     """Override the std of every Normal noise dim (Fig. 8 sweep); negative: the env's spec (paper B.1)."""
     rec_weight: float = 1.0
@@ -69,16 +58,10 @@ class SoloIRLConfig:
     learns to reject states off the expert manifold in every direction, not only along the generator's bias."""
     normalize_obs: bool = False
     """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
-    reward_source: Literal["r", "shaped", "logit"] = "r"
-    """What RL trains on: "r" = r̃(s) (the paper's reward), "shaped" = r̃ + γṼ' − Ṽ, "logit" = the D2 logit."""
     checkpoint_every: int = not_in_run_key(1000)
     """Save the whole training state every this many steps (resumable reward learning; resumed = uninterrupted)."""
     amp: Literal["off", "bf16"] = "off"
     """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
-    dropout_masks: DropoutMasks = option_added_later("torch")
-    """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
-    log_every: int = 10
-    """Log curves every this many steps."""
 
 
 class Noise:
@@ -202,16 +185,12 @@ class SoloIRL:
                 fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
                 d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
-            opt_f.zero_grad(set_to_none=True)
-            loss_d.backward()
-            opt_f.step()
+            descend(opt_f, loss_d)
             with autocast():
                 d_gen = prob(f(s_fake).squeeze(-1))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
             loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
-            opt_r1.zero_grad(set_to_none=True)
-            loss_g.backward()
-            opt_r1.step()
+            descend(opt_r1, loss_g)
             if step % cfg.log_every == 0 or step == steps1 - 1:
                 log.log(step, stage1_d_true=d_true.mean().item(), stage1_d_fake=d_fake.mean().item(),
                         stage1_loss_d=loss_d.item(), stage1_loss_g=loss_g.item(), stage1_rec=loss_rec.item())
@@ -240,18 +219,14 @@ class SoloIRL:
                     fake, fake_next = torch.cat([fake, s_in]), torch.cat([fake_next, noisy(s_next_true)])
                 d_fake = prob(d2_logit(f_d2, r, v, fake, fake_next, cfg.gamma))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
-            opt_d2.zero_grad(set_to_none=True)
-            loss_d.backward()
-            opt_d2.step()
+            descend(opt_d2, loss_d)
             with autocast():
                 d_gen = prob(d2_logit(f_d2, r, v, s_fake, s_next_fake, cfg.gamma))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm
             )  # Eq. (25)
             loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (25)
-            opt_g2.zero_grad(set_to_none=True)
-            loss_g.backward()
-            opt_g2.step()
+            descend(opt_g2, loss_g)
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 log.log(step, stage2_d_true=d_true.mean().item(), stage2_d_fake=d_fake.mean().item(),
                         stage2_loss_d=loss_d.item(), stage2_loss_g=loss_g.item(), stage2_rec=loss_rec.item())
