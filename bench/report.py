@@ -25,7 +25,7 @@ from bench.store import RECORD, atomic_write, versions
 PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL", "solo-irl": "SOLO-IRL",
              "bc": "Behavioral cloning", "red": "RED"}
 ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "logreg-irl", "bc", "red", "gail", "airl", "airl-transfer",
-             "constant")
+             "constant", "env-reward")
 REWARD_METHODS = ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "airl-transfer", "constant")
 
 
@@ -89,6 +89,10 @@ def table1(records: list[dict], budget: str) -> str:
     if survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
+    ceiling = [f"{e}: {_cell(by[('env-reward', e)])}" for e in envs if by[("env-reward", e)]]
+    if ceiling:
+        lines += ["", "RL-budget ceiling (env-reward: the same RL and steps on the env's true reward) — about the most "
+                      "any learned reward can earn at this budget: " + "; ".join(ceiling) + "."]
     return "\n".join(lines)
 
 

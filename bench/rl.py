@@ -23,7 +23,8 @@ from bench.envs import AlgoSpec, EnvSpec
 from bench.policies import SB3Policy
 from methods.base import RewardModel
 
-RewardSource = Literal["r", "shaped", "logit"]
+RewardSource = Literal["r", "shaped", "logit", "env"]
+"""What RL trains on; "env" keeps the env's own reward (the `env-reward` control)."""
 
 
 def learned_reward(
@@ -116,10 +117,13 @@ def train_on_reward(
     spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, tensorboard: str | None = None,
     algo: AlgoSpec | None = None, on_progress: Callable[[int, int], None] | None = None,
 ) -> RLResult:
-    """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward; evaluated elsewhere."""
+    """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward (the env's own when `model` is
+    an `AsTrained` view with source "env"); evaluated elsewhere."""
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
-    env = LearnedRewardVecEnv(make_env(spec, algo.n_envs, seed), model)
+    env = make_env(spec, algo.n_envs, seed)
+    if getattr(model, "source", None) != "env":
+        env = LearnedRewardVecEnv(env, model)
     agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",
                         tensorboard=tensorboard)
     curve = _TrueReturnCurve(steps, on_progress)

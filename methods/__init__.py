@@ -15,6 +15,7 @@ BUILTIN_MODULES = (
     "methods.logreg_irl",
     "methods.red",
     "methods.constant",
+    "methods.env_reward",
     "methods.adversarial",
 )
 ENTRY_POINT_GROUP = "bench.methods"

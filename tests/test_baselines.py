@@ -63,6 +63,17 @@ def test_constant_control_learns_to_survive():
     assert evaluate(short.policy, CART, 3, seed=0).mean > 0
 
 
+def test_env_reward_control_trains_on_the_env_reward():
+    """The RL-budget ceiling: RL keeps the env's reward (EnvReward.reward would raise if it were asked)."""
+    from bench.rl import AsTrained, train_on_reward
+
+    learned = get_method("env-reward").fit(None, get_method("env-reward").config_cls(), 0, RunLog())
+    with pytest.raises(NotImplementedError):
+        learned.reward.reward(np.zeros((1, 4)), None, np.zeros((1, 4)))
+    run = train_on_reward(CART, AsTrained(learned.reward, learned.reward_source), timesteps=2048, seed=0)
+    assert run.env_steps >= 2048 and run.curve
+
+
 @pytest.mark.parametrize("name", ["gail", "airl", "airl-transfer"])
 def test_adversarial_methods_train_on_this_stack(tmp_path, cartpole_demos, name):
     method = get_method(name)
@@ -90,5 +101,7 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
         if r["method"] in ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "constant", "airl-transfer"):
             assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
             assert "auc_reward_expert_vs_random" in r["diagnostics"]
+        if r["method"] == "env-reward":
+            assert r["cost"]["rl"]["env_steps"] >= 1000 and "auc_reward_expert_vs_random" not in r["diagnostics"]
         if r["method"] in ("gail", "airl", "airl-transfer"):
             assert r["cost"]["reward_or_policy_learning"]["env_steps"] > 0
