@@ -19,7 +19,8 @@ def test_registered_methods_conform(name):
     cfg = method.config_cls()  # paper defaults need no arguments
     assert dataclasses.is_dataclass(cfg)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        setattr(cfg, dataclasses.fields(cfg)[0].name, None)
+        fields = dataclasses.fields(cfg)
+        setattr(cfg, fields[0].name if fields else "anything", None)  # frozen, with or without fields
 
 
 def test_duplicate_registration_is_refused():
