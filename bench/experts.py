@@ -11,8 +11,10 @@ import logging
 import shutil
 import time
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -122,11 +124,21 @@ def _train(key: ExpertKey, results: Path, eval_episodes: int, progress: bool) ->
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=done == 0, progress_bar=progress)
     wall = wall_before + time.monotonic() - callback.t0
+    _drop_optimizer_state(model)
     atomic_write(out / "model.zip", lambda p: model.save(p))
     env.close()
     card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=done)
     shutil.rmtree(ckpt, ignore_errors=True)
     return card
+
+
+def _drop_optimizer_state(model: BaseAlgorithm) -> None:
+    """Empty the Adam moments before the final save: a finished expert only acts (demos, evaluation), never
+    trains on, so they would only double model.zip (TD3: 6.4 -> 3.2 MB). The policy weights are untouched."""
+    names, _ = model._get_torch_save_params()
+    for name in names:
+        if name.endswith("optimizer"):
+            attrgetter(name)(model).state.clear()
 
 
 def load_expert(key: ExpertKey, results: Path) -> SB3Policy:

@@ -7,6 +7,8 @@ import subprocess
 import sys
 import time
 
+from stable_baselines3 import PPO
+
 from bench.config import load_budget
 from bench.envs import get_spec
 from bench.experts import expert_key
@@ -34,3 +36,5 @@ def test_killed_expert_training_resumes(tmp_path):
     card = json.loads((key.dir(results) / "scorecard.json").read_text())
     assert card["resumed_at_step"] >= killed_at and card["timesteps"] == 20_000
     assert not (key.dir(results) / "checkpoint").exists()
+    finished = PPO.load(key.dir(results) / "model.zip", device="cpu")
+    assert not finished.policy.optimizer.state, "a finished expert keeps no Adam moments"
