@@ -236,14 +236,18 @@ class SoloIRL:
         with torch.no_grad():
             s_true, s_next_true = sampler.sample(min(cfg.batch_size, 4096))
             fakes = r1(noisy(s_true))
-            log.metrics["fake_std_over_expert_std_stage1"] = (
-                fakes.std(0) / (s_true.std(0) + 1e-8)
-            ).cpu().tolist()
-            log.metrics["fake_std_over_expert_std_stage2_next"] = (
-                r3(noisy(s_true)).std(0) / (s_next_true.std(0) + 1e-8)
-            ).cpu().tolist()
+            log.metrics["fake_std_over_expert_std_stage1"] = std_ratio(fakes, s_true)
+            log.metrics["fake_std_over_expert_std_stage2_next"] = std_ratio(r3(noisy(s_true)), s_next_true)
         log.metrics["noise_std"] = noisy.std.cpu().tolist()
         return Learned(reward=StateReward(f, r, v, cfg.gamma, dev), reward_source=cfg.reward_source)
+
+
+def std_ratio(fake: torch.Tensor, expert: torch.Tensor) -> list[float | None]:
+    """Per dimension std(fake) / std(expert); None where the expert never varies (e.g. BipedalWalker's last lidar
+    ray on flat ground), since the ratio is undefined there rather than huge."""
+    ref = expert.std(0)
+    ratio = fake.std(0) / ref.clamp_min(1e-12)
+    return [x if r > 1e-6 else None for x, r in zip(ratio.tolist(), ref.tolist(), strict=True)]
 
 
 @dataclass(frozen=True)

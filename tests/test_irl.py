@@ -14,7 +14,7 @@ from bench.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.nets import Bits16Dropout
-from methods.solo_irl import Noise
+from methods.solo_irl import Noise, std_ratio
 
 CPU = torch.device("cpu")
 
@@ -77,6 +77,13 @@ def test_solo_irl_losses_fall_and_generator_approaches_expert(ring_rewards):
     d_fake = [v for _, v in log.curves["stage2_d_fake"]]
     assert abs(d_fake[-1] - 0.5) < abs(d_fake[0] - 0.5)  # the fakes move toward the 0.5 equilibrium
     assert len(log.metrics["fake_std_over_expert_std_stage1"]) == 2
+
+
+def test_std_ratio_is_undefined_where_the_expert_is_constant():
+    expert = torch.stack([torch.arange(8.0), torch.ones(8)], dim=1)  # second dimension never varies
+    fake = torch.stack([2 * torch.arange(8.0), torch.arange(8.0)], dim=1)
+    ratio = std_ratio(fake, expert)
+    assert ratio[0] == pytest.approx(2.0) and ratio[1] is None
 
 
 def test_same_seed_same_reward():
