@@ -58,11 +58,27 @@ def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, states: 
     return {"x": xs, "y": ys, "reward": values, "start": start, "dims": np.array([i, j])}
 
 
+def distance_from(train: Demonstrations, obs: np.ndarray) -> np.ndarray:
+    """RMS distance of each state from the training demos' mean, per dimension in units of their std
+    (dimensions the demos never vary are left out)."""
+    mean, std = train.obs.mean(0), train.obs.std(0)
+    keep = std > 1e-6
+    return np.sqrt((((obs[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1))
+
+
 def reward_diagnostics(
-    model, held_out: Demonstrations, random: Demonstrations, noisy: Demonstrations | None = None
+    model,
+    held_out: Demonstrations,
+    random: Demonstrations,
+    noisy: Demonstrations | None = None,
+    train: Demonstrations | None = None,
 ) -> dict:
     """AUC and means of the reward (and of f where the model has one) on held-out expert vs random-policy
-    transitions; Pearson/Spearman with the true reward over expert, random and noisy-expert transitions."""
+    transitions; Pearson/Spearman with the true reward over expert, random and noisy-expert transitions.
+
+    With the training demos, also the Spearman correlation of the reward with a state's distance from them,
+    over held-out expert and random states: near −1 the reward falls off away from the expert data, as a
+    one-class reward should; near +1 it grows with novelty, i.e. it is inverted."""
     e_r = model.reward(held_out.obs, held_out.acts, held_out.next_obs)
     b_r = model.reward(random.obs, random.acts, random.next_obs)
     out = {
@@ -72,4 +88,7 @@ def reward_diagnostics(
     }
     if hasattr(model, "state_score"):
         out["auc_f_expert_vs_random"] = auc(model.state_score(held_out.obs), model.state_score(random.obs))
+    if train is not None:
+        dist = distance_from(train, np.concatenate([held_out.obs, random.obs]))
+        out["spearman_reward_distance"] = float(stats.spearmanr(np.r_[e_r, b_r], dist).statistic)
     return {**out, **_correlations(model, [held_out, random] + ([noisy] if noisy is not None else []))}

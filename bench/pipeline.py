@@ -237,7 +237,9 @@ def _run(
         reward = AsTrained(learned.reward, learned.reward_source)  # what RL trains on, diagnosed as such
         if learned.reward_source != "env":  # the env's own reward needs no diagnosis
             held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-            diagnostics = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results))
+            diagnostics = reward_diagnostics(
+                reward, held_out, base, noisy_expert(inputs, results), train=inputs.demos
+            )
             start = held_out.obs[0]  # an initial state the methods never saw
             grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
             write_npz(out / "reward_map.npz", grid)

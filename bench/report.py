@@ -148,7 +148,7 @@ def reward_quality(records: list[dict], budget: str) -> str:
     recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
         "auc_reward_expert_vs_random") is not None]
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | Pearson | "
-             "Spearman |", "|---|---|---|---|---|---|---|---|---|"]
+             "Spearman | ρ distance |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
                                          r["env"], r["seed"])):
         d = r["diagnostics"]
@@ -156,7 +156,7 @@ def reward_quality(records: list[dict], budget: str) -> str:
             f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
             f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
             f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('pearson_true_reward'))} | "
-            f"{_fmt(d.get('spearman_true_reward'))} |"
+            f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
     return "\n".join(lines)
 
@@ -311,7 +311,10 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
         parts += ["### Reward quality without RL", "",
                   "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between held-out expert and "
                   "random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman with the env's "
-                  "reward over expert, random and noisy-expert transitions (– where the true reward is constant).",
+                  "reward over expert, random and noisy-expert transitions (– where the true reward is constant); "
+                  "ρ distance: Spearman of the reward with a state's standardised distance from the training "
+                  "demos, over held-out expert and random states (+1: the reward grows with novelty, i.e. inverted; "
+                  "– for runs made before it was logged).",
                   "", reward_quality(got.records, b), ""]
         figs = figures_section(got.records, b, results, figures)
         if figs:

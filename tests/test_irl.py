@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.env_util import make_vec_env
 from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
-from bench.diagnostics import auc
+from bench.diagnostics import auc, reward_diagnostics
 from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
@@ -188,3 +190,23 @@ def test_bits16_dropout_is_dropout():
     assert torch.equal(drop.eval()(x), x)
     with pytest.raises(ValueError):
         Bits16Dropout(1.0)
+
+
+class _DistanceReward:
+    """A reward that is ±(distance from the ring's centre), for the diagnostic below."""
+
+    def __init__(self, sign: float) -> None:
+        self.sign = sign
+
+    def reward(self, obs, acts, next_obs):
+        return self.sign * np.linalg.norm(obs, axis=1)
+
+
+def test_distance_diagnostic_tells_a_novelty_reward_from_a_one_class_one():
+    train, held_out = ring(5, 20, seed=0), ring(5, 20, seed=1)
+    far = far_from_ring(200, seed=2)
+    random = dataclasses.replace(held_out, obs=far, next_obs=far)
+    novelty = reward_diagnostics(_DistanceReward(+1.0), held_out, random, train=train)
+    one_class = reward_diagnostics(_DistanceReward(-1.0), held_out, random, train=train)
+    assert novelty["spearman_reward_distance"] > 0.5 and novelty["auc_reward_expert_vs_random"] < 0.5
+    assert one_class["spearman_reward_distance"] < -0.5 and one_class["auc_reward_expert_vs_random"] > 0.5
