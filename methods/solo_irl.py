@@ -237,6 +237,7 @@ class SoloIRL:
             s_true, s_next_true = sampler.sample(min(cfg.batch_size, 4096))
             fakes = r1(noisy(s_true))
             log.metrics["fake_std_over_expert_std_stage1"] = std_ratio(fakes, s_true)
+            log.metrics["fake_spread_over_expert_spread_stage1"] = spread_ratio(fakes, s_true)
             log.metrics["fake_std_over_expert_std_stage2_next"] = std_ratio(r3(noisy(s_true)), s_next_true)
         log.metrics["noise_std"] = noisy.std.cpu().tolist()
         return Learned(reward=StateReward(f, r, v, cfg.gamma, dev), reward_source=cfg.reward_source)
@@ -248,6 +249,19 @@ def std_ratio(fake: torch.Tensor, expert: torch.Tensor) -> list[float | None]:
     ref = expert.std(0)
     ratio = fake.std(0) / ref.clamp_min(1e-12)
     return [x if r > 1e-6 else None for x, r in zip(ratio.tolist(), ref.tolist(), strict=True)]
+
+
+def spread_ratio(fake: torch.Tensor, expert: torch.Tensor) -> float:
+    """Mean standardised distance of the fakes from the expert mean ÷ the expert states' own: below 1 the
+    generator shrinks toward the centre, and a discriminator can then call the periphery "real" (see the
+    report's ρ distance)."""
+    mean, std = expert.mean(0), expert.std(0)
+    keep = std > 1e-6
+
+    def spread(x: torch.Tensor) -> torch.Tensor:
+        return (((x[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1).sqrt().mean()
+
+    return float(spread(fake) / spread(expert))
 
 
 @dataclass(frozen=True)

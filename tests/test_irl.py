@@ -16,7 +16,7 @@ from bench.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.nets import Bits16Dropout
-from methods.solo_irl import Noise, std_ratio
+from methods.solo_irl import Noise, spread_ratio, std_ratio
 
 CPU = torch.device("cpu")
 
@@ -86,6 +86,8 @@ def test_std_ratio_is_undefined_where_the_expert_is_constant():
     fake = torch.stack([2 * torch.arange(8.0), torch.arange(8.0)], dim=1)
     ratio = std_ratio(fake, expert)
     assert ratio[0] == pytest.approx(2.0) and ratio[1] is None
+    shrunk = expert.mean(0) + 0.5 * (expert - expert.mean(0))
+    assert spread_ratio(shrunk, expert) == pytest.approx(0.5) and spread_ratio(expert, expert) == pytest.approx(1.0)
 
 
 def test_same_seed_same_reward():
