@@ -315,19 +315,22 @@ def report(
 @app.command()
 @guarded
 def perf(
+    method: Annotated[str, typer.Option(help="solo-irl or logreg-irl.")] = "solo-irl",
     hidden: Annotated[int, typer.Option(help="Network width (Table 4: 1024).")] = 1024,
     batch: Annotated[int, typer.Option(help="Batch size (Table 4: 1024).")] = 1024,
     steps: Annotated[int, typer.Option(help="Timed training steps per stage.")] = 10,
 ) -> None:
-    """SOLO-IRL training FLOP/s against this machine's matmul peak, fp32 and bf16, measured in one run."""
+    """SOLO-IRL's (or LogReg-IRL's) training FLOP/s against this machine's matmul peak, fp32 and bf16, in one run."""
     from bench import perf as perf_mod
 
-    res = perf_mod.run(hidden=hidden, batch=batch, steps=steps)
+    if method not in perf_mod.METHODS:
+        raise BenchError(f"perf measures {' or '.join(perf_mod.METHODS)}, not '{method}'")
+    res = perf_mod.run(method=method, hidden=hidden, batch=batch, steps=steps)
     console.print(f"device {res['device']}, {res['threads']} threads; |S| = {res['obs_dim']}, width {hidden}, "
                   f"batch {batch}")
-    table = Table("", "matmul peak", "SOLO-IRL step", "achieved", "÷ own peak", "÷ bf16 peak")
+    table = Table("", "matmul peak", f"{method} step", "achieved", "÷ own peak", "÷ bf16 peak")
     for name in perf_mod.VARIANTS:
-        s = res[f"solo_{name}"]
+        s = res[f"step_{name}"]
         peak = res[f"peak_{s['peak']}"]
         table.add_row(
             name, f"{peak / 1e9:.0f} GFLOP/s ({s['peak']})", f"{s['seconds_per_step'] * 1e3:.1f} ms",

@@ -88,7 +88,8 @@ def reward_diagnostics(
     }
     if hasattr(model, "state_score"):
         out["auc_f_expert_vs_random"] = auc(model.state_score(held_out.obs), model.state_score(random.obs))
-    if train is not None:
+    scores = np.r_[e_r, b_r]
+    if train is not None and np.std(scores) > 0:  # a constant reward has no ranking to correlate
         dist = distance_from(train, np.concatenate([held_out.obs, random.obs]))
-        out["spearman_reward_distance"] = float(stats.spearmanr(np.r_[e_r, b_r], dist).statistic)
+        out["spearman_reward_distance"] = float(stats.spearmanr(scores, dist).statistic)
     return {**out, **_correlations(model, [held_out, random] + ([noisy] if noisy is not None else []))}

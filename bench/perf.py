@@ -1,8 +1,8 @@
-"""`bench perf`: SOLO-IRL's training throughput at paper network sizes against this machine's own matmul peak,
-both measured in the same run (the machine is noisy; only ratios within one run mean anything).
+"""`bench perf`: SOLO-IRL's (or LogReg-IRL's) training throughput at paper network sizes against this machine's
+own matmul peak, both measured in the same run (the machine is noisy; only ratios within one run mean anything).
 
 - peak: best-of-rounds FLOP/s of a square matmul, fp32 and bf16;
-- SOLO-IRL: FLOPs per training step counted by torch's FlopCounterMode on the real `fit`, divided by the wall
+- the method: FLOPs per training step counted by torch's FlopCounterMode on the real `fit`, divided by the wall
   time per step of the real `fit` (|S| = 24 as BipedalWalker, Table 4 widths, batch 1024);
 - variants: fp32; bf16 autocast; bf16 autocast with `dropout_masks="bits16"` (the same dropout, masks drawn
   faster: methods.nets.Bits16Dropout);
@@ -45,18 +45,36 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
+METHODS = ("solo-irl", "logreg-irl")
+
+
 def _synthetic_task(obs_dim: int, n: int, device: torch.device) -> Task:
+    """Expert states ~ N(0, 1), baseline states (LogReg-IRL) ~ N(1, 1): only the sizes matter here."""
     rng = np.random.default_rng(0)
-    obs = rng.standard_normal((n + 1, obs_dim)).astype(np.float32)
-    demos = Demonstrations(obs[:-1], obs[1:], np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n, bool),
-                           np.zeros(n, bool), np.array([n]))
-    return Task(get_spec("BipedalWalker-v3"), demos, None, device, None)
+
+    def demos(shift: float) -> Demonstrations:
+        obs = (rng.standard_normal((n + 1, obs_dim)) + shift).astype(np.float32)
+        return Demonstrations(obs[:-1], obs[1:], np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n, bool),
+                              np.zeros(n, bool), np.array([n]))
+
+    return Task(get_spec("BipedalWalker-v3"), demos(0.0), demos(1.0), device, None)
 
 
 def _fit(task: Task, cfg, seed: int = 0) -> RunLog:
     log = RunLog()
-    get_method("solo-irl").fit(task, cfg, seed, log)
+    get_method(cfg.perf_method).fit(task, cfg.cfg, seed, log)
     return log
+
+
+@dataclass(frozen=True)
+class _Measured:
+    """A method's config tagged with the method's name, so the helpers below take one argument."""
+
+    perf_method: str
+    cfg: object
+
+    def with_(self, **changes) -> _Measured:
+        return _Measured(self.perf_method, replace(self.cfg, **changes))
 
 
 @dataclass(frozen=True)
@@ -69,15 +87,15 @@ class Throughput:
         return self.flops_per_step / self.seconds_per_step
 
 
-def solo_throughput(task: Task, cfg, steps: int) -> Throughput:
+def throughput(task: Task, cfg: _Measured, steps: int) -> Throughput:
     """Per training step (stage 1 and 2 alike), averaged over `steps` steps of each stage."""
-    one = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    one = cfg.with_(epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
     counter = FlopCounterMode(display=False)
     with counter:
         _fit(task, one)
     flops = counter.get_total_flops() / 2
     _fit(task, one)  # warm-up
-    many = replace(one, steps_per_epoch_stage1=steps, steps_per_epoch_stage2=steps)
+    many = one.with_(steps_per_epoch_stage1=steps, steps_per_epoch_stage2=steps)
     _sync(task.device)
     t0 = time.perf_counter()
     _fit(task, many)
@@ -91,26 +109,26 @@ def solo_throughput(task: Task, cfg, steps: int) -> Throughput:
     return Throughput(flops, max(t_many - t_one, 1e-9) / (2 * (steps - 1)))
 
 
-def loss_agreement(task: Task, cfg, steps: int) -> dict[str, float]:
+def loss_agreement(task: Task, cfg: _Measured, steps: int) -> dict[str, float]:
     """Mean |Δ| of the logged losses against fp32 seed 0: bf16 (same seed), bf16 with bits16 dropout masks
     (another mask stream), and fp32 seed 1 (the noise a change must stay within)."""
-    short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
-                    steps_per_epoch_stage2=steps, log_every=1)
-    keys = ("stage1_loss_d", "stage1_loss_g", "stage2_loss_d", "stage2_loss_g")
+    short = cfg.with_(epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
+                      steps_per_epoch_stage2=steps, log_every=1)
 
     def curves(c, seed):
         log = _fit(task, c, seed)
+        keys = sorted(k for k in log.curves if "_loss_" in k)  # D's and, for SOLO-IRL, G's losses per stage
         return np.concatenate([[v for _, v in log.curves[k]] for k in keys])
 
-    fp32 = curves(replace(short, amp="off"), 0)
+    fp32 = curves(short.with_(amp="off"), 0)
 
     def gap(c, seed=0):
         return float(np.mean(np.abs(curves(c, seed) - fp32)))
 
     return {
-        "bf16_vs_fp32": gap(replace(short, amp="bf16")),
-        "bf16_bits16_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16")),
-        "seed_vs_seed": gap(replace(short, amp="off"), 1),
+        "bf16_vs_fp32": gap(short.with_(amp="bf16")),
+        "bf16_bits16_vs_fp32": gap(short.with_(amp="bf16", dropout_masks="bits16")),
+        "seed_vs_seed": gap(short.with_(amp="off"), 1),
     }
 
 
@@ -121,19 +139,25 @@ VARIANTS = {  # name: (amp, dropout masks)
 }
 
 
-def run(obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10, agreement_steps: int = 200,
-        device: torch.device | None = None) -> dict:
+def _config(method: str, hidden: int, batch: int) -> _Measured:
+    """Table 4 at the given width and batch (the generators of SOLO-IRL as wide as the discriminators)."""
+    cls = get_method(method).config_cls
+    widths = {"hidden": hidden, "gen_hidden": hidden} if method == "solo-irl" else {"hidden": hidden}
+    return _Measured(method, cls(batch_size=batch, **widths))
+
+
+def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10,
+        agreement_steps: int = 200, device: torch.device | None = None) -> dict:
     device = device or pick_device()
     task = _synthetic_task(obs_dim, 20_000, device)
-    base = get_method("solo-irl").config_cls(hidden=hidden, gen_hidden=hidden, batch_size=batch)
-    out: dict = {"device": str(device), "threads": torch.get_num_threads(), "obs_dim": obs_dim, "hidden": hidden,
-                 "batch": batch}
+    base = _config(method, hidden, batch)
+    out: dict = {"method": method, "device": str(device), "threads": torch.get_num_threads(), "obs_dim": obs_dim,
+                 "hidden": hidden, "batch": batch}
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
         out[f"peak_{name}"] = matmul_peak(dtype, device)
     for name, (amp, masks) in VARIANTS.items():
-        tp = solo_throughput(task, replace(base, amp=amp, dropout_masks=masks), steps)
-        out[f"solo_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
+        tp = throughput(task, base.with_(amp=amp, dropout_masks=masks), steps)
+        out[f"step_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
                                "flops": tp.flops, "peak": "fp32" if amp == "off" else "bf16"}
-    small = replace(base, hidden=min(hidden, 256), gen_hidden=min(hidden, 256), batch_size=min(batch, 256))
-    out["agreement"] = loss_agreement(task, small, agreement_steps)
+    out["agreement"] = loss_agreement(task, _config(method, min(hidden, 256), min(batch, 256)), agreement_steps)
     return out

@@ -7,6 +7,7 @@ Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.config import option_added_later
+from bench.config import not_in_run_key, option_added_later
 from bench.store import atomic_write
 from methods.nets import PAPER_DROPOUT, DropoutMasks, table4_mlp
 
@@ -43,6 +44,28 @@ class LMDPConfig:
     """"torch" = nn.Dropout; "bits16" = the same dropout with masks drawn ~3x faster (methods.nets.Bits16Dropout)."""
     log_every: int = 10
     """Log curves every this many steps."""
+    checkpoint_every: int = not_in_run_key(1000)
+    """Save the whole training state every this many steps (resumable reward learning; resumed = uninterrupted)."""
+    amp: Literal["off", "bf16"] = option_added_later("off")
+    """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
+
+
+def autocast(device: torch.device, amp: str) -> torch.autocast:
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp == "bf16")
+
+
+def cast_once(frozen: nn.Module) -> nn.Module:
+    """A bf16 copy of a frozen network's linear layers, for use under bf16 autocast.
+
+    Autocast caches its bf16 copy of a weight only while the weight requires grad, so a frozen f would be cast
+    again on every call (stage 2 calls it two or three times a step); the copy holds exactly the values autocast
+    would make, so the numbers are the same. Other layers (the optional standardisation) stay as they are.
+    """
+    copy = deepcopy(frozen)
+    for m in copy.modules():
+        if isinstance(m, nn.Linear):
+            m.to(torch.bfloat16)
+    return copy
 
 
 def d2_logit(

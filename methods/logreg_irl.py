@@ -25,7 +25,7 @@ import torch.nn.functional as F
 
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import LMDPConfig, StateReward, d2_logit, scalar_net
+from methods.lmdp import Checkpoint, LMDPConfig, StateReward, autocast, cast_once, d2_logit, scalar_net
 from methods.nets import descend
 
 
@@ -112,18 +112,25 @@ class LogRegIRL:
         data = _LabelledSampler(task.demos, task.baseline, cfg.batching, dev, seed)
 
         # ---- Stage 1: D1 = σ(f(s)), cross-entropy L1 (Eq. 15) ----
+        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
+        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
+        totals = {"stage1": steps1, "stage2": steps2}
+        ckpt = Checkpoint(task.workdir / "logreg_irl.pt" if task.workdir else None, cfg.checkpoint_every,
+                          {"data": data.gen})
         f = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
         opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f, weight_decay=cfg.weight_decay)
-        steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
-        for step in range(steps1):
+        stage1 = {"f": f, "opt_f": opt_f}
+        for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s, _, label = data.sample(cfg.batch_size)
-            logit = f(s).squeeze(-1)
+            with autocast(dev, cfg.amp):
+                logit = f(s).squeeze(-1).float()
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (15)
             descend(opt_f, loss)
             if step % cfg.log_every == 0 or step == steps1 - 1:
                 d = torch.sigmoid(logit.detach())
                 log.log(step, stage1_loss_d=loss.item(), stage1_d_true=d[label == 1].mean().item(),
                         stage1_d_fake=d[label == 0].mean().item())
+            ckpt.step("stage1", step + 1, totals, stage1, log)
 
         # ---- Stage 2: f frozen, D2 = σ(f + r̃ + γṼ' − Ṽ), cross-entropy L2 (Eq. 18) ----
         f.eval().requires_grad_(False)
@@ -133,16 +140,19 @@ class LogRegIRL:
             [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}],
             weight_decay=cfg.weight_decay,
         )
-        steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
-        for step in range(steps2):
+        f_d2 = cast_once(f) if cfg.amp == "bf16" else f
+        stage2 = {"f": f, "r": r, "v": v, "opt": opt}
+        for step in range(ckpt.resume("stage2", stage2, log), steps2):
             s, s_next, label = data.sample(cfg.batch_size)
-            logit = d2_logit(f, r, v, s, s_next, cfg.gamma)
+            with autocast(dev, cfg.amp):
+                logit = d2_logit(f_d2, r, v, s, s_next, cfg.gamma).float()
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (18)
             descend(opt, loss)
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 d = torch.sigmoid(logit.detach())
                 log.log(step, stage2_loss_d=loss.item(), stage2_d_true=d[label == 1].mean().item(),
                         stage2_d_fake=d[label == 0].mean().item())
+            ckpt.step("stage2", step + 1, totals, stage2, log)
         log.metrics["log_ratio_correction"] = data.log_ratio_correction
         reward = _CorrectedStateReward(f, r, v, cfg.gamma, dev, correction=data.log_ratio_correction)
         return Learned(reward=reward, reward_source=cfg.reward_source)

@@ -19,7 +19,6 @@ mode once frozen, `normalize_obs` (off: raw observations).
 
 from __future__ import annotations
 
-from copy import deepcopy
 from dataclasses import dataclass
 from typing import Literal
 
@@ -27,11 +26,19 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.config import not_in_run_key
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import Checkpoint, ExpertSampler, LMDPConfig, StateReward, d2_logit, scalar_net
+from methods.lmdp import (
+    Checkpoint,
+    ExpertSampler,
+    LMDPConfig,
+    StateReward,
+    autocast,
+    cast_once,
+    d2_logit,
+    scalar_net,
+)
 from methods.nets import descend
 
 
@@ -58,10 +65,8 @@ class SoloIRLConfig(LMDPConfig):
     learns to reject states off the expert manifold in every direction, not only along the generator's bias."""
     normalize_obs: bool = False
     """Variant: standardise states by the expert's mean/std before every network (not in the paper)."""
-    checkpoint_every: int = not_in_run_key(1000)
-    """Save the whole training state every this many steps (resumable reward learning; resumed = uninterrupted)."""
     amp: Literal["off", "bf16"] = "off"
-    """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
+    """As LMDPConfig.amp, but always part of SOLO-IRL's run key (it was from its first runs)."""
 
 
 class Noise:
@@ -84,20 +89,6 @@ class Noise:
             nu = torch.multinomial(probs, len(s), replacement=True, generator=self.gen).to(s.dtype) - 1.0
             out[:, i] = torch.clamp(s[:, i] + nu, 0.0, 1.0)
         return out
-
-
-def _cast_once(frozen: nn.Module) -> nn.Module:
-    """A bf16 copy of a frozen network's linear layers, for use under bf16 autocast.
-
-    Autocast caches its bf16 copy of a weight only while the weight requires grad, so a frozen f would be cast
-    again on every call (stage 2 calls it three times a step); the copy holds exactly the values autocast would
-    make, so the numbers are the same. Other layers (the optional standardisation) stay as they are.
-    """
-    copy = deepcopy(frozen)
-    for m in copy.modules():
-        if isinstance(m, nn.Linear):
-            m.to(torch.bfloat16)
-    return copy
 
 
 def encoder_decoder(n: int, hidden: int, latent: int) -> nn.Module:
@@ -161,9 +152,6 @@ class SoloIRL:
             logit = logit.float()
             return torch.sigmoid(logit) if cfg.d_is_probability else logit
 
-        def autocast() -> torch.autocast:
-            return torch.autocast(dev.type, dtype=torch.bfloat16, enabled=cfg.amp == "bf16")
-
         noisy = Noise(task.spec.noise, n, cfg.noise_std, dev, seed + 1)
         steps1 = cfg.epochs_stage1 * cfg.steps_per_epoch_stage1
         steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
@@ -180,13 +168,13 @@ class SoloIRL:
         for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s_true, _ = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)
-            with autocast():
+            with autocast(dev, cfg.amp):
                 s_fake = r1(s_in).float()  # Eq. (19)
                 fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
                 d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             descend(opt_f, loss_d)
-            with autocast():
+            with autocast(dev, cfg.amp):
                 d_gen = prob(f(s_fake).squeeze(-1))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
             loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
@@ -198,7 +186,7 @@ class SoloIRL:
 
         # ---- Stage 2: f frozen; D2 = σ(f + r̃ + γṼ' − Ṽ) against G2 = (R2, R3) (lines 9–18) ----
         f.eval().requires_grad_(False)  # line 11: disable f updates (and its dropout)
-        f_d2 = _cast_once(f) if cfg.amp == "bf16" else f
+        f_d2 = cast_once(f) if cfg.amp == "bf16" else f
         r = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         r2 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
@@ -211,7 +199,7 @@ class SoloIRL:
         for step in range(ckpt.resume("stage2", stage2, log), steps2):
             s_true, s_next_true = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
-            with autocast():
+            with autocast(dev, cfg.amp):
                 s_fake, s_next_fake = r2(s_in).float(), r3(s_in).float()  # Eqs. (20), (21)
                 d_true = prob(d2_logit(f_d2, r, v, s_true, s_next_true, cfg.gamma))
                 fake, fake_next = s_fake.detach(), s_next_fake.detach()
@@ -220,7 +208,7 @@ class SoloIRL:
                 d_fake = prob(d2_logit(f_d2, r, v, fake, fake_next, cfg.gamma))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             descend(opt_d2, loss_d)
-            with autocast():
+            with autocast(dev, cfg.amp):
                 d_gen = prob(d2_logit(f_d2, r, v, s_fake, s_next_fake, cfg.gamma))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm

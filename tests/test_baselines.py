@@ -101,7 +101,10 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
         if r["method"] in ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "constant", "airl-transfer"):
             assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
             assert "auc_reward_expert_vs_random" in r["diagnostics"]
-            assert -1 <= r["diagnostics"]["spearman_reward_distance"] <= 1
+            if r["method"] == "constant":
+                assert "spearman_reward_distance" not in r["diagnostics"]  # no ranking to correlate
+            else:
+                assert -1 <= r["diagnostics"]["spearman_reward_distance"] <= 1
         if r["method"] == "env-reward":
             assert r["cost"]["rl"]["env_steps"] >= 1000 and "auc_reward_expert_vs_random" not in r["diagnostics"]
         if r["method"] in ("gail", "airl", "airl-transfer"):

@@ -131,8 +131,15 @@ def test_smoke_run_end_to_end_and_deterministic(tmp_path):
     assert res.returncode == 0 and _snapshot(tmp_path / "a") == before
 
 
-def test_perf_prints_every_variant_against_the_peak():
-    out = runner.invoke(app, ["--threads", "1", "perf", "--hidden", "32", "--batch", "32", "--steps", "3"])
+@pytest.mark.parametrize("method", ["solo-irl", "logreg-irl"])
+def test_perf_prints_every_variant_against_the_peak(method):
+    out = runner.invoke(app, ["--threads", "1", "perf", "--method", method, "--hidden", "32", "--batch", "32",
+                              "--steps", "3"])
     assert out.exit_code == 0, out.output
-    for name in ("fp32", "bf16", "bf16+bits16", "÷ bf16 peak", "fp32 seed 1"):
+    for name in ("fp32", "bf16", "bf16+bits16", "÷ bf16 peak", "fp32 seed 1", f"{method} step"):
         assert name in out.output
+
+
+def test_perf_refuses_a_method_it_does_not_measure():
+    out = runner.invoke(app, ["perf", "--method", "bc"])
+    assert out.exit_code != 0 and "perf measures" in out.output

@@ -177,6 +177,30 @@ def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage, fast):
     assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
 
 
+@pytest.mark.parametrize("stage, fast", [("stage1", {}), ("stage2", {}), ("stage2", {"amp": "bf16"})])
+def test_killed_logreg_irl_resumes_to_the_same_reward(tmp_path, stage, fast):
+    mdp = ChainLMDP()
+    expert, baseline = mdp.sample(mdp.u_star, 50, 30, seed=0), mdp.sample(mdp.p_bar, 50, 30, seed=1)
+    cfg = get_method("logreg-irl").config_cls(**{**LOGREG_SMALL, "epochs_stage1": 2, "epochs_stage2": 2,
+                                                 "steps_per_epoch_stage1": 20, "steps_per_epoch_stage2": 20,
+                                                 "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10, **fast})
+    method, states = get_method("logreg-irl"), np.eye(mdp.k, dtype=np.float32)
+
+    def fit(workdir, log):
+        return method.fit(Task(get_spec("CartPole-v1"), expert, baseline, CPU, workdir), cfg, 7, log).reward
+
+    clean_log = RunLog()
+    clean = fit(tmp_path / "clean", clean_log)
+    with pytest.raises(KeyboardInterrupt):
+        fit(tmp_path / "killed", _KillAt(f"{stage}_d_true", 30))
+    resumed_log = _KillAt("none", -1)
+    resumed = fit(tmp_path / "killed", resumed_log)
+    np.testing.assert_array_equal(clean.reward(states, None, states), resumed.reward(states, None, states))
+    assert resumed_log.curves["stage2_loss_d"] == clean_log.curves["stage2_loss_d"]
+    first = {k: steps[0] for k, steps in resumed_log.logged.items()}
+    assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
+
+
 def test_bits16_dropout_is_dropout():
     torch.manual_seed(0)
     drop = Bits16Dropout(0.7)
