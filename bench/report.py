@@ -100,19 +100,20 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
     from bench import plots, stats
 
     recs = _main_runs([r for r in records if r["budget"] == budget])
-    scores, envs = stats.normalised(recs)
+    scores, covered = stats.normalised(recs)
     if not scores:
         return []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable: its random_state deprecation
         agg = stats.aggregates(scores)
-    lines = [f"Normalised score (expert = 1, random = 0, per env and seed) over {', '.join(envs)}; 95% "
-             "stratified-bootstrap confidence intervals (rliable, 2000 resamples).", "",
-             "| method | runs × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|"]
+    lines = ["Normalised score (expert = 1, random = 0, per env and seed) over the envs each method ran on, with "
+             "the seeds it ran on all of them; 95% stratified-bootstrap confidence intervals (rliable, 2000 "
+             "resamples). Compare rows only where they cover the same envs.", "",
+             "| method | envs | seeds × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|---|"]
     for m in _ordered(scores):
         mean, iqm = agg[m]["mean"], agg[m]["iqm"]
-        lines.append(f"| {m} | {scores[m].shape[0]} × {scores[m].shape[1]} | {mean[0]:.2f} [{mean[1]:.2f}, "
-                     f"{mean[2]:.2f}] | {iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] |")
+        lines.append(f"| {m} | {', '.join(covered[m])} | {scores[m].shape[0]} × {scores[m].shape[1]} | "
+                     f"{mean[0]:.2f} [{mean[1]:.2f}, {mean[2]:.2f}] | {iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] |")
     taus = np.linspace(-0.25, 1.25, 61)
     path = plots.performance_profile(taus, stats.performance_profiles(scores, taus),
                                      figures / f"profile-{budget}.png")

@@ -16,16 +16,18 @@ def seed_means(records: list[dict]) -> dict[tuple[str, str], dict[int, float]]:
     return out
 
 
-def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], list[str]]:
-    """(score − random) / (expert − random) per env, using the Expert and Random rows of the same seeds.
+def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
+    """(score − random) / (expert − random) per env and seed; expert and random are each env's mean over seeds.
 
-    Returns method → array (n_seeds × n_envs) over the envs where every method present has the same seeds,
-    and that list of envs.
+    Returns method → array (seeds × envs) and method → those envs: the envs (with an expert and a random row)
+    where the method ran, and the seeds it ran on all of them (a rectangle, as rliable's bootstrap needs). Rows
+    of methods that cover different envs are therefore not comparable; the report says which envs each covers.
     """
     means = seed_means(records)
     envs = sorted({env for (m, env) in means if m == "expert"} & {env for (m, env) in means if m == "random"})
     methods = sorted({m for (m, _) in means} - {"expert", "random"})
     out: dict[str, np.ndarray] = {}
+    covered: dict[str, list[str]] = {}
     for m in methods:
         usable = [e for e in envs if (m, e) in means]
         if not usable:
@@ -38,8 +40,8 @@ def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], list[str]]:
             expert = np.mean(list(means[("expert", e)].values()))
             random = np.mean(list(means[("random", e)].values()))
             cols.append([(means[(m, e)][s] - random) / (expert - random) for s in seeds])
-        out[m] = np.array(cols).T
-    return out, envs
+        out[m], covered[m] = np.array(cols).T, usable
+    return out, covered
 
 
 def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, tuple]]:

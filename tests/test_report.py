@@ -58,3 +58,17 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
             "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png", "profile-smoke.png",
             "sweep-solo-irl-CartPole-v1-smoke.png"} <= figures
     assert "](figures/dynamics-smoke-CartPole-v1.png)" in text
+
+
+def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
+    from bench.stats import normalised
+
+    recs = [{"method": m, "env": e, "seed": s, "eval": {"mean": v}} for m, e, s, v in [
+        ("expert", "A", 0, 100.0), ("random", "A", 0, 0.0), ("expert", "B", 0, 10.0), ("random", "B", 0, -10.0),
+        ("x", "A", 0, 50.0), ("x", "A", 1, 100.0), ("x", "A", 2, 0.0), ("x", "B", 0, 0.0),  # B: seed 0 only
+        ("y", "A", 0, 25.0), ("y", "A", 1, 75.0),
+    ]]
+    scores, covered = normalised(recs)
+    assert covered == {"x": ["A", "B"], "y": ["A"]}
+    assert scores["x"].tolist() == [[0.5, 0.5]]  # seeds run on both envs only: seed 0
+    assert scores["y"].tolist() == [[0.25], [0.75]]
