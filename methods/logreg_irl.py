@@ -84,6 +84,13 @@ def cross_entropy(logit: torch.Tensor, label: torch.Tensor, batching: str) -> to
     )
 
 
+def _log_d(log: RunLog, stage: str, step: int, loss: torch.Tensor, logit: torch.Tensor, label: torch.Tensor) -> None:
+    """The curves of Figs. 6–7: the loss and the mean D on expert ("true") and baseline ("fake") samples."""
+    d = torch.sigmoid(logit.detach())
+    log.log(step, **{f"{stage}_loss_d": loss.item(), f"{stage}_d_true": d[label == 1].mean().item(),
+                     f"{stage}_d_fake": d[label == 0].mean().item()})
+
+
 class _CorrectedStateReward(StateReward):
     """StateReward whose f includes Eq. (11)'s sample-ratio correction."""
 
@@ -127,9 +134,7 @@ class LogRegIRL:
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (15)
             descend(opt_f, loss)
             if step % cfg.log_every == 0 or step == steps1 - 1:
-                d = torch.sigmoid(logit.detach())
-                log.log(step, stage1_loss_d=loss.item(), stage1_d_true=d[label == 1].mean().item(),
-                        stage1_d_fake=d[label == 0].mean().item())
+                _log_d(log, "stage1", step, loss, logit, label)
             ckpt.step("stage1", step + 1, totals, stage1, log)
 
         # ---- Stage 2: f frozen, D2 = σ(f + r̃ + γṼ' − Ṽ), cross-entropy L2 (Eq. 18) ----
@@ -149,9 +154,7 @@ class LogRegIRL:
             loss = cross_entropy(logit, label, cfg.batching)  # Eq. (18)
             descend(opt, loss)
             if step % cfg.log_every == 0 or step == steps2 - 1:
-                d = torch.sigmoid(logit.detach())
-                log.log(step, stage2_loss_d=loss.item(), stage2_d_true=d[label == 1].mean().item(),
-                        stage2_d_fake=d[label == 0].mean().item())
+                _log_d(log, "stage2", step, loss, logit, label)
             ckpt.step("stage2", step + 1, totals, stage2, log)
         log.metrics["log_ratio_correction"] = data.log_ratio_correction
         reward = _CorrectedStateReward(f, r, v, cfg.gamma, dev, correction=data.log_ratio_correction)

@@ -152,51 +152,43 @@ class _KillAt(RunLog):
         super().log(step, **values)
 
 
-@pytest.mark.parametrize("stage, fast", [("stage1", {}), ("stage2", {}),
-                                         ("stage2", {"amp": "bf16", "dropout_masks": "bits16"})])
-def test_killed_solo_irl_resumes_to_the_same_reward(tmp_path, stage, fast):
-    demos = ring(5, 20, seed=0)
-    cfg = get_method("solo-irl").config_cls(**{**SOLO_SMALL, "epochs_stage1": 2, "epochs_stage2": 2,
-                                               "steps_per_epoch_stage1": 20, "steps_per_epoch_stage2": 20,
-                                               "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10, **fast})
-    method, x = get_method("solo-irl"), far_from_ring(50, seed=3)
+def _ring_task(workdir):
+    return Task(toy_spec(0.3), ring(5, 20, seed=0), None, CPU, workdir), far_from_ring(50, seed=3)
+
+
+def _chain_task(workdir):
+    mdp = ChainLMDP()
+    expert, baseline = mdp.sample(mdp.u_star, 50, 30, seed=0), mdp.sample(mdp.p_bar, 50, 30, seed=1)
+    return Task(get_spec("CartPole-v1"), expert, baseline, CPU, workdir), np.eye(mdp.k, dtype=np.float32)
+
+
+@pytest.mark.parametrize("name, small, task, stage, fast", [
+    ("solo-irl", SOLO_SMALL, _ring_task, "stage1", {}),
+    ("solo-irl", SOLO_SMALL, _ring_task, "stage2", {}),
+    ("solo-irl", SOLO_SMALL, _ring_task, "stage2", {"amp": "bf16", "dropout_masks": "bits16"}),
+    ("logreg-irl", LOGREG_SMALL, _chain_task, "stage1", {}),
+    ("logreg-irl", LOGREG_SMALL, _chain_task, "stage2", {}),
+    ("logreg-irl", LOGREG_SMALL, _chain_task, "stage2", {"amp": "bf16"}),
+])
+def test_killed_reward_learning_resumes_to_the_same_reward(tmp_path, name, small, task, stage, fast):
+    method = get_method(name)
+    cfg = method.config_cls(**{**small, "epochs_stage1": 2, "epochs_stage2": 2, "steps_per_epoch_stage1": 20,
+                               "steps_per_epoch_stage2": 20, "disc_dropout": (0, 0.7, 0.7, 0),
+                               "checkpoint_every": 10, **fast})
 
     def fit(workdir, log):
-        return method.fit(Task(toy_spec(0.3), demos, None, CPU, workdir), cfg, 7, log).reward
+        t, states = task(workdir)
+        return method.fit(t, cfg, 7, log).reward, states
 
     clean_log = RunLog()
-    clean = fit(tmp_path / "clean", clean_log)
+    clean, x = fit(tmp_path / "clean", clean_log)
     with pytest.raises(KeyboardInterrupt):
         fit(tmp_path / "killed", _KillAt(f"{stage}_d_true", 30))
     resumed_log = _KillAt("none", -1)
-    resumed = fit(tmp_path / "killed", resumed_log)
+    resumed, _ = fit(tmp_path / "killed", resumed_log)
     np.testing.assert_array_equal(clean.reward(x, None, x), resumed.reward(x, None, x))
     assert resumed_log.curves["stage2_loss_d"] == clean_log.curves["stage2_loss_d"]
     # It continued from the checkpoint (step 30 of the killed stage), it did not start again.
-    first = {k: steps[0] for k, steps in resumed_log.logged.items()}
-    assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
-
-
-@pytest.mark.parametrize("stage, fast", [("stage1", {}), ("stage2", {}), ("stage2", {"amp": "bf16"})])
-def test_killed_logreg_irl_resumes_to_the_same_reward(tmp_path, stage, fast):
-    mdp = ChainLMDP()
-    expert, baseline = mdp.sample(mdp.u_star, 50, 30, seed=0), mdp.sample(mdp.p_bar, 50, 30, seed=1)
-    cfg = get_method("logreg-irl").config_cls(**{**LOGREG_SMALL, "epochs_stage1": 2, "epochs_stage2": 2,
-                                                 "steps_per_epoch_stage1": 20, "steps_per_epoch_stage2": 20,
-                                                 "disc_dropout": (0, 0.7, 0.7, 0), "checkpoint_every": 10, **fast})
-    method, states = get_method("logreg-irl"), np.eye(mdp.k, dtype=np.float32)
-
-    def fit(workdir, log):
-        return method.fit(Task(get_spec("CartPole-v1"), expert, baseline, CPU, workdir), cfg, 7, log).reward
-
-    clean_log = RunLog()
-    clean = fit(tmp_path / "clean", clean_log)
-    with pytest.raises(KeyboardInterrupt):
-        fit(tmp_path / "killed", _KillAt(f"{stage}_d_true", 30))
-    resumed_log = _KillAt("none", -1)
-    resumed = fit(tmp_path / "killed", resumed_log)
-    np.testing.assert_array_equal(clean.reward(states, None, states), resumed.reward(states, None, states))
-    assert resumed_log.curves["stage2_loss_d"] == clean_log.curves["stage2_loss_d"]
     first = {k: steps[0] for k, steps in resumed_log.logged.items()}
     assert first[f"{stage}_d_true"] == 30 and ("stage1_d_true" not in first if stage == "stage2" else True)
 
