@@ -58,10 +58,10 @@ def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, states: 
     return {"x": xs, "y": ys, "reward": values, "start": start, "dims": np.array([i, j])}
 
 
-def distance_from(train: Demonstrations, obs: np.ndarray) -> np.ndarray:
-    """RMS distance of each state from the training demos' mean, per dimension in units of their std
-    (dimensions the demos never vary are left out)."""
-    mean, std = train.obs.mean(0), train.obs.std(0)
+def distance_from(reference: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """RMS distance of each state from the reference states' mean, per dimension in units of their std
+    (dimensions the reference never varies are left out)."""
+    mean, std = reference.mean(0), reference.std(0)
     keep = std > 1e-6
     return np.sqrt((((obs[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1))
 
@@ -90,6 +90,6 @@ def reward_diagnostics(
         out["auc_f_expert_vs_random"] = auc(model.state_score(held_out.obs), model.state_score(random.obs))
     scores = np.r_[e_r, b_r]
     if train is not None and np.std(scores) > 0:  # a constant reward has no ranking to correlate
-        dist = distance_from(train, np.concatenate([held_out.obs, random.obs]))
+        dist = distance_from(train.obs, np.concatenate([held_out.obs, random.obs]))
         out["spearman_reward_distance"] = float(stats.spearmanr(scores, dist).statistic)
     return {**out, **_correlations(model, [held_out, random] + ([noisy] if noisy is not None else []))}

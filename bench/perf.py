@@ -60,21 +60,10 @@ def _synthetic_task(obs_dim: int, n: int, device: torch.device) -> Task:
     return Task(get_spec("BipedalWalker-v3"), demos(0.0), demos(1.0), device, None)
 
 
-def _fit(task: Task, cfg, seed: int = 0) -> RunLog:
+def _fit(task: Task, method: str, cfg, seed: int = 0) -> RunLog:
     log = RunLog()
-    get_method(cfg.perf_method).fit(task, cfg.cfg, seed, log)
+    get_method(method).fit(task, cfg, seed, log)
     return log
-
-
-@dataclass(frozen=True)
-class _Measured:
-    """A method's config tagged with the method's name, so the helpers below take one argument."""
-
-    perf_method: str
-    cfg: object
-
-    def with_(self, **changes) -> _Measured:
-        return _Measured(self.perf_method, replace(self.cfg, **changes))
 
 
 @dataclass(frozen=True)
@@ -87,48 +76,48 @@ class Throughput:
         return self.flops_per_step / self.seconds_per_step
 
 
-def throughput(task: Task, cfg: _Measured, steps: int) -> Throughput:
+def throughput(task: Task, method: str, cfg, steps: int) -> Throughput:
     """Per training step (stage 1 and 2 alike), averaged over `steps` steps of each stage."""
-    one = cfg.with_(epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    one = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
     counter = FlopCounterMode(display=False)
     with counter:
-        _fit(task, one)
+        _fit(task, method, one)
     flops = counter.get_total_flops() / 2
-    _fit(task, one)  # warm-up
-    many = one.with_(steps_per_epoch_stage1=steps, steps_per_epoch_stage2=steps)
+    _fit(task, method, one)  # warm-up
+    many = replace(one, steps_per_epoch_stage1=steps, steps_per_epoch_stage2=steps)
     _sync(task.device)
     t0 = time.perf_counter()
-    _fit(task, many)
+    _fit(task, method, many)
     _sync(task.device)
     t_many = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _fit(task, one)
+    _fit(task, method, one)
     _sync(task.device)
     t_one = time.perf_counter() - t0
     # Subtract set-up (network construction), which a 1-step fit costs as well.
     return Throughput(flops, max(t_many - t_one, 1e-9) / (2 * (steps - 1)))
 
 
-def loss_agreement(task: Task, cfg: _Measured, steps: int) -> dict[str, float]:
+def loss_agreement(task: Task, method: str, cfg, steps: int) -> dict[str, float]:
     """Mean |Δ| of the logged losses against fp32 seed 0: bf16 (same seed), bf16 with bits16 dropout masks
     (another mask stream), and fp32 seed 1 (the noise a change must stay within)."""
-    short = cfg.with_(epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
-                      steps_per_epoch_stage2=steps, log_every=1)
+    short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
+                    steps_per_epoch_stage2=steps, log_every=1)
 
     def curves(c, seed):
-        log = _fit(task, c, seed)
+        log = _fit(task, method, c, seed)
         keys = sorted(k for k in log.curves if "_loss_" in k)  # D's and, for SOLO-IRL, G's losses per stage
         return np.concatenate([[v for _, v in log.curves[k]] for k in keys])
 
-    fp32 = curves(short.with_(amp="off"), 0)
+    fp32 = curves(replace(short, amp="off"), 0)
 
     def gap(c, seed=0):
         return float(np.mean(np.abs(curves(c, seed) - fp32)))
 
     return {
-        "bf16_vs_fp32": gap(short.with_(amp="bf16")),
-        "bf16_bits16_vs_fp32": gap(short.with_(amp="bf16", dropout_masks="bits16")),
-        "seed_vs_seed": gap(short.with_(amp="off"), 1),
+        "bf16_vs_fp32": gap(replace(short, amp="bf16")),
+        "bf16_bits16_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16")),
+        "seed_vs_seed": gap(replace(short, amp="off"), 1),
     }
 
 
@@ -139,11 +128,10 @@ VARIANTS = {  # name: (amp, dropout masks)
 }
 
 
-def _config(method: str, hidden: int, batch: int) -> _Measured:
+def _config(method: str, hidden: int, batch: int):
     """Table 4 at the given width and batch (the generators of SOLO-IRL as wide as the discriminators)."""
-    cls = get_method(method).config_cls
     widths = {"hidden": hidden, "gen_hidden": hidden} if method == "solo-irl" else {"hidden": hidden}
-    return _Measured(method, cls(batch_size=batch, **widths))
+    return get_method(method).config_cls(batch_size=batch, **widths)
 
 
 def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10,
@@ -156,8 +144,9 @@ def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: 
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
         out[f"peak_{name}"] = matmul_peak(dtype, device)
     for name, (amp, masks) in VARIANTS.items():
-        tp = throughput(task, base.with_(amp=amp, dropout_masks=masks), steps)
+        tp = throughput(task, method, replace(base, amp=amp, dropout_masks=masks), steps)
         out[f"step_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
                                "flops": tp.flops, "peak": "fp32" if amp == "off" else "bf16"}
-    out["agreement"] = loss_agreement(task, _config(method, min(hidden, 256), min(batch, 256)), agreement_steps)
+    small = _config(method, min(hidden, 256), min(batch, 256))
+    out["agreement"] = loss_agreement(task, method, small, agreement_steps)
     return out

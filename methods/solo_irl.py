@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from bench.diagnostics import distance_from
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, RunLog, Task
@@ -243,13 +244,8 @@ def spread_ratio(fake: torch.Tensor, expert: torch.Tensor) -> float:
     """Mean standardised distance of the fakes from the expert mean ÷ the expert states' own: below 1 the
     generator shrinks toward the centre, and a discriminator can then call the periphery "real" (see the
     report's ρ distance)."""
-    mean, std = expert.mean(0), expert.std(0)
-    keep = std > 1e-6
-
-    def spread(x: torch.Tensor) -> torch.Tensor:
-        return (((x[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1).sqrt().mean()
-
-    return float(spread(fake) / spread(expert))
+    ref, x = expert.float().cpu().numpy(), fake.float().cpu().numpy()
+    return float(distance_from(ref, x).mean() / distance_from(ref, ref).mean())
 
 
 @dataclass(frozen=True)
