@@ -9,14 +9,11 @@ from __future__ import annotations
 
 import logging
 import shutil
-import time
 from dataclasses import dataclass
 from operator import attrgetter
 from pathlib import Path
 
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from bench.agents import build_agent, load_agent, make_env
 from bench.config import Budget
@@ -24,14 +21,11 @@ from bench.envs import AlgoSpec, EnvSpec
 from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.policies import SB3Policy
+from bench.resumable import checkpoint_every, learn_resumably, load_checkpoint
 from bench.seeding import seed_everything
 from bench.store import atomic_write, config_hash, locked, read_json, versions, write_json
 
 log = logging.getLogger(__name__)
-
-CHECKPOINTS_PER_RUN = 20
-MIN_CHECKPOINT_STEPS = 10_000
-"""Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same expert."""
 
 
 @dataclass(frozen=True)
@@ -65,33 +59,6 @@ def _device(algo: AlgoSpec) -> str:
     return "cpu" if algo.algo == "PPO" else "auto"
 
 
-class _Checkpoint(BaseCallback):
-    """Saves model, replay buffer and progress every `every` env steps, each file atomically."""
-
-    def __init__(self, ckpt: Path, every: int, wall_before: float) -> None:
-        super().__init__()
-        self.ckpt, self.every, self.wall_before = ckpt, every, wall_before
-        self.last = 0
-        self.t0 = time.monotonic()
-
-    def _on_training_start(self) -> None:
-        self.last = self.num_timesteps
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps - self.last >= self.every:
-            self.save()
-        return True
-
-    def save(self) -> None:
-        self.last = self.num_timesteps
-        model = self.model
-        if isinstance(model, OffPolicyAlgorithm):
-            atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
-        atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
-        wall = self.wall_before + time.monotonic() - self.t0
-        write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "wall_s": wall})
-
-
 def train_expert(key: ExpertKey, results: Path, eval_episodes: int, progress: bool = False) -> dict:
     """Train the expert (or continue a killed run), save it, score it; returns the score card.
 
@@ -109,25 +76,18 @@ def _train(key: ExpertKey, results: Path, eval_episodes: int, progress: bool) ->
     seed_everything(key.seed)
     env = make_env(key.spec, key.algo.n_envs, key.seed)
     ckpt = out / "checkpoint"
-    wall_before, done = 0.0, 0
-    if (ckpt / "progress.json").exists() and (ckpt / "model.zip").exists():
-        state = read_json(ckpt / "progress.json")
-        done, wall_before = int(state["num_timesteps"]), float(state["wall_s"])
-        model = load_agent(key.algo.algo, ckpt / "model.zip", env=env, device=_device(key.algo))
-        if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
-        log.info("resuming expert %s/%s at %d of %d steps", key.spec.env_id, key.name, done, key.timesteps)
-    else:
+    resumed = load_checkpoint(ckpt, key.algo.algo, env, _device(key.algo))
+    if resumed.model is not None:
+        log.info("resuming expert %s/%s at %d of %d steps", key.spec.env_id, key.name, resumed.done, key.timesteps)
+    model = resumed.model
+    if model is None:
         model = build_agent(key.algo, env, key.timesteps, key.seed, device=_device(key.algo))
-    callback = _Checkpoint(ckpt, max(key.timesteps // CHECKPOINTS_PER_RUN, MIN_CHECKPOINT_STEPS), wall_before)
-    remaining = key.timesteps - done
-    if remaining > 0:
-        model.learn(remaining, callback=callback, reset_num_timesteps=done == 0, progress_bar=progress)
-    wall = wall_before + time.monotonic() - callback.t0
+    wall = learn_resumably(model, key.timesteps, resumed, ckpt, checkpoint_every(key.timesteps),
+                           progress_bar=progress)
     _drop_optimizer_state(model)
     atomic_write(out / "model.zip", lambda p: model.save(p))
     env.close()
-    card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=done)
+    card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=resumed.done)
     shutil.rmtree(ckpt, ignore_errors=True)
     return card
 

@@ -215,7 +215,8 @@ def _run(
     job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook
 ) -> dict:
     budget = inputs.budget
-    # TensorBoard logs of a killed attempt would mix with this one's; work/ keeps the methods' checkpoints.
+    # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
+    # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
     seed_everything(job.seed)
     task = Task(
@@ -246,9 +247,11 @@ def _run(
             baseline_source = str(baseline_path(inputs, results).relative_to(results))
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
                              algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams),
-                             on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done))
+                             on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
+                             checkpoint=out / "work" / "rl")
         policy = rl.policy
-        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source}
+        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source,
+                   "resumed_at_step": rl.resumed_at}
         run_log.curves["rl_true_return"] = rl.curve
     else:
         policy = learned.policy

@@ -9,9 +9,11 @@ Learning curves record the *true* episode returns (SB3's Monitor sits below the 
 
 from __future__ import annotations
 
-import time
+import logging
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -21,7 +23,10 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from bench.agents import build_agent, make_env
 from bench.envs import AlgoSpec, EnvSpec
 from bench.policies import SB3Policy
+from bench.resumable import checkpoint_every, learn_resumably, load_checkpoint
 from methods.base import RewardModel
+
+log = logging.getLogger(__name__)
 
 RewardSource = Literal["r", "shaped", "logit", "env"]
 """What RL trains on; "env" keeps the env's own reward (the `env-reward` control)."""
@@ -90,9 +95,11 @@ class _TrueReturnCurve(BaseCallback):
     """(env steps, true episode return) for every finished training episode, from SB3's Monitor infos; reports
     progress to `on_progress(done, total)` every 1% of the run."""
 
-    def __init__(self, total: int, on_progress: Callable[[int, int], None] | None) -> None:
+    def __init__(
+        self, total: int, on_progress: Callable[[int, int], None] | None, points: list[tuple[int, float]]
+    ) -> None:
         super().__init__()
-        self.points: list[tuple[int, float]] = []
+        self.points = points
         self.total, self.on_progress, self.every, self.last = total, on_progress, max(total // 100, 1), 0
 
     def _on_step(self) -> bool:
@@ -111,24 +118,37 @@ class RLResult:
     curve: list[tuple[int, float]]
     env_steps: int
     wall_s: float
+    resumed_at: int = 0
+    """Env steps done before the last start (0: never interrupted)."""
 
 
 def train_on_reward(
     spec: EnvSpec, model: RewardModel, timesteps: int, seed: int, tensorboard: str | None = None,
     algo: AlgoSpec | None = None, on_progress: Callable[[int, int], None] | None = None,
+    checkpoint: Path | None = None,
 ) -> RLResult:
     """Train the env's RL algorithm (Tables 2–3, or `algo`) on the learned reward (the env's own when `model` is
-    an `AsTrained` view with source "env"); evaluated elsewhere."""
+    an `AsTrained` view with source "env"); evaluated elsewhere.
+
+    With `checkpoint`, a killed run rerun with the same directory continues from its last checkpoint (the curve
+    too; see bench.resumable for what is and is not restored); the directory is emptied once RL is done."""
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
     env = make_env(spec, algo.n_envs, seed)
     if getattr(model, "source", None) != "env":
         env = LearnedRewardVecEnv(env, model)
-    agent = build_agent(algo, env, steps, seed, device="cpu" if algo.algo == "PPO" else "auto",
-                        tensorboard=tensorboard)
-    curve = _TrueReturnCurve(steps, on_progress)
-    t0 = time.monotonic()
-    agent.learn(steps, callback=curve)
-    wall = time.monotonic() - t0
+    device = "cpu" if algo.algo == "PPO" else "auto"
+    every = checkpoint_every(steps)
+    resumed = load_checkpoint(checkpoint if steps >= every else None, algo.algo, env, device)
+    agent = resumed.model
+    if agent is None:
+        agent = build_agent(algo, env, steps, seed, device=device, tensorboard=tensorboard)
+    else:
+        log.info("resuming RL at %d of %d steps", resumed.done, steps)
+    curve = _TrueReturnCurve(steps, on_progress, [tuple(p) for p in resumed.extra.get("curve", [])])
+    wall = learn_resumably(agent, steps, resumed, checkpoint if steps >= every else None, every, callback=curve,
+                           extra=lambda: {"curve": curve.points})
     env.close()
-    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall)
+    if checkpoint is not None:
+        shutil.rmtree(checkpoint, ignore_errors=True)
+    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall, resumed.done)

@@ -7,6 +7,7 @@ Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
 
 from __future__ import annotations
 
+import time
 from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,7 +125,8 @@ class StateReward:
 
 class Checkpoint:
     """Resumable reward learning: every module, optimiser, RNG and curve so far, in one file, every `every`
-    steps. Restored exactly, a killed fit continues to the same networks an uninterrupted one reaches."""
+    steps. Restored exactly, a killed fit continues to the same networks an uninterrupted one reaches; its wall
+    time counts every attempt."""
 
     def __init__(self, path: Path | None, every: int, generators: dict[str, torch.Generator]) -> None:
         self.path, self.every, self.generators = path, every, generators
@@ -134,6 +136,8 @@ class Checkpoint:
         """The step `stage` starts at: 0, where the checkpoint stopped, or the end if it was past `stage`."""
         if self.state is None or self.state["stage"] < stage:  # "stage1" < "stage2"
             return 0
+        # The cost of reward learning is summed over every attempt (checkpoints before this field lack it).
+        log.started = time.monotonic() - self.state.get("wall_s", 0.0)
         for name, module in modules.items():
             if name in self.state["modules"]:  # a finished stage's optimisers are not kept
                 module.load_state_dict(self.state["modules"][name])
@@ -154,6 +158,7 @@ class Checkpoint:
             "modules": {k: m.state_dict() for k, m in modules.items()},
             "rng": {**{k: g.get_state() for k, g in self.generators.items()}, "torch": torch.get_rng_state()},
             "curves": {k: [list(p) for p in v] for k, v in log.curves.items()},
+            "wall_s": time.monotonic() - log.started,
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(self.path, lambda tmp: torch.save(state, tmp))

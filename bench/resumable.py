@@ -1,0 +1,103 @@
+"""SB3 training that survives being killed: expert training and RL on a learned reward both go through here.
+
+A checkpoint directory holds model.zip, replay_buffer.pkl (off-policy algorithms) and progress.json (env steps
+done, wall time so far, and whatever state the caller adds, e.g. the learning curve), each written atomically.
+A rerun with the same directory loads them and learns the remaining steps.
+
+A resumed run continues the same optimisation but is not bit-identical to an uninterrupted one: SB3 does not save
+the envs' state or the RNG streams, so the episodes in progress at the kill are lost and the envs restart from a
+reset. Checkpointing itself draws no random numbers, so a run that is never killed is the same with or without it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import VecEnv
+
+from bench.agents import load_agent
+from bench.store import atomic_write, read_json, write_json
+
+log = logging.getLogger(__name__)
+
+CHECKPOINTS_PER_RUN = 20
+MIN_CHECKPOINT_STEPS = 10_000
+"""Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same result."""
+
+
+def checkpoint_every(timesteps: int) -> int:
+    return max(timesteps // CHECKPOINTS_PER_RUN, MIN_CHECKPOINT_STEPS)
+
+
+@dataclass
+class Resumed:
+    """What a checkpoint restored: the model (None: start fresh) and its progress."""
+
+    model: BaseAlgorithm | None = None
+    done: int = 0
+    wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def load_checkpoint(ckpt: Path | None, algo: str, env: VecEnv, device: str) -> Resumed:
+    if ckpt is None or not (ckpt / "progress.json").exists() or not (ckpt / "model.zip").exists():
+        return Resumed()
+    state = read_json(ckpt / "progress.json")
+    model = load_agent(algo, ckpt / "model.zip", env=env, device=device)
+    if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
+        model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    done, wall = int(state.pop("num_timesteps")), float(state.pop("wall_s"))
+    return Resumed(model, done, wall, state)
+
+
+class _Checkpoint(BaseCallback):
+    """Saves model, replay buffer and progress (plus `extra()`) every `every` env steps."""
+
+    def __init__(self, ckpt: Path, every: int, wall_before: float, extra: Callable[[], dict]) -> None:
+        super().__init__()
+        self.ckpt, self.every, self.wall_before, self.extra = ckpt, every, wall_before, extra
+        self.last = 0
+        self.t0 = time.monotonic()
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.every:
+            self.save()
+        return True
+
+    def save(self) -> None:
+        self.last = self.num_timesteps
+        model = self.model
+        if isinstance(model, OffPolicyAlgorithm):
+            atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
+        atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
+        write_json(self.ckpt / "progress.json",
+                   {"num_timesteps": self.num_timesteps, "wall_s": self.wall(), **self.extra()})
+
+    def wall(self) -> float:
+        return self.wall_before + time.monotonic() - self.t0
+
+
+def learn_resumably(
+    model: BaseAlgorithm, timesteps: int, resumed: Resumed, ckpt: Path | None, every: int,
+    callback: BaseCallback | None = None, extra: Callable[[], dict] = dict, progress_bar: bool = False,
+) -> float:
+    """Learn until `model` has made `timesteps` env steps in all, checkpointing into `ckpt` (None: never);
+    returns the wall time summed over every attempt."""
+    saver = _Checkpoint(ckpt, every, resumed.wall_s, extra) if ckpt is not None else None
+    t0 = time.monotonic()
+    remaining = timesteps - resumed.done
+    if remaining > 0:
+        callbacks = [c for c in (callback, saver) if c is not None]
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed.done == 0,
+                    progress_bar=progress_bar)
+    return resumed.wall_s + time.monotonic() - t0

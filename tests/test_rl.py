@@ -1,0 +1,60 @@
+"""RL on a learned reward survives a kill: a rerun continues from the last checkpoint (PPO and TD3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench import resumable
+from bench.envs import AlgoSpec, get_spec
+from bench.rl import train_on_reward
+
+
+class _Survive:
+    """+1 a step: enough to learn something on an env that ends early."""
+
+    def reward(self, obs, acts, next_obs):
+        return np.ones(len(obs))
+
+
+class _KilledAt(Exception):
+    pass
+
+
+def _kill_after(step: int):
+    def on_progress(done: int, total: int) -> None:
+        if done >= step:
+            raise _KilledAt
+    return on_progress
+
+
+@pytest.mark.parametrize("env_id, algo, steps", [
+    ("CartPole-v1", AlgoSpec("PPO", 4096, hyperparams={"n_steps": 256, "batch_size": 64}), 4096),
+    ("Pendulum-v1", AlgoSpec("TD3", 1200, hyperparams={"learning_starts": 200, "batch_size": 64,
+                                                      "action_noise_std": 0.1}), 1200),
+])
+def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, algo, steps):
+    monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)  # checkpoint every 5% even of a short run
+    spec, ckpt = get_spec(env_id), tmp_path / "rl"
+    with pytest.raises(_KilledAt):
+        train_on_reward(spec, _Survive(), steps, seed=0, algo=algo, on_progress=_kill_after(steps // 2),
+                        checkpoint=ckpt)
+    saved = resumable.read_json(ckpt / "progress.json")
+    assert 0 < saved["num_timesteps"] <= steps // 2
+    if algo.algo == "TD3":
+        assert (ckpt / "replay_buffer.pkl").exists()
+    run = train_on_reward(spec, _Survive(), steps, seed=0, algo=algo, checkpoint=ckpt)
+    assert run.resumed_at == saved["num_timesteps"], "it continued from the checkpoint, not from step 0"
+    assert run.env_steps >= steps
+    # The curve keeps the episodes finished before the kill, and goes on past it.
+    assert [tuple(p) for p in saved["curve"]] == run.curve[: len(saved["curve"])]
+    assert run.curve[-1][0] > saved["num_timesteps"]
+    assert run.wall_s > saved["wall_s"]
+    assert not ckpt.exists(), "a finished run leaves no checkpoint (replay buffers are large)"
+
+
+def test_short_rl_is_not_checkpointed(tmp_path):
+    run = train_on_reward(get_spec("CartPole-v1"), _Survive(), 512, seed=0,
+                          algo=AlgoSpec("PPO", 512, hyperparams={"n_steps": 128, "batch_size": 64}),
+                          checkpoint=tmp_path / "rl")
+    assert run.resumed_at == 0 and not (tmp_path / "rl").exists()
