@@ -84,11 +84,9 @@ def _setup(
         int, typer.Option(envvar="BENCH_THREADS", help="Torch CPU threads (0: all cores). Use 1 beside other jobs.")
     ] = 0,
 ) -> None:
-    import torch
+    from bench.cpu import configure
 
-    if threads > 0:
-        # Oversubscribed cores make torch's OpenMP threads spin: 10x slower steps seen on a busy 2-core machine.
-        torch.set_num_threads(threads)
+    configure(threads)
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(message)s",
         handlers=[RichHandler(console=err, show_path=False)],

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from bench.config import Budget
+from bench.cpu import configure
 from bench.errors import BenchError
 from bench.pipeline import REFERENCE_ROWS, Job, StageHook, method_config, prepare, run_job, run_reference
 
@@ -43,23 +44,16 @@ def expand(methods: list[str], envs: list[str], seeds: list[int]) -> list[Job]:
     return [Job(m, e, s) for e in envs for s in seeds for m in (*REFERENCE_ROWS, *methods)]
 
 
-def _set_threads(threads: int) -> None:
-    import torch
-
-    if threads > 0:
-        torch.set_num_threads(threads)
-
-
 def prepare_env(env_id: str, grid: GridSpec) -> str:
     """Phase 1: train the expert and collect demonstrations for one env (cached for phase 2)."""
-    _set_threads(grid.threads)
+    configure(grid.threads)
     prepare(env_id, grid.budget, grid.results, grid.demos_file)
     return env_id
 
 
 def execute(job: Job, grid: GridSpec, on_stage: StageHook | None = None) -> dict:
     """Phase 2: one job; returns its record. `on_stage` (inline only) receives the job's stage progress."""
-    _set_threads(grid.threads)
+    configure(grid.threads)
     inputs = prepare(job.env_id, grid.budget, grid.results, grid.demos_file)
     if job.method in REFERENCE_ROWS:
         return run_reference(job.method, job.env_id, job.seed, inputs, grid.results)
