@@ -341,6 +341,27 @@ def perf(
                   f"{min(hidden, 256)}, batch {min(batch, 256)})")
 
 
+@app.command()
+@guarded
+def status(results: Results = Path("results")) -> None:
+    """Unfinished work under results/ (experts, reward learning, RL), read from its checkpoints."""
+    from bench.status import unfinished
+
+    rows = unfinished(results)
+    if not rows:
+        console.print(f"no unfinished work under {results}")
+        return
+    table = Table("work", "where", "stage", "done", "of", "wall so far", "last checkpoint")
+    for u in rows:
+        if u.problem:
+            table.add_row(u.kind, u.where, u.stage, "–", "–", "–", u.problem)
+            continue
+        of = f"{u.total:,} ({u.done / u.total:.0%})" if u.total else "?"
+        wall = f"{u.wall_s / 3600:.2f} h" if u.wall_s is not None else "?"
+        table.add_row(u.kind, u.where, u.stage, f"{u.done:,}", of, wall, f"{u.age_s / 60:.0f} min ago")
+    console.print(table)
+
+
 def _print_cards(cards: list[dict]) -> None:
     table = Table("env", "algo", "steps", "seed", "return", "episodes", "train wall", "sb3", "gymnasium")
     for c in cards:

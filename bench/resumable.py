@@ -54,15 +54,22 @@ def load_checkpoint(ckpt: Path | None, algo: str, env: VecEnv, device: str) -> R
     if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
         model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     done, wall = int(state.pop("num_timesteps")), float(state.pop("wall_s"))
+    state.pop("total_timesteps", None)
     return Resumed(model, done, wall, state)
+
+
+def progress(ckpt: Path) -> tuple[int, int | None, float]:
+    """(env steps done, steps in all or None for checkpoints older than that field, wall s) of a checkpoint."""
+    state = read_json(ckpt / "progress.json")
+    return int(state["num_timesteps"]), state.get("total_timesteps"), float(state["wall_s"])
 
 
 class _Checkpoint(BaseCallback):
     """Saves model, replay buffer and progress (plus `extra()`) every `every` env steps."""
 
-    def __init__(self, ckpt: Path, every: int, wall_before: float, extra: Callable[[], dict]) -> None:
+    def __init__(self, ckpt: Path, every: int, total: int, wall_before: float, extra: Callable[[], dict]) -> None:
         super().__init__()
-        self.ckpt, self.every, self.wall_before, self.extra = ckpt, every, wall_before, extra
+        self.ckpt, self.every, self.total, self.wall_before, self.extra = ckpt, every, total, wall_before, extra
         self.last = 0
         self.t0 = time.monotonic()
 
@@ -80,8 +87,8 @@ class _Checkpoint(BaseCallback):
         if isinstance(model, OffPolicyAlgorithm):
             atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
         atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
-        write_json(self.ckpt / "progress.json",
-                   {"num_timesteps": self.num_timesteps, "wall_s": self.wall(), **self.extra()})
+        write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "total_timesteps": self.total,
+                                                 "wall_s": self.wall(), **self.extra()})
 
     def wall(self) -> float:
         return self.wall_before + time.monotonic() - self.t0
@@ -93,7 +100,7 @@ def learn_resumably(
 ) -> float:
     """Learn until `model` has made `timesteps` env steps in all, checkpointing into `ckpt` (None: never);
     returns the wall time summed over every attempt."""
-    saver = _Checkpoint(ckpt, every, resumed.wall_s, extra) if ckpt is not None else None
+    saver = _Checkpoint(ckpt, every, timesteps, resumed.wall_s, extra) if ckpt is not None else None
     t0 = time.monotonic()
     remaining = timesteps - resumed.done
     if remaining > 0:

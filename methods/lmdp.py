@@ -150,6 +150,14 @@ class Checkpoint:
         log.curves.update({k: [tuple(p) for p in v] for k, v in self.state["curves"].items()})
         return self.state["step"]
 
+    @staticmethod
+    def progress(path: Path) -> tuple[str, int, int, float | None]:
+        """(stage, steps done over both stages, steps in all, wall s or None where not recorded) of a file."""
+        state = torch.load(path, weights_only=True, map_location="cpu")
+        totals = state["totals"]
+        done = state["step"] + (totals["stage1"] if state["stage"] == "stage2" else 0)
+        return state["stage"], done, sum(totals.values()), state.get("wall_s")
+
     def step(self, stage: str, done: int, totals: dict[str, int], modules: dict, log) -> None:
         if self.path is None or (done % self.every and done != totals[stage]):
             return
