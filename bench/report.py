@@ -85,7 +85,8 @@ def table1(records: list[dict], budget: str) -> str:
             paper = SPECS[e].paper_scores.get(PAPER_ROW.get(m, "")) if e in SPECS else None
             cells += [_cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    survival = [f"{e}: {_cell(by[('constant', e)])}" for e in envs if get_spec(e).terminates_early]
+    survival = [f"{e}: {_cell(by[('constant', e)])}" for e in envs
+                if get_spec(e).terminates_early and by[("constant", e)]]
     if survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
@@ -128,6 +129,8 @@ def cost_table(records: list[dict], budget: str) -> str:
         by[(r["method"], r["env"])].append(r["cost"])
     lines = ["| method | env | env steps learning reward/policy | wall s learning | env steps RL | wall s RL |",
              "|---|---|---|---|---|---|"]
+    if not by:
+        return ""
     for m in _ordered(k[0] for k in by):
         for e in _envs([{"env": k[1]} for k in by if k[0] == m]):
             costs = by[(m, e)]
@@ -148,6 +151,8 @@ def _fmt(x) -> str:
 def reward_quality(records: list[dict], budget: str) -> str:
     recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
         "auc_reward_expert_vs_random") is not None]
+    if not recs:
+        return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | Pearson | "
              "Spearman | ρ distance |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
@@ -307,16 +312,23 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
         parts += ["No finished runs yet: `bench run …` writes them.", ""]
     for b in budgets:
         parts += [f"## Budget `{b}`", "", "### Table 1", "", table1(got.records, b), ""]
-        parts += ["### Normalised scores", "", *normalised_section(got.records, b, figures), ""]
-        parts += ["### Cost", "", cost_table(got.records, b), ""]
-        parts += ["### Reward quality without RL", "",
-                  "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between held-out expert and "
-                  "random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman with the env's "
-                  "reward over expert, random and noisy-expert transitions (– where the true reward is constant); "
-                  "ρ distance: Spearman of the reward with a state's standardised distance from the training "
-                  "demos, over held-out expert and random states (+1: the reward grows with novelty, i.e. inverted; "
-                  "– for runs made before it was logged).",
-                  "", reward_quality(got.records, b), ""]
+        if all(r["method"] in ("expert", "random") for r in got.records if r["budget"] == b):
+            parts += ["No method has finished at this budget yet (`bench status` shows the work in progress).", ""]
+            continue
+        cost, quality = cost_table(got.records, b), reward_quality(got.records, b)
+        normalised = normalised_section(got.records, b, figures)
+        if normalised:
+            parts += ["### Normalised scores", "", *normalised, ""]
+        if cost:
+            parts += ["### Cost", "", cost, ""]
+        if quality:
+            parts += ["### Reward quality without RL", "",
+                      "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between held-out expert and "
+                      "random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman with the env's "
+                      "reward over expert, random and noisy-expert transitions (– where the true reward is "
+                      "constant); ρ distance: Spearman of the reward with a state's standardised distance from the "
+                      "training demos, over held-out expert and random states (+1: the reward grows with novelty, "
+                      "i.e. inverted; – for runs made before it was logged).", "", quality, ""]
         figs = figures_section(got.records, b, results, figures)
         if figs:
             parts += ["### Figures", "", *[f"{f}\n" for f in figs]]

@@ -26,6 +26,15 @@ def test_table_shows_numbers_dashes_and_paper(tmp_path):
     assert "3500.00 ± 0.00 (n=1×10)" in expert and "3682.28" in expert
 
 
+def test_a_budget_with_only_reference_rows_says_so_without_empty_tables(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
+    _record(tmp_path, "expert", "CartPole-v1", 0, 500.0, budget="paper")
+    _record(tmp_path, "random", "CartPole-v1", 0, 22.0, budget="paper")
+    paper = _text(tmp_path).split("## Budget `paper`")[1].split("## Experts")[0]
+    assert "500.00 ± 0.00 (n=1×10)" in paper and "No method has finished at this budget yet" in paper
+    assert "###" not in paper.replace("### Table 1", "") and "Survival-bias" not in paper
+
+
 def test_corrupted_record_is_named_not_fatal(tmp_path):
     _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
     bad = tmp_path / "runs" / "bc" / "CartPole-v1" / "quick" / "seed1-x" / "record.json"
