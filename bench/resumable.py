@@ -11,7 +11,6 @@ reset. Checkpointing itself draws no random numbers, so a run that is never kill
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,8 +23,6 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from bench.agents import load_agent
 from bench.store import atomic_write, read_json, write_json
-
-log = logging.getLogger(__name__)
 
 CHECKPOINTS_PER_RUN = 20
 MIN_CHECKPOINT_STEPS = 10_000

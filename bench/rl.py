@@ -138,15 +138,15 @@ def train_on_reward(
     if getattr(model, "source", None) != "env":
         env = LearnedRewardVecEnv(env, model)
     device = "cpu" if algo.algo == "PPO" else "auto"
-    every = checkpoint_every(steps)
-    resumed = load_checkpoint(checkpoint if steps >= every else None, algo.algo, env, device)
+    resumed = load_checkpoint(checkpoint, algo.algo, env, device)
     agent = resumed.model
     if agent is None:
         agent = build_agent(algo, env, steps, seed, device=device, tensorboard=tensorboard)
     else:
         log.info("resuming RL at %d of %d steps", resumed.done, steps)
     curve = _TrueReturnCurve(steps, on_progress, [tuple(p) for p in resumed.extra.get("curve", [])])
-    wall = learn_resumably(agent, steps, resumed, checkpoint if steps >= every else None, every, callback=curve,
+    # A run shorter than `checkpoint_every` (smoke) never reaches a checkpoint: rerun, it gives the same result.
+    wall = learn_resumably(agent, steps, resumed, checkpoint, checkpoint_every(steps), callback=curve,
                            extra=lambda: {"curve": curve.points})
     env.close()
     if checkpoint is not None:
