@@ -25,10 +25,12 @@ def step():
     descend(opt, out.float().square().mean())
 for _ in range(3):  # warm-up: Adam's moments, the heap's steady size
     step()
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(3):
+faults = []
+for _ in range(5):
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     step()
-print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 3)
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+print(sorted(faults)[2])  # the median step: a one-off heap growth in one step does not count
 """
 
 
