@@ -15,13 +15,13 @@ from pathlib import Path
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from bench.agents import build_agent, load_agent, make_env
+from bench.agents import load_agent, make_env
 from bench.config import Budget
 from bench.envs import AlgoSpec, EnvSpec
 from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.policies import SB3Policy
-from bench.resumable import checkpoint_every, learn_resumably, load_checkpoint
+from bench.resumable import checkpoint_every, learn_resumably, resume_or_build
 from bench.seeding import seed_everything
 from bench.store import atomic_write, config_hash, locked, read_json, versions, write_json
 
@@ -76,14 +76,11 @@ def _train(key: ExpertKey, results: Path, eval_episodes: int, progress: bool) ->
     seed_everything(key.seed)
     env = make_env(key.spec, key.algo.n_envs, key.seed)
     ckpt = out / "checkpoint"
-    resumed = load_checkpoint(ckpt, key.algo.algo, env, _device(key.algo))
-    if resumed.model is not None:
+    resumed = resume_or_build(ckpt, key.algo, env, key.timesteps, key.seed, _device(key.algo))
+    if resumed.done:
         log.info("resuming expert %s/%s at %d of %d steps", key.spec.env_id, key.name, resumed.done, key.timesteps)
+    wall = learn_resumably(resumed, key.timesteps, ckpt, checkpoint_every(key.timesteps), progress_bar=progress)
     model = resumed.model
-    if model is None:
-        model = build_agent(key.algo, env, key.timesteps, key.seed, device=_device(key.algo))
-    wall = learn_resumably(model, key.timesteps, resumed, ckpt, checkpoint_every(key.timesteps),
-                           progress_bar=progress)
     _drop_optimizer_state(model)
     atomic_write(out / "model.zip", lambda p: model.save(p))
     env.close()

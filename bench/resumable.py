@@ -21,7 +21,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from bench.agents import load_agent
+from bench.agents import build_agent, load_agent
+from bench.envs import AlgoSpec
 from bench.store import atomic_write, read_json, write_json
 
 CHECKPOINTS_PER_RUN = 20
@@ -35,19 +36,23 @@ def checkpoint_every(timesteps: int) -> int:
 
 @dataclass
 class Resumed:
-    """What a checkpoint restored: the model (None: start fresh) and its progress."""
+    """The model to train, and what its checkpoint restored (done = 0: a fresh model)."""
 
-    model: BaseAlgorithm | None = None
+    model: BaseAlgorithm
     done: int = 0
     wall_s: float = 0.0
     extra: dict = field(default_factory=dict)
 
 
-def load_checkpoint(ckpt: Path | None, algo: str, env: VecEnv, device: str) -> Resumed:
+def resume_or_build(
+    ckpt: Path | None, algo: AlgoSpec, env: VecEnv, timesteps: int, seed: int, device: str,
+    tensorboard: str | None = None,
+) -> Resumed:
+    """The model saved in `ckpt` (with its replay buffer and progress), or a fresh one when there is none."""
     if ckpt is None or not (ckpt / "progress.json").exists() or not (ckpt / "model.zip").exists():
-        return Resumed()
+        return Resumed(build_agent(algo, env, timesteps, seed, device=device, tensorboard=tensorboard))
     state = read_json(ckpt / "progress.json")
-    model = load_agent(algo, ckpt / "model.zip", env=env, device=device)
+    model = load_agent(algo.algo, ckpt / "model.zip", env=env, device=device)
     if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
         model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     done, wall = int(state.pop("num_timesteps")), float(state.pop("wall_s"))
@@ -92,16 +97,16 @@ class _Checkpoint(BaseCallback):
 
 
 def learn_resumably(
-    model: BaseAlgorithm, timesteps: int, resumed: Resumed, ckpt: Path | None, every: int,
+    resumed: Resumed, timesteps: int, ckpt: Path | None, every: int,
     callback: BaseCallback | None = None, extra: Callable[[], dict] = dict, progress_bar: bool = False,
 ) -> float:
-    """Learn until `model` has made `timesteps` env steps in all, checkpointing into `ckpt` (None: never);
+    """Learn until `resumed.model` has made `timesteps` env steps in all, checkpointing into `ckpt` (None: never);
     returns the wall time summed over every attempt."""
     saver = _Checkpoint(ckpt, every, timesteps, resumed.wall_s, extra) if ckpt is not None else None
     t0 = time.monotonic()
     remaining = timesteps - resumed.done
     if remaining > 0:
         callbacks = [c for c in (callback, saver) if c is not None]
-        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed.done == 0,
+        resumed.model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed.done == 0,
                     progress_bar=progress_bar)
     return resumed.wall_s + time.monotonic() - t0

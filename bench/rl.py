@@ -20,10 +20,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from bench.agents import build_agent, make_env
+from bench.agents import make_env
 from bench.envs import AlgoSpec, EnvSpec
 from bench.policies import SB3Policy
-from bench.resumable import checkpoint_every, learn_resumably, load_checkpoint
+from bench.resumable import checkpoint_every, learn_resumably, resume_or_build
 from methods.base import RewardModel
 
 log = logging.getLogger(__name__)
@@ -138,16 +138,14 @@ def train_on_reward(
     if getattr(model, "source", None) != "env":
         env = LearnedRewardVecEnv(env, model)
     device = "cpu" if algo.algo == "PPO" else "auto"
-    resumed = load_checkpoint(checkpoint, algo.algo, env, device)
-    agent = resumed.model
-    if agent is None:
-        agent = build_agent(algo, env, steps, seed, device=device, tensorboard=tensorboard)
-    else:
+    resumed = resume_or_build(checkpoint, algo, env, steps, seed, device, tensorboard)
+    if resumed.done:
         log.info("resuming RL at %d of %d steps", resumed.done, steps)
     curve = _TrueReturnCurve(steps, on_progress, [tuple(p) for p in resumed.extra.get("curve", [])])
     # A run shorter than `checkpoint_every` (smoke) never reaches a checkpoint: rerun, it gives the same result.
-    wall = learn_resumably(agent, steps, resumed, checkpoint, checkpoint_every(steps), callback=curve,
+    wall = learn_resumably(resumed, steps, checkpoint, checkpoint_every(steps), callback=curve,
                            extra=lambda: {"curve": curve.points})
+    agent = resumed.model
     env.close()
     if checkpoint is not None:
         shutil.rmtree(checkpoint, ignore_errors=True)

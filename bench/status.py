@@ -30,25 +30,25 @@ class Unfinished:
     """Why the checkpoint could not be read (it is then shown, not skipped)."""
 
 
-def _read(kind: str, where: Path, results: Path, stage: str, file: Path, read) -> Unfinished:
+def _read(kind: str, where: Path, results: Path, file: Path, read) -> Unfinished:
     age = time.time() - file.stat().st_mtime
     rel = str(where.relative_to(results))
     try:
         stage, done, total, wall = read(file)
     except Exception as e:  # a half-written or foreign file: report it, keep listing the rest
-        return Unfinished(kind, rel, stage, 0, None, None, age, f"unreadable checkpoint {file.name}: {e}")
+        return Unfinished(kind, rel, "?", 0, None, None, age, f"unreadable checkpoint {file.name}: {e}")
     return Unfinished(kind, rel, stage, done, total, wall, age)
 
 
 def unfinished(results: Path) -> list[Unfinished]:
     rows = []
     for f in sorted(results.glob("experts/*/*/checkpoint/progress.json")):
-        rows.append(_read("expert", f.parent.parent, results, "training", f,
+        rows.append(_read("expert", f.parent.parent, results, f,
                           lambda p: ("training", *resumable.progress(p.parent))))
     for f in sorted(results.glob("runs/*/*/*/*/work/*.pt")):
         if not (f.parent.parent / "record.json").exists():
-            rows.append(_read("reward learning", f.parent.parent, results, "?", f, Checkpoint.progress))
+            rows.append(_read("reward learning", f.parent.parent, results, f, Checkpoint.progress))
     for f in sorted(results.glob("runs/*/*/*/*/work/rl/progress.json")):
-        rows.append(_read("RL", f.parent.parent.parent, results, "RL", f,
+        rows.append(_read("RL", f.parent.parent.parent, results, f,
                           lambda p: ("RL", *resumable.progress(p.parent))))
     return rows
