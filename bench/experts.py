@@ -84,7 +84,8 @@ def _train(key: ExpertKey, results: Path, eval_episodes: int, progress: bool) ->
     _drop_optimizer_state(model)
     atomic_write(out / "model.zip", lambda p: model.save(p))
     env.close()
-    card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=resumed.done)
+    card = score_card(key, results, eval_episodes, train_wall_s=wall, resumed_at=resumed.done,
+                      refilled_at=resumed.refilled_at)
     shutil.rmtree(ckpt, ignore_errors=True)
     return card
 
@@ -108,7 +109,8 @@ def load_expert(key: ExpertKey, results: Path) -> SB3Policy:
 
 
 def score_card(
-    key: ExpertKey, results: Path, eval_episodes: int, train_wall_s: float | None = None, resumed_at: int = 0
+    key: ExpertKey, results: Path, eval_episodes: int, train_wall_s: float | None = None, resumed_at: int = 0,
+    refilled_at: list[int] | None = None,
 ) -> dict:
     """Evaluate the saved expert on the true reward and write scorecard.json beside it."""
     out = key.dir(results)
@@ -124,6 +126,9 @@ def score_card(
         "seed": key.seed,
         "train_wall_s": train_wall_s if train_wall_s is not None else previous.get("train_wall_s"),
         "resumed_at_step": resumed_at or previous.get("resumed_at_step", 0),
+        # Resumes that found no replay buffer (checkout without it) and refilled it from the policy first.
+        "replay_buffer_refilled_at": refilled_at if refilled_at is not None else previous.get(
+            "replay_buffer_refilled_at", []),
         "eval": result.to_dict(),
         "versions": versions(),
     }

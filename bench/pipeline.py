@@ -251,7 +251,7 @@ def _run(
                              checkpoint=out / "work" / "rl")
         policy = rl.policy
         rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source,
-                   "resumed_at_step": rl.resumed_at}
+                   "resumed_at_step": rl.resumed_at, "replay_buffer_refilled_at": rl.refilled_at}
         run_log.curves["rl_true_return"] = rl.curve
     else:
         policy = learned.policy
@@ -275,4 +275,5 @@ def _run(
         },
     )
     write_json(out / RECORD, record)  # last: the run counts as finished only now
+    shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes
     return record

@@ -4,6 +4,11 @@ A checkpoint directory holds model.zip, replay_buffer.pkl (off-policy algorithms
 done, wall time so far, and whatever state the caller adds, e.g. the learning curve), each written atomically.
 A rerun with the same directory loads them and learns the remaining steps.
 
+The replay buffer is the one part too big to keep everywhere (it is never committed, and a checkout on another
+machine lacks it). A resume without it first refills the buffer with `learning_starts` transitions from the
+restored policy and its exploration noise, making no updates, so TD3 does not restart its updates on a handful of
+transitions; progress.json lists the steps where that happened (`replay_buffer_refilled_at`).
+
 A resumed run continues the same optimisation but is not bit-identical to an uninterrupted one: SB3 does not save
 the envs' state or the RNG streams, so the episodes in progress at the kill are lost and the envs restart from a
 reset. Checkpointing itself draws no random numbers, so a run that is never killed is the same with or without it.
@@ -25,6 +30,7 @@ from bench.agents import build_agent, load_agent
 from bench.envs import AlgoSpec
 from bench.store import atomic_write, read_json, write_json
 
+REFILLED_KEY = "replay_buffer_refilled_at"
 CHECKPOINTS_PER_RUN = 20
 MIN_CHECKPOINT_STEPS = 10_000
 """Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same result."""
@@ -42,6 +48,10 @@ class Resumed:
     done: int = 0
     wall_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    refilled_at: list[int] = field(default_factory=list)
+    """Env steps at which a resume found no replay buffer and refilled it (the last may be this resume's)."""
+    refill: int = 0
+    """Transitions to collect without updates before learning resumes (0: the buffer was restored)."""
 
 
 def resume_or_build(
@@ -53,11 +63,16 @@ def resume_or_build(
         return Resumed(build_agent(algo, env, timesteps, seed, device=device, tensorboard=tensorboard))
     state = read_json(ckpt / "progress.json")
     model = load_agent(algo.algo, ckpt / "model.zip", env=env, device=device)
-    if isinstance(model, OffPolicyAlgorithm) and (ckpt / "replay_buffer.pkl").exists():
-        model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     done, wall = int(state.pop("num_timesteps")), float(state.pop("wall_s"))
     state.pop("total_timesteps", None)
-    return Resumed(model, done, wall, state)
+    refilled_at, refill = list(state.pop(REFILLED_KEY, [])), 0
+    if isinstance(model, OffPolicyAlgorithm):
+        if (ckpt / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        else:
+            refilled_at.append(done)
+            refill = max(int(model.learning_starts), int(model.batch_size))
+    return Resumed(model, done, wall, state, refilled_at, refill)
 
 
 def progress(ckpt: Path) -> tuple[int, int | None, float]:
@@ -69,9 +84,10 @@ def progress(ckpt: Path) -> tuple[int, int | None, float]:
 class _Checkpoint(BaseCallback):
     """Saves model, replay buffer and progress (plus `extra()`) every `every` env steps."""
 
-    def __init__(self, ckpt: Path, every: int, total: int, wall_before: float, extra: Callable[[], dict]) -> None:
+    def __init__(self, ckpt: Path, every: int, total: int, resumed: Resumed, extra: Callable[[], dict]) -> None:
         super().__init__()
-        self.ckpt, self.every, self.total, self.wall_before, self.extra = ckpt, every, total, wall_before, extra
+        self.ckpt, self.every, self.total, self.extra = ckpt, every, total, extra
+        self.wall_before, self.refilled_at = resumed.wall_s, resumed.refilled_at
         self.last = 0
         self.t0 = time.monotonic()
 
@@ -90,7 +106,8 @@ class _Checkpoint(BaseCallback):
             atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
         atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
         write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "total_timesteps": self.total,
-                                                 "wall_s": self.wall(), **self.extra()})
+                                                 "wall_s": self.wall(), **self.extra(),
+                                                 **({REFILLED_KEY: self.refilled_at} if self.refilled_at else {})})
 
     def wall(self) -> float:
         return self.wall_before + time.monotonic() - self.t0
@@ -102,11 +119,19 @@ def learn_resumably(
 ) -> float:
     """Learn until `resumed.model` has made `timesteps` env steps in all, checkpointing into `ckpt` (None: never);
     returns the wall time summed over every attempt."""
-    saver = _Checkpoint(ckpt, every, timesteps, resumed.wall_s, extra) if ckpt is not None else None
-    t0 = time.monotonic()
+    saver = _Checkpoint(ckpt, every, timesteps, resumed, extra) if ckpt is not None else None
+    callbacks = [c for c in (callback, saver) if c is not None]
+    model, t0 = resumed.model, time.monotonic()
     remaining = timesteps - resumed.done
+    if resumed.refill and remaining > 0:
+        steps, updates = min(resumed.refill, remaining), model.gradient_steps
+        model.gradient_steps = 0  # SB3 collects with the policy (past learning_starts) and trains not at all
+        try:
+            model.learn(steps, callback=CallbackList(callbacks), reset_num_timesteps=False, progress_bar=progress_bar)
+        finally:
+            model.gradient_steps = updates
+        remaining -= steps
     if remaining > 0:
-        callbacks = [c for c in (callback, saver) if c is not None]
-        resumed.model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed.done == 0,
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed.done == 0,
                     progress_bar=progress_bar)
     return resumed.wall_s + time.monotonic() - t0

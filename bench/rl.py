@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -120,6 +120,8 @@ class RLResult:
     wall_s: float
     resumed_at: int = 0
     """Env steps done before the last start (0: never interrupted)."""
+    refilled_at: list[int] = field(default_factory=list)
+    """Resumes that found no replay buffer and refilled it from the policy (see bench.resumable)."""
 
 
 def train_on_reward(
@@ -149,4 +151,4 @@ def train_on_reward(
     env.close()
     if checkpoint is not None:
         shutil.rmtree(checkpoint, ignore_errors=True)
-    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall, resumed.done)
+    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at)

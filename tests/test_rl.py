@@ -58,3 +58,37 @@ def test_short_rl_is_not_checkpointed(tmp_path):
                           algo=AlgoSpec("PPO", 512, hyperparams={"n_steps": 128, "batch_size": 64}),
                           checkpoint=tmp_path / "rl")
     assert run.resumed_at == 0 and not (tmp_path / "rl").exists()
+
+
+def test_resume_without_replay_buffer_refills_it_before_updating(tmp_path, monkeypatch):
+    """A checkout that lacks the (never committed) replay buffer: TD3 first collects `learning_starts`
+    transitions from the restored policy with no updates, then learns as before; the record says so."""
+    monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)
+    algo = AlgoSpec("TD3", 1200, hyperparams={"learning_starts": 200, "batch_size": 64, "action_noise_std": 0.1})
+    spec, ckpt = get_spec("Pendulum-v1"), tmp_path / "rl"
+    with pytest.raises(_KilledAt):
+        train_on_reward(spec, _Survive(), 1200, seed=0, algo=algo, on_progress=_kill_after(600), checkpoint=ckpt)
+    (ckpt / "replay_buffer.pkl").unlink()
+    done = resumable.read_json(ckpt / "progress.json")["num_timesteps"]
+    updates_before = _updates(ckpt)
+
+    resumed = resumable.resume_or_build(ckpt, algo, _pendulum(), 1200, 0, "cpu")
+    assert resumed.refill == 200 and resumed.refilled_at == [done]
+    assert resumed.model.replay_buffer.size() == 0
+    resumable.learn_resumably(resumed, done + 200, ckpt, every=100)
+    assert resumed.model.replay_buffer.size() == 200, "refilled from the restored policy"
+    assert resumed.model._n_updates == updates_before, "no update while refilling"
+    assert resumable.read_json(ckpt / "progress.json")[resumable.REFILLED_KEY] == [done]
+
+    run = train_on_reward(spec, _Survive(), 1200, seed=0, algo=algo, checkpoint=ckpt)
+    assert run.env_steps >= 1200 and run.refilled_at == [done], "the buffer was restored this time: no refill"
+
+
+def _pendulum():
+    from bench.agents import make_env
+    return make_env(get_spec("Pendulum-v1"), 1, 0)
+
+
+def _updates(ckpt) -> int:
+    from stable_baselines3 import TD3
+    return TD3.load(ckpt / "model.zip", device="cpu")._n_updates

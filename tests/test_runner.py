@@ -66,6 +66,8 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
         assert after[key]["mtime"] == rec["mtime"], f"{key} was redone"
     for key, rec in reference.items():
         assert after[key]["returns"] == rec["returns"], key
+    # Checkpoints are left visible (untracked) only while work is unfinished: finished runs hold none.
+    assert not list((killed / "runs").glob("*/*/*/*/work")), "a finished run kept its checkpoints"
 
 
 def test_two_runners_on_one_results_dir(tmp_path):
