@@ -6,8 +6,8 @@ A rerun with the same directory loads them and learns the remaining steps.
 
 The replay buffer is the one part too big to keep everywhere (it is never committed, and a checkout on another
 machine lacks it). A resume without it first refills the buffer with `learning_starts` transitions (at least one
-batch) from the restored policy and its exploration noise, making no updates, so TD3 does not restart its updates on a handful of
-transitions; progress.json lists the steps where that happened (`replay_buffer_refilled_at`).
+batch) from the restored policy and its exploration noise, making no updates, so TD3 does not restart its updates on
+a handful of transitions; progress.json lists the steps where that happened (`replay_buffer_refilled_at`).
 
 A resumed run continues the same optimisation but is not bit-identical to an uninterrupted one: SB3 does not save
 the envs' state or the RNG streams, so the episodes in progress at the kill are lost and the envs restart from a
