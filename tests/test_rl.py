@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stable_baselines3 import TD3
 
 from bench import resumable
+from bench.agents import make_env
 from bench.envs import AlgoSpec, get_spec
 from bench.rl import train_on_reward
 
@@ -70,9 +72,9 @@ def test_resume_without_replay_buffer_refills_it_before_updating(tmp_path, monke
         train_on_reward(spec, _Survive(), 1200, seed=0, algo=algo, on_progress=_kill_after(600), checkpoint=ckpt)
     (ckpt / "replay_buffer.pkl").unlink()
     done = resumable.read_json(ckpt / "progress.json")["num_timesteps"]
-    updates_before = _updates(ckpt)
+    updates_before = TD3.load(ckpt / "model.zip", device="cpu")._n_updates
 
-    resumed = resumable.resume_or_build(ckpt, algo, _pendulum(), 1200, 0, "cpu")
+    resumed = resumable.resume_or_build(ckpt, algo, make_env(spec, 1, 0), 1200, 0, "cpu")
     assert resumed.refill == 200 and resumed.refilled_at == [done]
     assert resumed.model.replay_buffer.size() == 0
     resumable.learn_resumably(resumed, done + 200, ckpt, every=100)
@@ -83,12 +85,3 @@ def test_resume_without_replay_buffer_refills_it_before_updating(tmp_path, monke
     run = train_on_reward(spec, _Survive(), 1200, seed=0, algo=algo, checkpoint=ckpt)
     assert run.env_steps >= 1200 and run.refilled_at == [done], "the buffer was restored this time: no refill"
 
-
-def _pendulum():
-    from bench.agents import make_env
-    return make_env(get_spec("Pendulum-v1"), 1, 0)
-
-
-def _updates(ckpt) -> int:
-    from stable_baselines3 import TD3
-    return TD3.load(ckpt / "model.zip", device="cpu")._n_updates
