@@ -64,6 +64,8 @@ def _cell(recs: list[dict]) -> str:
         return "–"
     means = np.array([r["eval"]["mean"] for r in recs])
     eps = "/".join(str(e) for e in sorted({r["eval"]["n_episodes"] for r in recs}))
+    if len(recs) == 1:  # a spread over one seed is undefined, not zero
+        return f"{means[0]:.2f} (n=1×{eps})"
     return f"{means.mean():.2f} ± {means.std():.2f} (n={len(recs)}×{eps})"
 
 
@@ -97,6 +99,11 @@ def table1(records: list[dict], budget: str) -> str:
     return "\n".join(lines)
 
 
+def _with_ci(point_low_high: np.ndarray, seeds: int) -> str:
+    point, low, high = point_low_high
+    return f"{point:.2f} [{low:.2f}, {high:.2f}]" if seeds > 1 else f"{point:.2f} [–]"
+
+
 def normalised_section(records: list[dict], budget: str, figures: Path) -> list[str]:
     from bench import plots, stats
 
@@ -109,12 +116,13 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
         agg = stats.aggregates(scores)
     lines = ["Normalised score (expert = 1, random = 0, per env and seed) over the envs each method ran on, with "
              "the seeds it ran on all of them; 95% stratified-bootstrap confidence intervals (rliable, 2000 "
-             "resamples). Compare rows only where they cover the same envs.", "",
+             "resamples; – where one seed gives the bootstrap nothing to resample). Compare rows only where they "
+             "cover the same envs.", "",
              "| method | envs | seeds × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|---|"]
     for m in _ordered(scores):
-        mean, iqm = agg[m]["mean"], agg[m]["iqm"]
-        lines.append(f"| {m} | {', '.join(covered[m])} | {scores[m].shape[0]} × {scores[m].shape[1]} | "
-                     f"{mean[0]:.2f} [{mean[1]:.2f}, {mean[2]:.2f}] | {iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] |")
+        seeds = scores[m].shape[0]
+        mean, iqm = (_with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
+        lines.append(f"| {m} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
     taus = np.linspace(-0.25, 1.25, 61)
     path = plots.performance_profile(taus, stats.performance_profiles(scores, taus),
                                      figures / f"profile-{budget}.png")

@@ -23,7 +23,7 @@ def test_table_shows_numbers_dashes_and_paper(tmp_path):
     assert "490.00 ± 10.00 (n=2×10)" in bc and "| 500.00 |" in bc  # ours, then the paper's BC number
     assert "| – |" in bc  # no BC run on Hopper
     expert = next(line for line in text.splitlines() if line.startswith("| expert |"))
-    assert "3500.00 ± 0.00 (n=1×10)" in expert and "3682.28" in expert
+    assert "| 3500.00 (n=1×10) |" in expert and "3682.28" in expert  # one seed: no spread to show
 
 
 def test_a_budget_with_only_reference_rows_says_so_without_empty_tables(tmp_path):
@@ -31,7 +31,7 @@ def test_a_budget_with_only_reference_rows_says_so_without_empty_tables(tmp_path
     _record(tmp_path, "expert", "CartPole-v1", 0, 500.0, budget="paper")
     _record(tmp_path, "random", "CartPole-v1", 0, 22.0, budget="paper")
     paper = _text(tmp_path).split("## Budget `paper`")[1].split("## Experts")[0]
-    assert "500.00 ± 0.00 (n=1×10)" in paper and "No method has finished at this budget yet" in paper
+    assert "500.00 (n=1×10)" in paper and "No method has finished at this budget yet" in paper
     assert "###" not in paper.replace("### Table 1", "") and "Survival-bias" not in paper
 
 
@@ -60,7 +60,9 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     text = out.read_text()
     solo = next(r for r in records if r["method"] == "solo-irl")
     row = next(line for line in text.splitlines() if line.startswith("| solo-irl |"))
-    assert f"{solo['eval']['mean']:.2f} ± 0.00 (n=1×3)" in row and "449.11" in row
+    assert f"| {solo['eval']['mean']:.2f} (n=1×3) |" in row and "449.11" in row
+    normalised = [line for line in text.split("### Normalised scores")[1].splitlines() if line.startswith("| solo")]
+    assert normalised and "[–]" in normalised[0]  # one seed: no bootstrap interval
     assert "Survival-bias control" in text and "Fig. 8" in text
     figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert {"dynamics-smoke-CartPole-v1.png", "states-smoke-CartPole-v1.png",
