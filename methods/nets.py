@@ -7,7 +7,8 @@ probability), so the paper's (0.0, 0.7, 0.7, 0.0) drops after hidden layers 2 an
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Literal
 
 import torch
@@ -72,6 +73,22 @@ def descend(opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
+
+
+@contextmanager
+def without_weight_grads(*nets: nn.Module) -> Iterator[None]:
+    """Forward passes through `nets` whose backward needs no gradient of their weights: a generator's step
+    through its discriminator. Autograd would otherwise compute those gradients (about a third of the
+    discriminators' backward FLOPs) only for the next `zero_grad` to discard them. Input gradients, and so every
+    number the step produces, are unchanged; weights that were already frozen stay frozen."""
+    params = [p for net in nets for p in net.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 def pick_device() -> torch.device:

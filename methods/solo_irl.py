@@ -40,7 +40,7 @@ from methods.lmdp import (
     d2_logit,
     scalar_net,
 )
-from methods.nets import descend
+from methods.nets import descend, without_weight_grads
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ class SoloIRL:
                 d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             descend(opt_f, loss_d)
-            with autocast(dev, cfg.amp):
+            with autocast(dev, cfg.amp), without_weight_grads(f):
                 d_gen = prob(f(s_fake).squeeze(-1))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
             loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
@@ -209,7 +209,7 @@ class SoloIRL:
                 d_fake = prob(d2_logit(f_d2, r, v, fake, fake_next, cfg.gamma))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
             descend(opt_d2, loss_d)
-            with autocast(dev, cfg.amp):
+            with autocast(dev, cfg.amp), without_weight_grads(r, v):
                 d_gen = prob(d2_logit(f_d2, r, v, s_fake, s_next_fake, cfg.gamma))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm

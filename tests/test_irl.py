@@ -16,7 +16,7 @@ from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
-from methods.nets import Bits16Dropout
+from methods.nets import Bits16Dropout, table4_mlp, without_weight_grads
 from methods.solo_irl import Noise, spread_ratio, std_ratio
 
 CPU = torch.device("cpu")
@@ -211,6 +211,24 @@ def test_bits16_dropout_is_dropout():
     assert torch.equal(drop.eval()(x), x)
     with pytest.raises(ValueError):
         Bits16Dropout(1.0)
+
+
+def test_a_generator_step_through_its_discriminator_skips_only_the_discriminators_weight_gradients():
+    torch.manual_seed(0)
+    disc, other = table4_mlp(4, 1, 16), table4_mlp(4, 1, 16)
+    other[0].weight.requires_grad_(False)  # frozen before: must stay frozen after
+    x = torch.randn(8, 4, requires_grad=True)
+    disc(x).sum().backward()
+    plain_input_grad = x.grad.clone()
+    disc.zero_grad(set_to_none=True)
+    x.grad = None
+    with without_weight_grads(disc, other):
+        out = disc(x).sum() + other(x).sum()
+    out.backward()
+    assert all(p.grad is None for p in [*disc.parameters(), *other.parameters()])
+    torch.testing.assert_close(x.grad - torch.autograd.grad(other(x).sum(), x)[0], plain_input_grad)
+    assert all(p.requires_grad for p in disc.parameters())
+    assert not other[0].weight.requires_grad and other[0].bias.requires_grad
 
 
 class _DistanceReward:
