@@ -78,8 +78,8 @@ def descend(opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
 @contextmanager
 def without_weight_grads(*nets: nn.Module) -> Iterator[None]:
     """Forward passes through `nets` whose backward needs no gradient of their weights: a generator's step
-    through its discriminator. Autograd would otherwise compute those gradients (about a third of the
-    discriminators' backward FLOPs) only for the next `zero_grad` to discard them. Input gradients, and so every
+    through its discriminator. Autograd would otherwise compute those gradients (about half of the backward
+    pass through the discriminators) only for the next `zero_grad` to discard them. Input gradients, and so every
     number the step produces, are unchanged; weights that were already frozen stay frozen."""
     params = [p for net in nets for p in net.parameters() if p.requires_grad]
     for p in params:
