@@ -66,6 +66,22 @@ def distance_from(reference: np.ndarray, obs: np.ndarray) -> np.ndarray:
     return np.sqrt((((obs[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1))
 
 
+def lift_by_dimension(score, held_out: Demonstrations, random: Demonstrations, seed: int = 0) -> list[float]:
+    """Which state dimensions make random-policy states score high? Per dimension i: the mean change of
+    `score(obs, acts, next_obs)` when held-out expert transitions take dimension i of s and s' from random-policy
+    transitions (drawn with a fixed seed), every other dimension and the expert's action kept. Positive: that
+    dimension's random-policy values raise the score; a reward that ranks expert states first has negative lifts.
+    One swap at a time, so the lifts need not add up to the expert–random gap where the score is not additive."""
+    pick = np.random.default_rng(seed).integers(0, len(random), len(held_out))
+    base = np.mean(score(held_out.obs, held_out.acts, held_out.next_obs))
+    lifts = []
+    for i in range(held_out.obs.shape[1]):
+        obs, next_obs = held_out.obs.copy(), held_out.next_obs.copy()
+        obs[:, i], next_obs[:, i] = random.obs[pick, i], random.next_obs[pick, i]
+        lifts.append(float(np.mean(score(obs, held_out.acts, next_obs)) - base))
+    return lifts
+
+
 def reward_diagnostics(
     model,
     held_out: Demonstrations,
@@ -78,7 +94,10 @@ def reward_diagnostics(
 
     With the training demos, also the Spearman correlation of the reward with a state's distance from them,
     over held-out expert and random states: near −1 the reward falls off away from the expert data, as a
-    one-class reward should; near +1 it grows with novelty, i.e. it is inverted."""
+    one-class reward should; near +1 it grows with novelty, i.e. it is inverted.
+
+    Per state dimension, `lift_by_dimension` of the reward (and of f), with the std of the reward over held-out
+    expert and random transitions to put the lifts in units the report can compare across methods."""
     e_r = model.reward(held_out.obs, held_out.acts, held_out.next_obs)
     b_r = model.reward(random.obs, random.acts, random.next_obs)
     out = {
@@ -86,9 +105,14 @@ def reward_diagnostics(
         "mean_reward_expert": float(np.mean(e_r)),
         "mean_reward_random": float(np.mean(b_r)),
     }
-    if hasattr(model, "state_score"):
-        out["auc_f_expert_vs_random"] = auc(model.state_score(held_out.obs), model.state_score(random.obs))
     scores = np.r_[e_r, b_r]
+    out["reward_std_expert_and_random"] = float(np.std(scores))
+    out["reward_lift_by_dim"] = lift_by_dimension(model.reward, held_out, random)
+    if hasattr(model, "state_score"):
+        e_f, b_f = model.state_score(held_out.obs), model.state_score(random.obs)
+        out["auc_f_expert_vs_random"] = auc(e_f, b_f)
+        out["f_std_expert_and_random"] = float(np.std(np.r_[e_f, b_f]))
+        out["f_lift_by_dim"] = lift_by_dimension(lambda o, a, n: model.state_score(o), held_out, random)
     if train is not None and np.std(scores) > 0:  # a constant reward has no ranking to correlate
         dist = distance_from(train.obs, np.concatenate([held_out.obs, random.obs]))
         out["spearman_reward_distance"] = float(stats.spearmanr(scores, dist).statistic)

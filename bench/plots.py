@@ -88,6 +88,18 @@ def noise_sweep(df: pd.DataFrame, title: str, path: Path) -> Path:
     return _save(fig, path)
 
 
+def dimension_lifts(df: pd.DataFrame, title: str, path: Path) -> Path:
+    """Heatmap: per score (row) and state dimension (column), how much that dimension's random-policy values
+    raise the score of held-out expert states, in units of the score's std (red: raises, blue: lowers)."""
+    table = df.pivot_table(index="score", columns="dim", values="lift", sort=False)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * table.shape[1] + 2.5), 0.45 * table.shape[0] + 1.6))
+    bound = max(float(np.nanmax(np.abs(table.to_numpy()))), 1e-6)
+    sns.heatmap(table, cmap="RdBu_r", center=0, vmin=-bound, vmax=bound, annot=table.shape[1] <= 24, fmt=".1f",
+                annot_kws={"size": 6}, cbar_kws={"label": "lift (score std)"}, ax=ax)
+    ax.set(xlabel="state dimension (0-based) taken from random-policy states", ylabel="", title=title)
+    return _save(fig, path)
+
+
 def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4))
     for method, prof in profiles.items():

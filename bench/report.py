@@ -188,7 +188,25 @@ def _first(recs: list[dict], method: str, env: str) -> dict | None:
     return found[0] if found else None
 
 
+def _lift_rows(recs: list[dict], env: str) -> list[dict]:
+    """Per reward method (and f where logged) and state dimension: the lift of `lift_by_dimension` in units of
+    the score's std over held-out expert and random transitions, averaged over the seeds that logged it."""
+    rows = []
+    for m in REWARD_METHODS:
+        for key, std_key, label in (("reward_lift_by_dim", "reward_std_expert_and_random", m),
+                                    ("f_lift_by_dim", "f_std_expert_and_random", f"{m}: f")):
+            per_seed = [np.asarray(d[key]) / d[std_key] for r in recs if r["method"] == m and r["env"] == env
+                        for d in [r.get("diagnostics", {})] if d.get(key) is not None and d.get(std_key, 0) > 0]
+            if per_seed:
+                mean = np.mean(per_seed, axis=0)
+                rows += [{"score": f"{label} (n={len(per_seed)})", "dim": i, "lift": float(v)}
+                         for i, v in enumerate(mean)]
+    return rows
+
+
 def figures_section(records: list[dict], budget: str, results: Path, figures: Path) -> list[str]:
+    import pandas as pd
+
     from bench import plots
     from bench.demos import load as load_demos
 
@@ -222,6 +240,11 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
             p = plots.reward_maps(maps, spec.map_labels, f"{env}: learned reward at a start state",
                                   figures / f"reward-maps-{budget}-{env}.png")
             out.append(_img(p, figures, f"Figs 4-5 {env}"))
+        lifts = _lift_rows(recs, env)
+        if lifts:
+            p = plots.dimension_lifts(pd.DataFrame(lifts), f"{env}: which dimensions make random states score high",
+                                      figures / f"lifts-{budget}-{env}.png")
+            out.append(_img(p, figures, f"Dimension lifts {env}"))
         rl = {}
         for m in REWARD_METHODS:
             r = _first(recs, m, env)
@@ -344,7 +367,11 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
                       "reward over expert, random and noisy-expert transitions (– where the true reward is "
                       "constant); ρ distance: Spearman of the reward with a state's standardised distance from the "
                       "training demos, over held-out expert and random states (+1: the reward grows with novelty, "
-                      "i.e. inverted; – for runs made before it was logged).", "", quality, ""]
+                      "i.e. inverted; – for runs made before it was logged). The \"dimension lifts\" figures (under "
+                      "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
+                      "score of held-out expert states changes when that dimension alone takes random-policy "
+                      "values, in units of the score's std (runs made before it was logged are left out).", "",
+                      quality, ""]
         figs = figures_section(got.records, b, results, figures)
         if figs:
             parts += ["### Figures", "", *[f"{f}\n" for f in figs]]

@@ -11,7 +11,7 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
-from bench.diagnostics import auc, reward_diagnostics
+from bench.diagnostics import auc, lift_by_dimension, reward_diagnostics
 from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
@@ -249,3 +249,22 @@ def test_distance_diagnostic_tells_a_novelty_reward_from_a_one_class_one():
     one_class = reward_diagnostics(_DistanceReward(-1.0), held_out, random, train=train)
     assert novelty["spearman_reward_distance"] > 0.5 and novelty["auc_reward_expert_vs_random"] < 0.5
     assert one_class["spearman_reward_distance"] < -0.5 and one_class["auc_reward_expert_vs_random"] > 0.5
+
+
+class _FirstDimReward:
+    """A reward that is −|s[0]|: expert-like only in dimension 0."""
+
+    def reward(self, obs, acts, next_obs):
+        return -np.abs(obs[:, 0])
+
+
+def test_dimension_lift_names_the_dimension_that_makes_random_states_score_high():
+    held_out = ring(5, 20, seed=1)  # 2-D ring of radius 1 around the origin
+    far = far_from_ring(200, seed=2)
+    random = dataclasses.replace(held_out, obs=far, next_obs=far)
+    lifts = lift_by_dimension(_FirstDimReward().reward, held_out, random)
+    assert lifts[0] < -0.5 and lifts[1] == 0.0  # far states' s[0] lowers the reward; s[1] does not matter
+    flipped = lift_by_dimension(lambda o, a, n: -_FirstDimReward().reward(o, a, n), held_out, random)
+    assert flipped[0] == -lifts[0]
+    d = reward_diagnostics(_FirstDimReward(), held_out, random)
+    assert d["reward_lift_by_dim"] == lifts and d["reward_std_expert_and_random"] > 0

@@ -67,7 +67,7 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert {"dynamics-smoke-CartPole-v1.png", "states-smoke-CartPole-v1.png",
             "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png", "profile-smoke.png",
-            "sweep-solo-irl-CartPole-v1-smoke.png"} <= figures
+            "sweep-solo-irl-CartPole-v1-smoke.png", "lifts-smoke-CartPole-v1.png"} <= figures
     assert "](figures/dynamics-smoke-CartPole-v1.png)" in text
 
 
