@@ -24,9 +24,9 @@ from bench.store import RECORD, atomic_write, versions
 # Our method names → the paper's Table 1 row names.
 PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL", "solo-irl": "SOLO-IRL",
              "bc": "Behavioral cloning", "red": "RED"}
-ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "logreg-irl", "bc", "red", "gail", "airl", "airl-transfer",
-             "constant", "env-reward")
-REWARD_METHODS = ("solo-irl", "solo-irl-neg", "logreg-irl", "red", "airl-transfer", "constant")
+ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl", "bc", "red", "gail",
+             "airl", "airl-transfer", "constant", "env-reward")
+REWARD_METHODS = ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl", "red", "airl-transfer", "constant")
 
 
 @dataclass
@@ -214,7 +214,7 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     out: list[str] = []
     for env in _envs(recs):
         spec = get_spec(env)
-        irl = [r for r in (_first(recs, m, env) for m in ("solo-irl", "solo-irl-neg", "logreg-irl")) if r]
+        irl = [r for r in (_first(recs, m, env) for m in ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl")) if r]
         for r in (r for r in irl if r["method"] != "logreg-irl"):  # the methods with generators
             if (r["_dir"] / "curves.json").exists():
                 curves = json.loads((r["_dir"] / "curves.json").read_text())

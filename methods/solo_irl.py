@@ -269,3 +269,27 @@ class SoloIRLNoisyNegatives(SoloIRL):
     config_from = "solo-irl"
     """Budgets' solo-irl settings apply too (widths, steps), then any solo-irl-neg ones."""
     description = "Variant (not the paper): SOLO-IRL + noisy negatives, RL on the D2 logit"
+
+
+@dataclass(frozen=True)
+class SoloIRLNormalisedConfig(SoloIRLConfig):
+    normalize_obs: bool = True
+
+
+@register
+class SoloIRLNormalised(SoloIRL):
+    """Not the paper's method: the faithful SOLO-IRL with one named option switched on, `normalize_obs` (the
+    discriminators see states standardised by the expert's mean and std; the generators and their noise stay in
+    raw units), reported beside it. RL still trains on r̃, as in the paper.
+
+    Why: on raw Walker2d states f cannot resolve the dimensions whose expert std is small (joint angles, std
+    ~0.03 against velocities of ~±10), which are exactly where the generator's fakes err most (std 2.4× the
+    expert's in one angle): it ends flat on the data (D ≈ 0.5) and rises away from it in the velocities
+    (quick budget, seed 0: AUC of f 0.04). Standardised, those errors are many σ wide and f learns them (0.71).
+    """
+
+    name = "solo-irl-norm"
+    config_cls = SoloIRLNormalisedConfig
+    config_from = "solo-irl"
+    """Budgets' solo-irl settings apply too (widths, steps), then any solo-irl-norm ones."""
+    description = "Variant (not the paper): SOLO-IRL with standardised states in its discriminators"
