@@ -268,3 +268,23 @@ def test_dimension_lift_names_the_dimension_that_makes_random_states_score_high(
     assert flipped[0] == -lifts[0]
     d = reward_diagnostics(_FirstDimReward(), held_out, random)
     assert d["reward_lift_by_dim"] == lifts and d["reward_std_expert_and_random"] > 0
+
+
+def test_solo_irl_norm_standardises_what_every_discriminator_sees():
+    demos = ring(5, 20, seed=0)
+    scale = np.array([1.0, 0.01], dtype=np.float32)  # a squashed ring: the dims differ 100× in std
+    demos = dataclasses.replace(demos, obs=demos.obs * scale, next_obs=demos.next_obs * scale)
+    cfg = {**SOLO_SMALL, "epochs_stage1": 1, "epochs_stage2": 1, "steps_per_epoch_stage1": 2,
+           "steps_per_epoch_stage2": 2}
+    method = get_method("solo-irl-norm")
+    assert method.config_cls().normalize_obs and not get_method("solo-irl").config_cls().normalize_obs
+    reward = method.fit(Task(toy_spec(0.3), demos, None, CPU, None), method.config_cls(**cfg), 0, RunLog()).reward
+    states = np.concatenate([demos.obs, demos.next_obs])
+    for net in (reward.f, reward.r, reward.v):
+        standardise, inner = net[0], net[1]
+        np.testing.assert_allclose(standardise.mean.numpy(), states.mean(0), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(standardise.std.numpy(), states.std(0) + 1e-6, rtol=1e-5)
+        x = torch.as_tensor(far_from_ring(20, seed=3))
+        with torch.no_grad():
+            scaled = inner((x - torch.as_tensor(states.mean(0))) / torch.as_tensor(states.std(0) + 1e-6))
+            torch.testing.assert_close(net(x), scaled, rtol=1e-4, atol=1e-5)
