@@ -147,7 +147,10 @@ class SoloIRL:
             if not cfg.normalize_obs:
                 return net
             states = np.concatenate([obs, next_obs])
-            return nn.Sequential(_Standardise(states.mean(0), states.std(0) + 1e-6), net)
+            std = states.std(0)
+            # A dimension the expert never varies (BipedalWalker's last lidar ray on flat ground) is only centred:
+            # divided by ~0 it would turn any deviation, the generator's noise included, into ~1e4.
+            return nn.Sequential(_Standardise(states.mean(0), np.where(std > 1e-6, std + 1e-6, 1.0)), net)
 
         def prob(logit: torch.Tensor) -> torch.Tensor:
             logit = logit.float()

@@ -272,8 +272,10 @@ def test_dimension_lift_names_the_dimension_that_makes_random_states_score_high(
 
 def test_solo_irl_norm_standardises_what_every_discriminator_sees():
     demos = ring(5, 20, seed=0)
-    scale = np.array([1.0, 0.01], dtype=np.float32)  # a squashed ring: the dims differ 100× in std
-    demos = dataclasses.replace(demos, obs=demos.obs * scale, next_obs=demos.next_obs * scale)
+    scale = np.array([1.0, 0.01, 0.0], dtype=np.float32)  # a squashed ring (dims 100× apart in std), and a
+    demos = dataclasses.replace(  # third dimension the expert never varies
+        demos, obs=np.c_[demos.obs, demos.obs[:, :1]] * scale, next_obs=np.c_[demos.next_obs, demos.obs[:, :1]] * scale
+    )
     cfg = {**SOLO_SMALL, "epochs_stage1": 1, "epochs_stage2": 1, "steps_per_epoch_stage1": 2,
            "steps_per_epoch_stage2": 2}
     method = get_method("solo-irl-norm")
@@ -283,8 +285,9 @@ def test_solo_irl_norm_standardises_what_every_discriminator_sees():
     for net in (reward.f, reward.r, reward.v):
         standardise, inner = net[0], net[1]
         np.testing.assert_allclose(standardise.mean.numpy(), states.mean(0), rtol=1e-5, atol=1e-7)
-        np.testing.assert_allclose(standardise.std.numpy(), states.std(0) + 1e-6, rtol=1e-5)
-        x = torch.as_tensor(far_from_ring(20, seed=3))
+        std = np.r_[states.std(0)[:2] + 1e-6, 1.0]  # the constant dimension is only centred
+        np.testing.assert_allclose(standardise.std.numpy(), std, rtol=1e-5)
+        x = torch.as_tensor(np.c_[far_from_ring(20, seed=3), np.ones(20, dtype=np.float32)])
         with torch.no_grad():
-            scaled = inner((x - torch.as_tensor(states.mean(0))) / torch.as_tensor(states.std(0) + 1e-6))
+            scaled = inner((x - torch.as_tensor(states.mean(0))) / torch.as_tensor(std, dtype=torch.float32))
             torch.testing.assert_close(net(x), scaled, rtol=1e-4, atol=1e-5)
