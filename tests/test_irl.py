@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -185,10 +184,14 @@ def test_killed_reward_learning_resumes_to_the_same_reward(tmp_path, name, small
     clean, x = fit(tmp_path / "clean", clean_log)
     with pytest.raises(KeyboardInterrupt):
         fit(tmp_path / "killed", _KillAt(f"{stage}_d_true", 30))
-    before_resume = time.monotonic()
+    # Say the killed attempt took 1000 s: that must count in the resumed run's cost (no clock is compared).
+    (ckpt_file,) = (tmp_path / "killed").glob("*.pt")
+    state = torch.load(ckpt_file, weights_only=True)
+    torch.save({**state, "wall_s": state["wall_s"] + 1000.0}, ckpt_file)
     resumed_log = _KillAt("none", -1)
     resumed, _ = fit(tmp_path / "killed", resumed_log)
-    assert resumed_log.started < before_resume, "the killed attempt's wall time counts in the cost"
+    resumed_log.stop()
+    assert resumed_log.wall_s >= 1000.0, "the killed attempt's wall time counts in the cost"
     np.testing.assert_array_equal(clean.reward(x, None, x), resumed.reward(x, None, x))
     assert resumed_log.curves["stage2_loss_d"] == clean_log.curves["stage2_loss_d"]
     # It continued from the checkpoint (step 30 of the killed stage), it did not start again.
