@@ -26,7 +26,9 @@ PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL",
              "bc": "Behavioral cloning", "red": "RED"}
 ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl", "bc", "red", "gail",
              "airl", "airl-transfer", "constant", "env-reward")
-REWARD_METHODS = ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl", "red", "airl-transfer", "constant")
+LMDP_METHODS = ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl")
+"""The paper's two methods and their variants: they have f, and all but LogReg-IRL have generators."""
+REWARD_METHODS = (*LMDP_METHODS, "red", "airl-transfer", "constant")
 
 
 @dataclass
@@ -193,10 +195,10 @@ def _lift_rows(recs: list[dict], env: str) -> list[dict]:
     the score's std over held-out expert and random transitions, averaged over the seeds that logged it."""
     rows = []
     for m in REWARD_METHODS:
+        diags = [r.get("diagnostics", {}) for r in recs if r["method"] == m and r["env"] == env]
         for key, std_key, label in (("reward_lift_by_dim", "reward_std_expert_and_random", m),
                                     ("f_lift_by_dim", "f_std_expert_and_random", f"{m}: f")):
-            per_seed = [np.asarray(d[key]) / d[std_key] for r in recs if r["method"] == m and r["env"] == env
-                        for d in [r.get("diagnostics", {})] if d.get(key) is not None and d.get(std_key, 0) > 0]
+            per_seed = [np.asarray(d[key]) / d[std_key] for d in diags if key in d and d.get(std_key, 0) > 0]
             if per_seed:
                 mean = np.mean(per_seed, axis=0)
                 rows += [{"score": f"{label} (n={len(per_seed)})", "dim": i, "lift": float(v)}
@@ -214,7 +216,7 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     out: list[str] = []
     for env in _envs(recs):
         spec = get_spec(env)
-        irl = [r for r in (_first(recs, m, env) for m in ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl")) if r]
+        irl = [r for r in (_first(recs, m, env) for m in LMDP_METHODS) if r]
         for r in (r for r in irl if r["method"] != "logreg-irl"):  # the methods with generators
             if (r["_dir"] / "curves.json").exists():
                 curves = json.loads((r["_dir"] / "curves.json").read_text())

@@ -285,10 +285,11 @@ class SoloIRLNormalised(SoloIRL):
     discriminators see states standardised by the expert's mean and std; the generators and their noise stay in
     raw units), reported beside it. RL still trains on r̃, as in the paper.
 
-    Why: on raw Walker2d states f cannot resolve the dimensions whose expert std is small (joint angles, std
-    ~0.03 against velocities of ~±10), which are exactly where the generator's fakes err most (std 2.4× the
-    expert's in one angle): it ends flat on the data (D ≈ 0.5) and rises away from it in the velocities
-    (quick budget, seed 0: AUC of f 0.04). Standardised, those errors are many σ wide and f learns them (0.71).
+    Why: on raw Walker2d states f cannot resolve the dimensions whose expert std is small (two joint angles,
+    std 0.018 and 0.007, against velocity stds of 0.5–6.1; the noise σ is 0.32), which are exactly where the
+    generator's fakes err most (std 2.35× the expert's in one of them): f ends flat on the data (D ≈ 0.5) and
+    rises away from it in the velocities (quick budget, seed 0: AUC of f 0.04). Standardised, those errors are
+    many σ wide and f learns them (AUC 0.71).
     """
 
     name = "solo-irl-norm"
