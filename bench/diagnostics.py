@@ -82,12 +82,18 @@ def lift_by_dimension(score, held_out: Demonstrations, random: Demonstrations, s
     return lifts
 
 
+def discounted_returns(rewards: np.ndarray, demos: Demonstrations, gamma: float) -> np.ndarray:
+    """Σ_t γ^t r_t of each episode of `demos`, for per-transition `rewards` in the demos' order."""
+    return np.array([np.sum(rewards[ep] * gamma ** np.arange(ep.stop - ep.start)) for ep in demos.episodes()])
+
+
 def reward_diagnostics(
     model,
     held_out: Demonstrations,
     random: Demonstrations,
     noisy: Demonstrations | None = None,
     train: Demonstrations | None = None,
+    gamma: float | None = None,
 ) -> dict:
     """AUC and means of the reward (and of f where the model has one) on held-out expert vs random-policy
     transitions; Pearson/Spearman with the true reward over expert, random and noisy-expert transitions.
@@ -97,7 +103,13 @@ def reward_diagnostics(
     one-class reward should; near +1 it grows with novelty, i.e. it is inverted.
 
     Per state dimension, `lift_by_dimension` of the reward (and of f), with the std of the reward over held-out
-    expert and random transitions to put the lifts in units the report can compare across methods."""
+    expert and random transitions to put the lifts in units the report can compare across methods.
+
+    With RL's discount `gamma`, the mean discounted learned-reward return of a held-out expert episode and of a
+    random-policy episode: what RL on this reward maximises, with termination kept. A reward that ranks expert
+    states first can still pay a short random episode more than a long expert one (rewards high near failure),
+    and a reward that ranks them last can still pay more for surviving (positive everywhere): the state AUC alone
+    does not say which behaviour RL will be pushed toward; these two numbers do, for these two behaviours."""
     e_r = model.reward(held_out.obs, held_out.acts, held_out.next_obs)
     b_r = model.reward(random.obs, random.acts, random.next_obs)
     out = {
@@ -108,6 +120,10 @@ def reward_diagnostics(
     scores = np.r_[e_r, b_r]
     out["reward_std_expert_and_random"] = float(np.std(scores))
     out["reward_lift_by_dim"] = lift_by_dimension(model.reward, held_out, random)
+    if gamma is not None:
+        out["discounted_return_expert"] = float(discounted_returns(e_r, held_out, gamma).mean())
+        out["discounted_return_random"] = float(discounted_returns(b_r, random, gamma).mean())
+        out["gamma"] = gamma
     if hasattr(model, "state_score"):
         e_f, b_f = model.state_score(held_out.obs), model.state_score(random.obs)
         out["auc_f_expert_vs_random"] = auc(e_f, b_f)

@@ -236,18 +236,18 @@ def _run(
     diagnostics: dict = {}
     if learned.reward is not None:
         reward = AsTrained(learned.reward, learned.reward_source)  # what RL trains on, diagnosed as such
+        algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
         if learned.reward_source != "env":  # the env's own reward needs no diagnosis
             held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-            diagnostics = reward_diagnostics(
-                reward, held_out, base, noisy_expert(inputs, results), train=inputs.demos
-            )
+            gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
+            diagnostics = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results),
+                                             train=inputs.demos, gamma=gamma)
             start = held_out.obs[0]  # an initial state the methods never saw
             grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
             write_npz(out / "reward_map.npz", grid)
             baseline_source = str(baseline_path(inputs, results).relative_to(results))
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
-                             algo=inputs.spec.rl.with_overrides(budget.rl_hyperparams),
-                             on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
+                             algo=algo, on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
                              checkpoint=out / "work" / "rl")
         policy = rl.policy
         rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source,

@@ -163,15 +163,16 @@ def reward_quality(records: list[dict], budget: str) -> str:
         "auc_reward_expert_vs_random") is not None]
     if not recs:
         return ""
-    lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | Pearson | "
-             "Spearman | ρ distance |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
+             "γ-return random | Pearson | Spearman | ρ distance |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
                                          r["env"], r["seed"])):
         d = r["diagnostics"]
         lines.append(
             f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
             f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
-            f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('pearson_true_reward'))} | "
+            f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('discounted_return_expert'))} | "
+            f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('pearson_true_reward'))} | "
             f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
     return "\n".join(lines)
@@ -369,7 +370,12 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
                       "reward over expert, random and noisy-expert transitions (– where the true reward is "
                       "constant); ρ distance: Spearman of the reward with a state's standardised distance from the "
                       "training demos, over held-out expert and random states (+1: the reward grows with novelty, "
-                      "i.e. inverted; – for runs made before it was logged). The \"dimension lifts\" figures (under "
+                      "i.e. inverted; – for runs made before it was logged). γ-return: the mean discounted "
+                      "learned-reward return (RL's γ) of a held-out expert episode and of a random-policy episode, "
+                      "what RL with the env's termination maximises: where a random-policy episode earns more, RL on "
+                      "this reward is not pushed toward the expert's behaviour, whatever the AUC says (– for runs "
+                      "made before it was logged). "
+                      "The \"dimension lifts\" figures (under "
                       "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
                       "score of held-out expert states changes when that dimension alone takes random-policy "
                       "values, in units of the score's std (runs made before it was logged are left out).", "",

@@ -10,7 +10,7 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
-from bench.diagnostics import auc, lift_by_dimension, reward_diagnostics
+from bench.diagnostics import auc, discounted_returns, lift_by_dimension, reward_diagnostics
 from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
@@ -294,3 +294,25 @@ def test_solo_irl_norm_standardises_what_every_discriminator_sees():
         with torch.no_grad():
             scaled = inner((x - torch.as_tensor(states.mean(0))) / torch.as_tensor(std, dtype=torch.float32))
             torch.testing.assert_close(net(x), scaled, rtol=1e-4, atol=1e-5)
+
+
+def test_discounted_returns_restart_the_discount_at_every_episode():
+    demos = ring(3, 20, seed=0)
+    demos = dataclasses.replace(demos, episode_lengths=np.array([5, 15, 40]))
+    got = discounted_returns(np.ones(len(demos)), demos, gamma=0.9)
+    np.testing.assert_allclose(got, [(1 - 0.9**n) / (1 - 0.9) for n in (5, 15, 40)])
+
+
+def test_discounted_return_diagnostic_sees_what_the_state_auc_does_not():
+    """A reward that grows away from the ring ranks far states first (AUC < 0.5), yet pays a 20-step expert
+    episode more than a 5-step far one: RL with termination kept would be pushed to survive, not to leave."""
+    held_out = ring(5, 20, seed=1)
+    far = far_from_ring(200, seed=2)
+    random = dataclasses.replace(held_out, obs=far, next_obs=far, episode_lengths=np.full(40, 5))
+    d = reward_diagnostics(_DistanceReward(+1.0), held_out, random, gamma=0.99)
+    assert d["auc_reward_expert_vs_random"] < 0.5
+    assert d["discounted_return_expert"] > d["discounted_return_random"] > 0
+    flipped = reward_diagnostics(_DistanceReward(-1.0), held_out, random, gamma=0.99)
+    assert flipped["auc_reward_expert_vs_random"] > 0.5
+    assert flipped["discounted_return_expert"] < flipped["discounted_return_random"] < 0  # dying early pays
+    assert "discounted_return_expert" not in reward_diagnostics(_DistanceReward(+1.0), held_out, random)
