@@ -393,7 +393,7 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
               "SOLO-IRL ambiguities the paper leaves open, each a named config field (methods/solo_irl.py):", "",
               "> Ambiguities " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), "",
               "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3) at the budget's "
-              "step count; experts use settings that reach expert level on this stack (score cards name them)."]
+              "step count; experts use settings that reach expert level on this stack (score cards name them).", ""]
     if got.problems:
         parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
     parts += ["## Library versions (of this report's process)", "", *[f"- {k}: {v}" for k, v in versions().items()],
