@@ -82,9 +82,14 @@ def lift_by_dimension(score, held_out: Demonstrations, random: Demonstrations, s
     return lifts
 
 
+def discounted_return(rewards: np.ndarray, gamma: float) -> float:
+    """Σ_t γ^t r_t of one episode's rewards."""
+    return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
+
+
 def discounted_returns(rewards: np.ndarray, demos: Demonstrations, gamma: float) -> np.ndarray:
     """Σ_t γ^t r_t of each episode of `demos`, for per-transition `rewards` in the demos' order."""
-    return np.array([np.sum(rewards[ep] * gamma ** np.arange(ep.stop - ep.start)) for ep in demos.episodes()])
+    return np.array([discounted_return(rewards[ep], gamma) for ep in demos.episodes()])
 
 
 def reward_diagnostics(

@@ -1,4 +1,8 @@
-"""Evaluation: N episodes with fixed seeds, deterministic actions, the env's true return as the score."""
+"""Evaluation: N episodes with fixed seeds, deterministic actions, the env's true return as the score.
+
+Given the learned reward the policy was trained on, the same episodes are also scored by it (discounted with RL's
+γ): set beside the expert's episodes' learned return, this tells a reward whose optimum is not the expert's
+behaviour (the policy out-earns the expert under it) from RL that did not optimise the reward (it earns less)."""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bench.diagnostics import discounted_return
 from bench.envs import EnvSpec
 from bench.policies import Policy
 from bench.rollout import rollout
@@ -14,11 +19,15 @@ from bench.seeding import EVAL_SEED_BASE, episode_seeds
 
 @dataclass(frozen=True)
 class EvalResult:
-    """Per-episode true returns and lengths; aggregation belongs to the report's statistics."""
+    """Per-episode true returns, lengths and whether the env terminated the episode (rather than truncating it),
+    and the discounted learned-reward returns where a learned reward was given; aggregation belongs to the
+    report's statistics."""
 
     returns: np.ndarray
     lengths: np.ndarray
     seeds: tuple[int, ...]
+    terminated: np.ndarray
+    learned_returns: np.ndarray | None = None
 
     @property
     def mean(self) -> float:
@@ -35,16 +44,27 @@ class EvalResult:
             "n_episodes": len(self.returns),
             "returns": self.returns.tolist(),
             "lengths": self.lengths.tolist(),
+            "terminated": self.terminated.tolist(),
+            **({"learned_returns": self.learned_returns.tolist()} if self.learned_returns is not None else {}),
             "first_seed": self.seeds[0],
         }
 
 
-def evaluate(policy: Policy, spec: EnvSpec, n_episodes: int, seed: int) -> EvalResult:
-    """Run `n_episodes` seeded episodes of `policy`; seeds never overlap training or demonstration seeds."""
+def evaluate(
+    policy: Policy, spec: EnvSpec, n_episodes: int, seed: int, reward=None, gamma: float = 0.99
+) -> EvalResult:
+    """Run `n_episodes` seeded episodes of `policy`; seeds never overlap training or demonstration seeds.
+    With `reward` (a model with `reward(obs, acts, next_obs)`), also each episode's Σ γ^t r̃_t under it."""
     seeds = episode_seeds(EVAL_SEED_BASE, seed, n_episodes)
-    episodes = rollout(policy, spec, seeds)
+    episodes = rollout(policy, spec, seeds, record=reward is not None)
+    learned = None
+    if reward is not None:
+        learned = np.array([discounted_return(reward.reward(np.array(e.obs), np.array(e.acts), np.array(e.next_obs)),
+                                              gamma) for e in episodes])
     return EvalResult(
         returns=np.array([e.ret for e in episodes]),
         lengths=np.array([len(e) for e in episodes]),
         seeds=tuple(seeds),
+        terminated=np.array([e.terminated for e in episodes]),
+        learned_returns=learned,
     )

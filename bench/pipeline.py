@@ -234,12 +234,14 @@ def _run(
     rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
     baseline_source = None
     diagnostics: dict = {}
+    diagnosed = None  # the learned reward RL trained on, where there is one to diagnose
+    algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
+    gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
     if learned.reward is not None:
         reward = AsTrained(learned.reward, learned.reward_source)  # what RL trains on, diagnosed as such
-        algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
         if learned.reward_source != "env":  # the env's own reward needs no diagnosis
+            diagnosed = reward
             held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-            gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
             diagnostics = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results),
                                              train=inputs.demos, gamma=gamma)
             start = held_out.obs[0]  # an initial state the methods never saw
@@ -258,8 +260,10 @@ def _run(
 
     t0 = time.monotonic()
     on_stage(f"{job.method}: evaluation", None, 0)
-    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed)
+    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosed, gamma=gamma)
     eval_wall = time.monotonic() - t0
+    if result.learned_returns is not None:  # beside discounted_return_expert/_random: the reward's own verdict
+        diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
     write_json(out / "curves.json", run_log.curves)
     record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)})  # the full config
     record.update(

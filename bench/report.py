@@ -164,7 +164,8 @@ def reward_quality(records: list[dict], budget: str) -> str:
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
-             "γ-return random | Pearson | Spearman | ρ distance |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "γ-return random | γ-return policy | Pearson | Spearman | ρ distance |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
                                          r["env"], r["seed"])):
         d = r["diagnostics"]
@@ -172,7 +173,8 @@ def reward_quality(records: list[dict], budget: str) -> str:
             f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
             f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
             f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('discounted_return_expert'))} | "
-            f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('pearson_true_reward'))} | "
+            f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('discounted_return_policy'))} | "
+            f"{_fmt(d.get('pearson_true_reward'))} | "
             f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
     return "\n".join(lines)
@@ -373,8 +375,10 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
                       "i.e. inverted; – for runs made before it was logged). γ-return: the mean discounted "
                       "learned-reward return (RL's γ) of a held-out expert episode and of a random-policy episode, "
                       "what RL with the env's termination maximises: where a random-policy episode earns more, RL on "
-                      "this reward is not pushed toward the expert's behaviour, whatever the AUC says (– for runs "
-                      "made before it was logged). "
+                      "this reward is not pushed toward the expert's behaviour, whatever the AUC says; and of the "
+                      "trained policy's evaluation episodes: above the expert's, the reward's optimum is not the "
+                      "expert's behaviour (RL found something it pays more for); below it, RL did not optimise the "
+                      "reward (– for runs made before it was logged). "
                       "The \"dimension lifts\" figures (under "
                       "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
                       "score of held-out expert states changes when that dimension alone takes random-policy "

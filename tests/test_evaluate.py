@@ -29,3 +29,20 @@ def test_same_seed_same_numbers_other_seed_other_numbers():
 def test_eval_and_demo_seeds_never_overlap():
     for seed in range(3):
         assert not set(episode_seeds(EVAL_SEED_BASE, seed, 1000)) & set(episode_seeds(DEMO_SEED_BASE, seed, 1000))
+
+
+class _OnePerStep:
+    """The learned reward of a survival task: +1 on every transition."""
+
+    def reward(self, obs, acts, next_obs):
+        return np.ones(len(obs))
+
+
+def test_learned_return_scores_the_same_episodes_with_the_learned_reward(cartpole_pd):
+    plain = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 20, seed=0)
+    scored = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 20, seed=0, reward=_OnePerStep(), gamma=0.9)
+    np.testing.assert_array_equal(scored.returns, plain.returns)  # recording the states changes nothing
+    np.testing.assert_allclose(scored.learned_returns, (1 - 0.9**plain.lengths) / (1 - 0.9))
+    assert plain.learned_returns is None and plain.terminated.all()  # a random policy drops the pole
+    expert = evaluate(cartpole_pd, CART, 3, seed=0)
+    assert not expert.terminated.any() and "terminated" in expert.to_dict()  # 500 steps: truncated

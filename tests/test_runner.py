@@ -71,8 +71,8 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
     assert not list((killed / "runs").glob("*/*/*/*/work")), "a finished run kept its checkpoints"
     # A learned reward is diagnosed with the discount its RL uses (CartPole: PPO, Table 3's γ = 0.99).
     solo = json.loads(reference[("solo-irl", "CartPole-v1", 0)]["path"].read_text())["diagnostics"]
-    assert solo["gamma"] == 0.99 and np.isfinite([solo["discounted_return_expert"],
-                                                  solo["discounted_return_random"]]).all()
+    assert solo["gamma"] == 0.99 and np.isfinite([solo["discounted_return_expert"], solo["discounted_return_random"],
+                                                  solo["discounted_return_policy"]]).all()
 
 
 def test_two_runners_on_one_results_dir(tmp_path):
