@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from gymnasium import spec as gym_spec
 
 from bench.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.experts import all_score_cards
@@ -158,14 +159,24 @@ def _fmt(x) -> str:
     return f"{x:.2f}" if isinstance(x, int | float) else "–"
 
 
+def terminated_fraction(record: dict) -> float:
+    """Share of the evaluation episodes the env ended (fell, left the track) rather than its time limit; runs
+    recorded before `terminated` was logged: episodes shorter than the time limit."""
+    ev = record["eval"]
+    if "terminated" in ev:
+        return float(np.mean(ev["terminated"]))
+    limit = gym_spec(record["env"]).max_episode_steps
+    return float(np.mean(np.array(ev["lengths"]) < limit))
+
+
 def reward_quality(records: list[dict], budget: str) -> str:
     recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
         "auc_reward_expert_vs_random") is not None]
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
-             "γ-return random | γ-return policy | Pearson | Spearman | ρ distance |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "γ-return random | γ-return policy | policy terminated | Pearson | Spearman | ρ distance |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
                                          r["env"], r["seed"])):
         d = r["diagnostics"]
@@ -174,6 +185,7 @@ def reward_quality(records: list[dict], budget: str) -> str:
             f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
             f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('discounted_return_expert'))} | "
             f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('discounted_return_policy'))} | "
+            f"{terminated_fraction(r):.0%} | "
             f"{_fmt(d.get('pearson_true_reward'))} | "
             f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
@@ -378,7 +390,8 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
                       "this reward is not pushed toward the expert's behaviour, whatever the AUC says; and of the "
                       "trained policy's evaluation episodes: above the expert's, the reward's optimum is not the "
                       "expert's behaviour (RL found something it pays more for); below it, RL did not optimise the "
-                      "reward (– for runs made before it was logged). "
+                      "reward (– for runs made before it was logged). Policy terminated: the share of its evaluation "
+                      "episodes the env ended before the time limit (a fall, the cart off the track). "
                       "The \"dimension lifts\" figures (under "
                       "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
                       "score of held-out expert states changes when that dimension alone takes random-policy "

@@ -1,6 +1,6 @@
 import json
 
-from bench.report import build, write_report
+from bench.report import build, terminated_fraction, write_report
 
 
 def _text(root):
@@ -99,3 +99,10 @@ def test_expert_table_checks_the_target_and_says_how_training_was_resumed(tmp_pa
     walker = next(line for line in lines if line.startswith("| Walker2d-v5 |"))
     assert "| no (3498) |" in hopper and "| yes (5009) |" in walker
     assert walker.count("550,000") == 2 and "550,000" not in hopper
+
+
+def test_terminated_fraction_reads_the_flag_or_falls_back_on_the_time_limit():
+    old = {"env": "CartPole-v1", "eval": {"lengths": [500, 421, 24]}}  # recorded before `terminated` was
+    assert terminated_fraction(old) == 2 / 3
+    new = {"env": "Hopper-v5", "eval": {"lengths": [1000, 1000], "terminated": [True, False]}}  # fell on the last step
+    assert terminated_fraction(new) == 0.5
