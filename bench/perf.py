@@ -5,7 +5,7 @@ own matmul peak, both measured in the same run (the machine is noisy; only ratio
 - the method: FLOPs per training step counted by torch's FlopCounterMode on the real `fit`, divided by the wall
   time per step of the real `fit` (|S| = 24 as BipedalWalker, Table 4 widths, batch 1024);
 - variants: fp32; bf16 autocast; bf16 autocast with `dropout_masks="bits16"` (the same dropout, masks drawn
-  faster: methods.nets.Bits16Dropout);
+  faster: methods.nets.Bits16Dropout); and that with `fused_adam` (Adam's fused kernel);
 - agreement: the loss curves of each variant differ from fp32 by no more than two fp32 runs with different seeds
   do ("within noise").
 """
@@ -100,7 +100,7 @@ def throughput(task: Task, method: str, cfg, steps: int) -> Throughput:
 
 def loss_agreement(task: Task, method: str, cfg, steps: int) -> dict[str, float]:
     """Mean |Δ| of the logged losses against fp32 seed 0: bf16 (same seed), bf16 with bits16 dropout masks
-    (another mask stream), and fp32 seed 1 (the noise a change must stay within)."""
+    (another mask stream), that with fused Adam, and fp32 seed 1 (the noise a change must stay within)."""
     short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
                     steps_per_epoch_stage2=steps, log_every=1)
 
@@ -117,14 +117,16 @@ def loss_agreement(task: Task, method: str, cfg, steps: int) -> dict[str, float]
     return {
         "bf16_vs_fp32": gap(replace(short, amp="bf16")),
         "bf16_bits16_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16")),
+        "bf16_bits16_fused_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16", fused_adam=True)),
         "seed_vs_seed": gap(replace(short, amp="off"), 1),
     }
 
 
-VARIANTS = {  # name: (amp, dropout masks)
-    "fp32": ("off", "torch"),
-    "bf16": ("bf16", "torch"),
-    "bf16+bits16": ("bf16", "bits16"),
+VARIANTS = {  # name: (amp, dropout masks, fused Adam)
+    "fp32": ("off", "torch", False),
+    "bf16": ("bf16", "torch", False),
+    "bf16+bits16": ("bf16", "bits16", False),
+    "bf16+bits16+fused": ("bf16", "bits16", True),
 }
 
 
@@ -143,8 +145,8 @@ def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: 
                  "hidden": hidden, "batch": batch}
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
         out[f"peak_{name}"] = matmul_peak(dtype, device)
-    for name, (amp, masks) in VARIANTS.items():
-        tp = throughput(task, method, replace(base, amp=amp, dropout_masks=masks), steps)
+    for name, (amp, masks, fused) in VARIANTS.items():
+        tp = throughput(task, method, replace(base, amp=amp, dropout_masks=masks, fused_adam=fused), steps)
         out[f"step_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
                                "flops": tp.flops, "peak": "fp32" if amp == "off" else "bf16"}
     small = _config(method, min(hidden, 256), min(batch, 256))

@@ -25,7 +25,16 @@ import torch.nn.functional as F
 
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import Checkpoint, LMDPConfig, StateReward, autocast, cast_once, d2_logit, scalar_net
+from methods.lmdp import (
+    Checkpoint,
+    LMDPConfig,
+    StateReward,
+    adam,
+    autocast,
+    cast_once,
+    d2_logit,
+    scalar_net,
+)
 from methods.nets import descend
 
 
@@ -125,7 +134,7 @@ class LogRegIRL:
         ckpt = Checkpoint(task.workdir / "logreg_irl.pt" if task.workdir else None, cfg.checkpoint_every,
                           {"data": data.gen})
         f = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
-        opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f, weight_decay=cfg.weight_decay)
+        opt_f = adam(f.parameters(), cfg, lr=cfg.lr_f, weight_decay=cfg.weight_decay)
         stage1 = {"f": f, "opt_f": opt_f}
         for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s, _, label = data.sample(cfg.batch_size)
@@ -141,10 +150,8 @@ class LogRegIRL:
         f.eval().requires_grad_(False)
         r = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
         v = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
-        opt = torch.optim.Adam(
-            [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}],
-            weight_decay=cfg.weight_decay,
-        )
+        opt = adam([{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}], cfg,
+                   weight_decay=cfg.weight_decay)
         f_d2 = cast_once(f) if cfg.amp == "bf16" else f
         stage2 = {"f": f, "r": r, "v": v, "opt": opt}
         for step in range(ckpt.resume("stage2", stage2, log), steps2):

@@ -35,6 +35,7 @@ from methods.lmdp import (
     ExpertSampler,
     LMDPConfig,
     StateReward,
+    adam,
     autocast,
     cast_once,
     d2_logit,
@@ -166,8 +167,8 @@ class SoloIRL:
         # ---- Stage 1: D1 = σ(f(s)) against G1 = R1 (Algorithm 1, lines 1–8) ----
         f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         r1 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
-        opt_f = torch.optim.Adam(f.parameters(), lr=cfg.lr_f)
-        opt_r1 = torch.optim.Adam(r1.parameters(), lr=cfg.lr_gen)
+        opt_f = adam(f.parameters(), cfg, lr=cfg.lr_f)
+        opt_r1 = adam(r1.parameters(), cfg, lr=cfg.lr_gen)
         stage1 = {"f": f, "r1": r1, "opt_f": opt_f, "opt_r1": opt_r1}
         for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s_true, _ = sampler.sample(cfg.batch_size)
@@ -195,10 +196,8 @@ class SoloIRL:
         v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
         r2 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
         r3 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
-        opt_d2 = torch.optim.Adam(
-            [{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}]
-        )
-        opt_g2 = torch.optim.Adam([*r2.parameters(), *r3.parameters()], lr=cfg.lr_gen)
+        opt_d2 = adam([{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}], cfg)
+        opt_g2 = adam([*r2.parameters(), *r3.parameters()], cfg, lr=cfg.lr_gen)
         stage2 = {"f": f, "r1": r1, "r": r, "v": v, "r2": r2, "r3": r3, "opt_d2": opt_d2, "opt_g2": opt_g2}
         for step in range(ckpt.resume("stage2", stage2, log), steps2):
             s_true, s_next_true = sampler.sample(cfg.batch_size)

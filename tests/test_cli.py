@@ -136,7 +136,7 @@ def test_perf_prints_every_variant_against_the_peak(method):
     out = runner.invoke(app, ["--threads", "1", "perf", "--method", method, "--hidden", "32", "--batch", "32",
                               "--steps", "3"])
     assert out.exit_code == 0, out.output
-    for name in ("fp32", "bf16", "bf16+bits16", "÷ bf16 peak", "fp32 seed 1", f"{method} step"):
+    for name in ("fp32", "bf16", "bf16+bits16", "bf16+bits16+fused", "÷ bf16 peak", "fp32 seed 1", f"{method} step"):
         assert name in out.output
 
 

@@ -15,6 +15,7 @@ from bench.envs import get_spec
 from bench.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
+from methods.lmdp import adam
 from methods.nets import Bits16Dropout, table4_mlp, without_weight_grads
 from methods.solo_irl import Noise, spread_ratio, std_ratio
 
@@ -165,10 +166,10 @@ def _chain_task(workdir):
 @pytest.mark.parametrize("name, small, task, stage, fast", [
     ("solo-irl", SOLO_SMALL, _ring_task, "stage1", {}),
     ("solo-irl", SOLO_SMALL, _ring_task, "stage2", {}),
-    ("solo-irl", SOLO_SMALL, _ring_task, "stage2", {"amp": "bf16", "dropout_masks": "bits16"}),
+    ("solo-irl", SOLO_SMALL, _ring_task, "stage2", {"amp": "bf16", "dropout_masks": "bits16", "fused_adam": True}),
     ("logreg-irl", LOGREG_SMALL, _chain_task, "stage1", {}),
     ("logreg-irl", LOGREG_SMALL, _chain_task, "stage2", {}),
-    ("logreg-irl", LOGREG_SMALL, _chain_task, "stage2", {"amp": "bf16"}),
+    ("logreg-irl", LOGREG_SMALL, _chain_task, "stage2", {"amp": "bf16", "fused_adam": True}),
 ])
 def test_killed_reward_learning_resumes_to_the_same_reward(tmp_path, name, small, task, stage, fast):
     method = get_method(name)
@@ -316,3 +317,10 @@ def test_discounted_return_diagnostic_sees_what_the_state_auc_does_not():
     assert flipped["auc_reward_expert_vs_random"] > 0.5
     assert flipped["discounted_return_expert"] < flipped["discounted_return_random"] < 0  # dying early pays
     assert "discounted_return_expert" not in reward_diagnostics(_DistanceReward(+1.0), held_out, random)
+
+
+def test_fused_adam_is_the_fused_kernel_and_off_by_default():
+    net = table4_mlp(3, 1, 8)
+    cfg = get_method("solo-irl").config_cls
+    assert adam(net.parameters(), cfg(fused_adam=True), lr=1e-3).param_groups[0]["fused"] is True
+    assert not adam(net.parameters(), cfg(), lr=1e-3).param_groups[0]["fused"]
