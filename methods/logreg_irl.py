@@ -25,16 +25,7 @@ import torch.nn.functional as F
 
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import (
-    Checkpoint,
-    LMDPConfig,
-    StateReward,
-    adam,
-    autocast,
-    cast_once,
-    d2_logit,
-    scalar_net,
-)
+from methods.lmdp import Checkpoint, LMDPConfig, StateReward, adam, autocast, cast_once, d2_logit, scalar_net
 from methods.nets import descend
 
 
