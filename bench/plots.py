@@ -80,11 +80,21 @@ def rl_curves(curves: dict[str, list[tuple[int, float]]], title: str, path: Path
     return _save(fig, path)
 
 
-def noise_sweep(df: pd.DataFrame, title: str, path: Path) -> Path:
-    """Fig. 8: score against noise σ (log x), error bars the std over seeds."""
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    sns.lineplot(df, x="noise std", y="score", marker="o", errorbar="sd", err_style="bars", ax=ax)
-    ax.set(xscale="log", title=title, ylabel="true return")
+def noise_sweep(df: pd.DataFrame, refs: dict[str, float], title: str, path: Path) -> Path:
+    """Fig. 8: score against noise σ (log x), error bars the std over seeds; the env spec's σ (the grid's run) as
+    a star; `refs` (method: score) as dashed horizontal lines."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    sns.lineplot(df, x="noise std", y="score", marker="o", errorbar="sd", err_style="bars", ax=ax,
+                 label="score (mean ± std over seeds)")
+    spec = df[df["source"] == "env spec"]
+    if len(spec):
+        ax.scatter(spec["noise std"], spec["score"], marker="*", s=160, color="black", zorder=3,
+                   label="grid run at the env spec's σ")
+    colors = sns.color_palette("muted", len(refs) + 1)[1:]  # the first is the score line's
+    for (name, value), color in zip(refs.items(), colors, strict=True):
+        ax.axhline(value, ls="--", lw=1, color=color, label=name)
+    ax.set(xscale="log", title=title, xlabel="noise std σ", ylabel="true return")
+    ax.legend(fontsize=7)
     return _save(fig, path)
 
 

@@ -274,7 +274,33 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     return out
 
 
+def spec_noise_std(env: str) -> float | None:
+    """The one Normal σ of an env's SOLO-IRL noise spec (paper App. B.1), or None where dims differ (BipedalWalker's
+    Table 5): where a grid run of the swept method sits on Fig. 8's x axis."""
+    from bench.envs import NormalNoise
+    from bench.errors import BenchError
+
+    try:
+        dims = get_spec(env).noise.dims
+    except BenchError:  # an env this installation cannot build: no default point
+        return None
+    stds = {d.std for d in dims if isinstance(d, NormalNoise)}
+    return stds.pop() if len(stds) == 1 and all(isinstance(d, NormalNoise) for d in dims) else None
+
+
+SWEEP_REFERENCES = ("expert", "random", "constant", "env-reward")
+"""Horizontal lines of Fig. 8: the env's two ends, the survival-bias control and the RL-budget ceiling."""
+
+
+def _mean_of(diags: list[dict], key: str) -> float | None:
+    values = [d[key] for d in diags if isinstance(d.get(key), int | float)]
+    return float(np.mean(values)) if values else None
+
+
 def sweep_section(records: list[dict], figures: Path) -> list[str]:
+    """Fig. 8: score against the swept value, one point per value (bars: std over seeds), with the grid's own run
+    of the method at the env spec's noise as the "paper setting" point, reference lines from the same env and
+    budget, and the numbers behind the plot (score and the reward diagnostics, mean over seeds)."""
     import pandas as pd
 
     from bench import plots
@@ -283,13 +309,41 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
     for r in records:
         if "sweep" in r:
             sweeps[(r["method"], r["env"], r["budget"], r["sweep"]["param"])].append(r)
+    grid = _main_runs(records)
     out = []
     for (method, env, budget, param), recs in sorted(sweeps.items()):
-        df = pd.DataFrame([{"noise std": r["sweep"]["value"], "score": r["eval"]["mean"]} for r in recs])
-        p = plots.noise_sweep(df, f"{method} on {env} ({budget}): score vs {param}",
+        points = [(float(r["sweep"]["value"]), "sweep", r) for r in recs]
+        default = spec_noise_std(env) if param == "noise_std" else None
+        if default is not None:
+            points += [(default, "env spec", r) for r in grid
+                       if (r["method"], r["env"], r["budget"]) == (method, env, budget)]
+        same = [r for r in grid if r["env"] == env and r["budget"] == budget]
+        refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
+                if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
+        df = pd.DataFrame([{"noise std": x, "score": r["eval"]["mean"], "source": src} for x, src, r in points])
+        p = plots.noise_sweep(df, refs, f"{method} on {env} ({budget}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}.png")
-        out += [f"{method} on {env}, budget `{budget}`, {len(recs)} runs; bars: std over seeds.", "",
-                _img(p, figures, "Fig 8"), ""]
+        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs"
+                 + (f", and the grid's {sum(src == 'env spec' for _, src, _ in points)} at the env spec's σ = "
+                    f"{default:.3g} (star)" if default is not None else "")
+                 + "; bars: std over seeds; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
+                 + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",
+                 "| σ | runs | seeds | score (mean ± std over seeds) | AUC reward | AUC f | γ-return expert | "
+                 "γ-return random | γ-return policy | policy terminated |", "|---|---|---|---|---|---|---|---|---|---|"]
+        by_x = defaultdict(list)
+        for x, src, r in points:
+            by_x[(x, src)].append(r)
+        for (x, src), rs in sorted(by_x.items()):
+            scores = np.array([r["eval"]["mean"] for r in rs])
+            diags = [r.get("diagnostics", {}) for r in rs]
+            spread = f" ± {scores.std():.2f}" if len(rs) > 1 else ""
+            cells = [_fmt(_mean_of(diags, k)) for k in (
+                "auc_reward_expert_vs_random", "auc_f_expert_vs_random", "discounted_return_expert",
+                "discounted_return_random", "discounted_return_policy")]
+            lines.append(f"| {x:.3g} | {src} | {', '.join(str(r['seed']) for r in sorted(rs, key=lambda r: r['seed']))}"
+                         f" | {scores.mean():.2f}{spread} | " + " | ".join(cells)
+                         + f" | {np.mean([terminated_fraction(r) for r in rs]):.0%} |")
+        out += [*lines, ""]
     return out
 
 

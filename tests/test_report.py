@@ -106,3 +106,43 @@ def test_terminated_fraction_reads_the_flag_or_falls_back_on_the_time_limit():
     assert terminated_fraction(old) == 2 / 3
     new = {"env": "Hopper-v5", "eval": {"lengths": [1000, 1000], "terminated": [True, False]}}  # fell on the last step
     assert terminated_fraction(new) == 0.5
+
+
+def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_reference_lines(tmp_path):
+    def record(method, seed, mean, sweep=None, auc=None):
+        key = f"seed{seed}-{'x' if sweep is None else str(sweep).replace('.', 'p')}"
+        path = tmp_path / "runs" / method / "Walker2d-v5" / "quick" / key / "record.json"
+        path.parent.mkdir(parents=True)
+        rec = {"method": method, "env": "Walker2d-v5", "seed": seed, "budget": "quick",
+               "eval": {"mean": mean, "std": 0.0, "n_episodes": 10, "lengths": [1000] * 9 + [10]},
+               "diagnostics": {} if auc is None else {"auc_reward_expert_vs_random": auc}}
+        if sweep is not None:
+            rec["sweep"] = {"param": "noise_std", "value": sweep}
+        path.write_text(json.dumps(rec))
+
+    record("solo-irl", 0, 100.0, sweep=0.01, auc=0.2)
+    record("solo-irl", 1, 300.0, sweep=0.01, auc=0.4)
+    record("solo-irl", 0, 50.0, sweep=1.0)
+    record("solo-irl", 0, 700.0, auc=0.9)  # the grid's run, at the spec's N(0, 0.1): σ = 0.316
+    record("constant", 0, 657.0)
+    record("env-reward", 0, 458.0)
+    text = _text(tmp_path)
+    fig8 = text.split("## Fig. 8: noise sensitivity")[1].split("## Experts")[0]
+    rows = [line for line in fig8.splitlines() if line.startswith("| 0") or line.startswith("| 1 ")]
+    assert [r.split(" | ")[:4] for r in rows] == [
+        ["| 0.01", "sweep", "0, 1", "200.00 ± 100.00"],
+        ["| 0.316", "env spec", "0", "700.00"],
+        ["| 1", "sweep", "0", "50.00"],
+    ]
+    assert "| 0.30 |" in rows[0] and "| 10% |" in rows[0]  # AUC and terminated, mean over seeds
+    assert "constant 657.00" in fig8 and "env-reward 458.00" in fig8  # the reference lines, named
+    assert (tmp_path / "figures" / "sweep-solo-irl-Walker2d-v5-quick.png").exists()
+    # The grid's run is still a Table 1 cell; the sweep runs are not.
+    assert "| solo-irl | 700.00 (n=1×10) |" in text
+
+
+def test_spec_noise_std_is_the_single_normal_sigma_or_none():
+    from bench.report import spec_noise_std
+
+    assert abs(spec_noise_std("Walker2d-v5") - 0.1**0.5) < 1e-12  # the paper's N(0, 0.1) read as a variance
+    assert spec_noise_std("BipedalWalker-v3") is None  # Table 5: per-dimension σ and label noise
