@@ -80,13 +80,13 @@ def rl_curves(curves: dict[str, list[tuple[int, float]]], title: str, path: Path
     return _save(fig, path)
 
 
-def noise_sweep(df: pd.DataFrame, refs: dict[str, float], title: str, path: Path) -> Path:
-    """Fig. 8: score against noise σ (log x), error bars the std over seeds; the env spec's σ (the grid's run) as
-    a star; `refs` (method: score) as dashed horizontal lines."""
+def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: str, path: Path) -> Path:
+    """Fig. 8: score against noise σ (log x) with error bars `err` (what they are: `bars`); the env spec's σ (the
+    grid's run) as a star; `refs` (method: score) as dashed horizontal lines."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    sns.lineplot(df, x="noise std", y="score", marker="o", errorbar="sd", err_style="bars", ax=ax,
-                 label="score (mean ± std over seeds)")
-    spec = df[df["source"] == "env spec"]
+    ax.errorbar(points["noise std"], points["score"], yerr=points["err"], marker="o", capsize=3,
+                label=f"score (bars: {bars})")
+    spec = points[points["source"] == "env spec"]
     if len(spec):
         ax.scatter(spec["noise std"], spec["score"], marker="*", s=160, color="black", zorder=3,
                    label="grid run at the env spec's σ")

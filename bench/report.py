@@ -298,7 +298,8 @@ def _mean_of(diags: list[dict], key: str) -> float | None:
 
 
 def sweep_section(records: list[dict], figures: Path) -> list[str]:
-    """Fig. 8: score against the swept value, one point per value (bars: std over seeds), with the grid's own run
+    """Fig. 8: score against the swept value, one point per value (bars: std over seeds, or over episodes where a
+    point has one seed), with the grid's own run
     of the method at the env spec's noise as the "paper setting" point, reference lines from the same env and
     budget, and the numbers behind the plot (score and the reward diagnostics, mean over seeds)."""
     import pandas as pd
@@ -317,32 +318,42 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
         if default is not None:
             points += [(default, "env spec", r) for r in grid
                        if (r["method"], r["env"], r["budget"]) == (method, env, budget)]
-        same = [r for r in grid if r["env"] == env and r["budget"] == budget]
-        refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
-                if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
-        df = pd.DataFrame([{"noise std": x, "score": r["eval"]["mean"], "source": src} for x, src, r in points])
-        p = plots.noise_sweep(df, refs, f"{method} on {env} ({budget}): score vs {param}",
-                              figures / f"sweep-{method}-{env}-{budget}.png")
-        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs"
-                 + (f", and the grid's {sum(src == 'env spec' for _, src, _ in points)} at the env spec's σ = "
-                    f"{default:.3g} (star)" if default is not None else "")
-                 + "; bars: std over seeds; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
-                 + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",
-                 "| σ | runs | seeds | score (mean ± std over seeds) | AUC reward | AUC f | γ-return expert | "
-                 "γ-return random | γ-return policy | policy terminated |", "|---|---|---|---|---|---|---|---|---|---|"]
         by_x = defaultdict(list)
         for x, src, r in points:
             by_x[(x, src)].append(r)
+        # Bars: the std over seeds where every point has two or more; else (one seed) over evaluation episodes.
+        over_seeds = all(len(rs) > 1 for rs in by_x.values())
+        bars = "std over seeds" if over_seeds else "std over evaluation episodes (one seed per point)"
+        rows = []
         for (x, src), rs in sorted(by_x.items()):
+            scores = np.array([r["eval"]["mean"] for r in rs])
+            err = scores.std() if over_seeds else float(np.mean([r["eval"]["std"] for r in rs]))
+            rows.append({"noise std": x, "score": scores.mean(), "err": err, "source": src, "runs": rs})
+        same = [r for r in grid if r["env"] == env and r["budget"] == budget]
+        refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
+                if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
+        p = plots.noise_sweep(pd.DataFrame(rows).drop(columns="runs"), refs, bars,
+                              f"{method} on {env} ({budget}): score vs {param}",
+                              figures / f"sweep-{method}-{env}-{budget}.png")
+        n_spec = sum(row["source"] == "env spec" for row in rows)
+        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs"
+                 + (f", and the grid's run at the env spec's σ = {default:.3g} (star)" if n_spec else "")
+                 + f"; bars: {bars}; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
+                 + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",
+                 "| σ | runs | seeds | score (mean ± std over seeds) | std over episodes | AUC reward | AUC f | "
+                 "γ-return expert | γ-return random | γ-return policy | policy terminated |",
+                 "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for row in rows:
+            rs = sorted(row["runs"], key=lambda r: r["seed"])
             scores = np.array([r["eval"]["mean"] for r in rs])
             diags = [r.get("diagnostics", {}) for r in rs]
             spread = f" ± {scores.std():.2f}" if len(rs) > 1 else ""
             cells = [_fmt(_mean_of(diags, k)) for k in (
                 "auc_reward_expert_vs_random", "auc_f_expert_vs_random", "discounted_return_expert",
                 "discounted_return_random", "discounted_return_policy")]
-            lines.append(f"| {x:.3g} | {src} | {', '.join(str(r['seed']) for r in sorted(rs, key=lambda r: r['seed']))}"
-                         f" | {scores.mean():.2f}{spread} | " + " | ".join(cells)
-                         + f" | {np.mean([terminated_fraction(r) for r in rs]):.0%} |")
+            lines.append(f"| {row['noise std']:.3g} | {row['source']} | {', '.join(str(r['seed']) for r in rs)} | "
+                         f"{scores.mean():.2f}{spread} | {np.mean([r['eval']['std'] for r in rs]):.2f} | "
+                         + " | ".join(cells) + f" | {np.mean([terminated_fraction(r) for r in rs]):.0%} |")
         out += [*lines, ""]
     return out
 

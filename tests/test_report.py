@@ -114,7 +114,7 @@ def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_referenc
         path = tmp_path / "runs" / method / "Walker2d-v5" / "quick" / key / "record.json"
         path.parent.mkdir(parents=True)
         rec = {"method": method, "env": "Walker2d-v5", "seed": seed, "budget": "quick",
-               "eval": {"mean": mean, "std": 0.0, "n_episodes": 10, "lengths": [1000] * 9 + [10]},
+               "eval": {"mean": mean, "std": 5.0 * (seed + 1), "n_episodes": 10, "lengths": [1000] * 9 + [10]},
                "diagnostics": {} if auc is None else {"auc_reward_expert_vs_random": auc}}
         if sweep is not None:
             rec["sweep"] = {"param": "noise_std", "value": sweep}
@@ -134,7 +134,8 @@ def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_referenc
         ["| 0.316", "env spec", "0", "700.00"],
         ["| 1", "sweep", "0", "50.00"],
     ]
-    assert "| 0.30 |" in rows[0] and "| 10% |" in rows[0]  # AUC and terminated, mean over seeds
+    assert "| 7.50 | 0.30 |" in rows[0] and "| 10% |" in rows[0]  # episode std, AUC, terminated: mean over seeds
+    assert "bars: std over evaluation episodes (one seed per point)" in fig8  # not every point has two seeds
     assert "constant 657.00" in fig8 and "env-reward 458.00" in fig8  # the reference lines, named
     assert (tmp_path / "figures" / "sweep-solo-irl-Walker2d-v5-quick.png").exists()
     # The grid's run is still a Table 1 cell; the sweep runs are not.
