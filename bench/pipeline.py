@@ -30,6 +30,7 @@ from bench.rl import AsTrained, train_on_reward
 from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
 from bench.store import (
     RECORD,
+    REWARD_FILE,
     config_hash,
     git_commit,
     locked,
@@ -230,6 +231,8 @@ def _run(
     on_stage(f"{job.method}: learning", None, 0)
     learned = method.fit(task, cfg, job.seed, run_log)
     run_log.stop()
+    if hasattr(learned.reward, "save"):  # kept once the run's checkpoints are gone (git-ignored: REWARD_FILE)
+        learned.reward.save(out / REWARD_FILE)
 
     rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
     baseline_source = None

@@ -18,6 +18,9 @@ from typing import Any
 import numpy as np
 
 RECORD = "record.json"
+REWARD_FILE = "reward.pt"
+"""A finished run's learned reward where the method has one to save (SOLO-IRL, LogReg-IRL): git-ignored, paper
+budget runs' are tens of MB; `methods.lmdp.StateReward.load` reads it."""
 PACKAGES = ("torch", "gymnasium", "stable-baselines3", "numpy", "mujoco", "box2d", "imitation", "irl-bench")
 
 

@@ -132,6 +132,18 @@ class StateReward:
     def value(self, obs: np.ndarray) -> np.ndarray:
         return self._net(self.v, obs)
 
+    def save(self, path: Path) -> None:
+        """The whole reward (f, r̃, Ṽ as modules, γ, and any subclass's fields) in one file, so that a finished
+        run's reward can be diagnosed again without retraining it (paper-budget reward learning takes hours)."""
+        atomic_write(path, lambda tmp: torch.save(self, tmp))
+
+    @staticmethod
+    def load(path: Path, device: torch.device | None = None) -> StateReward:
+        """A reward `save` wrote (a pickle of this package's classes: load only files this harness wrote)."""
+        reward = torch.load(path, weights_only=False, map_location=device or "cpu")
+        reward.device = device or torch.device("cpu")
+        return reward
+
 
 class Checkpoint:
     """Resumable reward learning: every module, optimiser, RNG and curve so far, in one file, every `every`

@@ -13,7 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench.config import load_budget
+from bench.pipeline import held_out_expert, prepare
 from bench.runner import expand
+from bench.store import REWARD_FILE
+from methods.lmdp import StateReward
 
 GRID = ["run", "--methods", "bc,constant,solo-irl", "--envs", "CartPole-v1", "--budget", "smoke"]
 
@@ -73,6 +77,15 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
     solo = json.loads(reference[("solo-irl", "CartPole-v1", 0)]["path"].read_text())["diagnostics"]
     assert solo["gamma"] == 0.99 and np.isfinite([solo["discounted_return_expert"], solo["discounted_return_random"],
                                                   solo["discounted_return_policy"]]).all()
+    # The learned reward outlives the checkpoints, and the kept file is the reward the record diagnosed.
+    run = reference[("solo-irl", "CartPole-v1", 0)]["path"].parent
+    inputs = prepare("CartPole-v1", load_budget("smoke"), clean)
+    held_out = held_out_expert(inputs, clean)
+    kept = StateReward.load(run / REWARD_FILE)
+    assert np.isclose(kept.reward(held_out.obs, held_out.acts, held_out.next_obs).mean(), solo["mean_reward_expert"],
+                      rtol=1e-5, atol=1e-7)  # another thread count: fp32 sums may reorder
+    for key, rec in reference.items():
+        assert (rec["path"].parent / REWARD_FILE).exists() == (key[0] == "solo-irl"), key
 
 
 def test_two_runners_on_one_results_dir(tmp_path):
