@@ -83,18 +83,26 @@ def rl_curves(curves: dict[str, list[tuple[int, float]]], title: str, path: Path
 def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: str, path: Path) -> Path:
     """Fig. 8: score against noise σ (log x) with error bars `err` (what they are: `bars`); the env spec's σ (the
     grid's run) as a star; `refs` (method: score) as dashed horizontal lines."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(8.5, 4))
     ax.errorbar(points["noise std"], points["score"], yerr=points["err"], marker="o", capsize=3,
                 label=f"score (bars: {bars})")
     spec = points[points["source"] == "env spec"]
     if len(spec):
         ax.scatter(spec["noise std"], spec["score"], marker="*", s=160, color="black", zorder=3,
                    label="grid run at the env spec's σ")
+    # The y range fits the points and every reference line near them; a line far above (the expert's 5000 on
+    # Walker2d against scores of a few hundred) would flatten the curve, so it is named in the legend instead.
+    lo = min(float((points["score"] - points["err"]).min()), *refs.values())
+    near = [v for v in refs.values() if v <= 4 * max(float((points["score"] + points["err"]).max()), 0) + 1]
+    hi = max(float((points["score"] + points["err"]).max()), *near)
+    pad = 0.08 * (hi - lo) + 1e-9
     colors = sns.color_palette("muted", len(refs) + 1)[1:]  # the first is the score line's
     for (name, value), color in zip(refs.items(), colors, strict=True):
-        ax.axhline(value, ls="--", lw=1, color=color, label=name)
+        off = value > hi + pad
+        ax.axhline(value, ls="--", lw=1, color=color, label=f"{name} {value:.0f} (above the plot)" if off else name)
+    ax.set_ylim(lo - pad, hi + pad)
     ax.set(xscale="log", title=title, xlabel="noise std σ", ylabel="true return")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     return _save(fig, path)
 
 
