@@ -299,9 +299,9 @@ def _mean_of(diags: list[dict], key: str) -> float | None:
 
 def sweep_section(records: list[dict], figures: Path) -> list[str]:
     """Fig. 8: score against the swept value, one point per value (bars: std over seeds, or over episodes where a
-    point has one seed), with the grid's own run
-    of the method at the env spec's noise as the "paper setting" point, reference lines from the same env and
-    budget, and the numbers behind the plot (score and the reward diagnostics, mean over seeds)."""
+    point has one seed), with the grid's own run of the method at the env spec's noise as the "paper setting"
+    point, reference lines from the same env and budget, and the numbers behind the plot (score and the reward
+    diagnostics, mean over seeds)."""
     import pandas as pd
 
     from bench import plots
@@ -326,13 +326,15 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
         bars = "std over seeds" if over_seeds else "std over evaluation episodes (one seed per point)"
         rows = []
         for (x, src), rs in sorted(by_x.items()):
+            rs = sorted(rs, key=lambda r: r["seed"])
             scores = np.array([r["eval"]["mean"] for r in rs])
-            err = scores.std() if over_seeds else float(np.mean([r["eval"]["std"] for r in rs]))
-            rows.append({"noise std": x, "score": scores.mean(), "err": err, "source": src, "runs": rs})
+            episode_std = float(np.mean([r["eval"]["std"] for r in rs]))
+            rows.append({"noise std": x, "score": scores.mean(), "err": scores.std() if over_seeds else episode_std,
+                         "source": src, "runs": rs, "scores": scores, "episode std": episode_std})
         same = [r for r in grid if r["env"] == env and r["budget"] == budget]
         refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
                 if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
-        p = plots.noise_sweep(pd.DataFrame(rows).drop(columns="runs"), refs, bars,
+        p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), refs, bars,
                               f"{method} on {env} ({budget}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}.png")
         n_spec = sum(row["source"] == "env spec" for row in rows)
@@ -344,15 +346,14 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                  "γ-return expert | γ-return random | γ-return policy | policy terminated |",
                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for row in rows:
-            rs = sorted(row["runs"], key=lambda r: r["seed"])
-            scores = np.array([r["eval"]["mean"] for r in rs])
+            rs, scores = row["runs"], row["scores"]
             diags = [r.get("diagnostics", {}) for r in rs]
             spread = f" ± {scores.std():.2f}" if len(rs) > 1 else ""
             cells = [_fmt(_mean_of(diags, k)) for k in (
                 "auc_reward_expert_vs_random", "auc_f_expert_vs_random", "discounted_return_expert",
                 "discounted_return_random", "discounted_return_policy")]
             lines.append(f"| {row['noise std']:.3g} | {row['source']} | {', '.join(str(r['seed']) for r in rs)} | "
-                         f"{scores.mean():.2f}{spread} | {np.mean([r['eval']['std'] for r in rs]):.2f} | "
+                         f"{row['score']:.2f}{spread} | {row['episode std']:.2f} | "
                          + " | ".join(cells) + f" | {np.mean([terminated_fraction(r) for r in rs]):.0%} |")
         out += [*lines, ""]
     return out
