@@ -336,10 +336,9 @@ def perf(
         )
     console.print(table)
     agree = res["agreement"]
-    console.print(f"loss curves, mean |Δ| from fp32 seed 0: bf16 {agree['bf16_vs_fp32']:.4f}, bf16+bits16 "
-                  f"{agree['bf16_bits16_vs_fp32']:.4f}, bf16+bits16+fused {agree['bf16_bits16_fused_vs_fp32']:.4f}, "
-                  f"fp32 seed 1 {agree['seed_vs_seed']:.4f} (the noise; width {min(hidden, 256)}, batch "
-                  f"{min(batch, 256)})")
+    gaps = ", ".join(f"{name} {gap:.4f}" for name, gap in agree.items())
+    console.print(f"loss curves, mean |Δ| from fp32 seed 0: {gaps} (the noise; width "
+                  f"{min(hidden, 256)}, batch {min(batch, 256)})")
 
 
 @app.command()

@@ -98,9 +98,23 @@ def throughput(task: Task, method: str, cfg, steps: int) -> Throughput:
     return Throughput(flops, max(t_many - t_one, 1e-9) / (2 * (steps - 1)))
 
 
+VARIANTS = {  # name: (amp, dropout masks, fused Adam)
+    "fp32": ("off", "torch", False),
+    "bf16": ("bf16", "torch", False),
+    "bf16+bits16": ("bf16", "bits16", False),
+    "bf16+bits16+fused": ("bf16", "bits16", True),
+}
+
+
+def variant(cfg, name: str):
+    """`cfg` with one of VARIANTS' speed options."""
+    amp, masks, fused = VARIANTS[name]
+    return replace(cfg, amp=amp, dropout_masks=masks, fused_adam=fused)
+
+
 def loss_agreement(task: Task, method: str, cfg, steps: int) -> dict[str, float]:
-    """Mean |Δ| of the logged losses against fp32 seed 0: bf16 (same seed), bf16 with bits16 dropout masks
-    (another mask stream), that with fused Adam, and fp32 seed 1 (the noise a change must stay within)."""
+    """Mean |Δ| of the logged losses against fp32 seed 0, per variant but fp32 (same seed; bits16 masks are another
+    mask stream), and of fp32 seed 1 ("fp32 seed 1": the noise a variant must stay within)."""
     short = replace(cfg, epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=steps,
                     steps_per_epoch_stage2=steps, log_every=1)
 
@@ -109,25 +123,13 @@ def loss_agreement(task: Task, method: str, cfg, steps: int) -> dict[str, float]
         keys = sorted(k for k in log.curves if "_loss_" in k)  # D's and, for SOLO-IRL, G's losses per stage
         return np.concatenate([[v for _, v in log.curves[k]] for k in keys])
 
-    fp32 = curves(replace(short, amp="off"), 0)
+    fp32 = variant(short, "fp32")
+    reference = curves(fp32, 0)
 
     def gap(c, seed=0):
-        return float(np.mean(np.abs(curves(c, seed) - fp32)))
+        return float(np.mean(np.abs(curves(c, seed) - reference)))
 
-    return {
-        "bf16_vs_fp32": gap(replace(short, amp="bf16")),
-        "bf16_bits16_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16")),
-        "bf16_bits16_fused_vs_fp32": gap(replace(short, amp="bf16", dropout_masks="bits16", fused_adam=True)),
-        "seed_vs_seed": gap(replace(short, amp="off"), 1),
-    }
-
-
-VARIANTS = {  # name: (amp, dropout masks, fused Adam)
-    "fp32": ("off", "torch", False),
-    "bf16": ("bf16", "torch", False),
-    "bf16+bits16": ("bf16", "bits16", False),
-    "bf16+bits16+fused": ("bf16", "bits16", True),
-}
+    return {**{name: gap(variant(short, name)) for name in VARIANTS if name != "fp32"}, "fp32 seed 1": gap(fp32, 1)}
 
 
 def _config(method: str, hidden: int, batch: int):
@@ -145,8 +147,8 @@ def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: 
                  "hidden": hidden, "batch": batch}
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
         out[f"peak_{name}"] = matmul_peak(dtype, device)
-    for name, (amp, masks, fused) in VARIANTS.items():
-        tp = throughput(task, method, replace(base, amp=amp, dropout_masks=masks, fused_adam=fused), steps)
+    for name, (amp, _, _) in VARIANTS.items():
+        tp = throughput(task, method, variant(base, name), steps)
         out[f"step_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,
                                "flops": tp.flops, "peak": "fp32" if amp == "off" else "bf16"}
     small = _config(method, min(hidden, 256), min(batch, 256))

@@ -92,9 +92,9 @@ def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: 
                    label="grid run at the env spec's σ")
     # The y range fits the points and every reference line near them; a line far above (the expert's 5000 on
     # Walker2d against scores of a few hundred) would flatten the curve, so it is named in the legend instead.
+    top = float((points["score"] + points["err"]).max())
     lo = min(float((points["score"] - points["err"]).min()), *refs.values())
-    near = [v for v in refs.values() if v <= 4 * max(float((points["score"] + points["err"]).max()), 0) + 1]
-    hi = max(float((points["score"] + points["err"]).max()), *near)
+    hi = max(top, *[v for v in refs.values() if v <= 4 * max(top, 0) + 1])
     pad = 0.08 * (hi - lo) + 1e-9
     colors = sns.color_palette("muted", len(refs) + 1)[1:]  # the first is the score line's
     for (name, value), color in zip(refs.items(), colors, strict=True):
