@@ -338,7 +338,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                               f"{method} on {env} ({budget}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}.png")
         n_spec = sum(row["source"] == "env spec" for row in rows)
-        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs"
+        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs (the budget's config with only `{param}` changed)"
                  + (f", and the grid's run at the env spec's σ = {default:.3g} (star)" if n_spec else "")
                  + f"; bars: {bars}; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
                  + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",
@@ -379,13 +379,18 @@ def expert_cards(results: Path) -> str:
     return "\n".join(lines)
 
 
+# How a sentinel default reads in the report (the config keeps the sentinel: it is part of every run's key).
+DEFAULT_LABELS = {"noise_std": "env spec, App. B.1"}
+
+
 def deviations(records: list[dict]) -> list[str]:
-    """Each method-config field a run used that differs from the method's paper default, per budget."""
+    """Each method-config field a grid run used that differs from the method's paper default, per budget (a sweep
+    run's swept value is reported in its Fig. 8 section, not here)."""
     from methods import available
 
     methods = available()
     diffs: dict[tuple[str, str], set[str]] = defaultdict(set)
-    for r in records:
+    for r in _main_runs(records):
         cls = methods.get(r["method"])
         cfg = r.get("config", {}).get("method")
         if cls is None or not isinstance(cfg, dict):
@@ -395,7 +400,7 @@ def deviations(records: list[dict]) -> list[str]:
         for k, v in cfg.items():
             d = default.get(k)
             if (list(d) if isinstance(d, tuple) else d) != v:
-                diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {d})")
+                diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})")
     lines = [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
     return budget_deviations(sorted({r["budget"] for r in records})) + lines
 

@@ -147,3 +147,19 @@ def test_spec_noise_std_is_the_single_normal_sigma_or_none():
 
     assert abs(spec_noise_std("Walker2d-v5") - 0.1**0.5) < 1e-12  # the paper's N(0, 0.1) read as a variance
     assert spec_noise_std("BipedalWalker-v3") is None  # Table 5: per-dimension σ and label noise
+
+
+def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel(tmp_path):
+    from bench.report import deviations
+
+    def rec(noise_std, sweep):
+        r = {"method": "solo-irl", "env": "Walker2d-v5", "seed": 0, "budget": "quick",
+             "config": {"method": {"hidden": 256, "noise_std": noise_std}}}
+        return {**r, "sweep": {"param": "noise_std", "value": noise_std}} if sweep else r
+
+    grid_only = [line for line in deviations([rec(-1.0, False)]) if "/ solo-irl" in line]
+    assert grid_only == ["- `quick` / solo-irl: `hidden` = 256 (paper/default 1024)"]
+    with_sweep = [line for line in deviations([rec(-1.0, False), rec(0.01, True)]) if "/ solo-irl" in line]
+    assert with_sweep == grid_only  # the sweep's σ belongs to Fig. 8, not to the budget's deviations
+    off_spec = [line for line in deviations([rec(0.5, False)]) if "/ solo-irl" in line]
+    assert "`noise_std` = 0.5 (paper/default env spec, App. B.1)" in off_spec[0]
