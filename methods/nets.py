@@ -24,7 +24,7 @@ class Bits16Dropout(nn.Module):
     """Dropout whose mask comes from 16-bit uniform integers, four per 64-bit random draw.
 
     Why: torch's CPU dropout draws one Bernoulli variable at a time, ~11 ms for a 1024x1024 activation, five
-    times a bf16 matmul of that size; this draws the same mask in ~4 ms (`bench perf` measures the effect on a
+    times a bf16 matmul of that size; this draws the same mask in ~2.5 ms (`bench perf` measures the effect on a
     SOLO-IRL step). A unit is dropped when its integer u in [0, 2^16) is below round(p * 2^16), so the drop
     probability is p to within 2^-17 (0.7 -> 0.699997); kept units are scaled by 1 / (1 - p) as nn.Dropout does.
     The masks come from torch's global generator like nn.Dropout's, but as another stream: same distribution,
@@ -45,7 +45,9 @@ class Bits16Dropout(nn.Module):
         # All 64 bits uniform (a bare random_() leaves the sign bit 0, which would bias every fourth lane).
         bits = torch.empty((n + 3) // 4, dtype=torch.int64, device=h.device).random_(-(2**63), 2**63 - 1)
         keep = bits.view(torch.int16)[:n].view(h.shape) >= self.threshold
-        return h * (keep.to(h.dtype) * (1.0 / (1.0 - self.p)))
+        # Read as uint8 (same bytes, 0 or 1): torch converts uint8 to float ~6x faster than bool on this CPU.
+        mask = keep.view(torch.uint8).to(h.dtype)
+        return h * (mask * (1.0 / (1.0 - self.p)))
 
     def extra_repr(self) -> str:
         return f"p={self.p}"

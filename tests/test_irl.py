@@ -217,6 +217,19 @@ def test_bits16_dropout_is_dropout():
         Bits16Dropout(1.0)
 
 
+def test_bits16_dropout_gives_the_numbers_of_its_first_version_in_bf16_and_fp32():
+    """The mask is read through uint8 for speed; the numbers must stay those of the bool version (the runs made
+    with it stay reproducible)."""
+    for dtype in (torch.bfloat16, torch.float32):
+        x = torch.randn(64, 1023).to(dtype)
+        torch.manual_seed(1)
+        y = Bits16Dropout(0.7)(x)
+        torch.manual_seed(1)
+        bits = torch.empty((x.numel() + 3) // 4, dtype=torch.int64).random_(-(2**63), 2**63 - 1)
+        keep = bits.view(torch.int16)[: x.numel()].view(x.shape) >= round(0.7 * 2**16) - 2**15
+        assert torch.equal(y, x * (keep.to(dtype) * (1.0 / 0.3)))
+
+
 def test_a_generator_step_through_its_discriminator_skips_only_the_discriminators_weight_gradients():
     torch.manual_seed(0)
     disc, other = table4_mlp(4, 1, 16), table4_mlp(4, 1, 16)
