@@ -338,7 +338,8 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                               f"{method} on {env} ({budget}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}.png")
         n_spec = sum(row["source"] == "env spec" for row in rows)
-        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs (the budget's config with only `{param}` changed)"
+        lines = [f"{method} on {env}, budget `{budget}`: {len(recs)} sweep runs (the budget's config with only "
+                 f"`{param}` changed)"
                  + (f", and the grid's run at the env spec's σ = {default:.3g} (star)" if n_spec else "")
                  + f"; bars: {bars}; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
                  + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",

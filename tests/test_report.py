@@ -149,7 +149,7 @@ def test_spec_noise_std_is_the_single_normal_sigma_or_none():
     assert spec_noise_std("BipedalWalker-v3") is None  # Table 5: per-dimension σ and label noise
 
 
-def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel(tmp_path):
+def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
     from bench.report import deviations
 
     def rec(noise_std, sweep):
