@@ -169,13 +169,21 @@ def terminated_fraction(record: dict) -> float:
     return float(np.mean(np.array(ev["lengths"]) < limit))
 
 
+def policy_ended(recs: list[dict]) -> str:
+    """"terminated share (mean episode length)" of the runs' evaluation episodes, means over the runs: on an env
+    that ends episodes early the length says how much of a score is survival."""
+    share = np.mean([terminated_fraction(r) for r in recs])
+    return f"{share:.0%} ({np.mean([np.mean(r['eval']['lengths']) for r in recs]):.0f})"
+
+
 def reward_quality(records: list[dict], budget: str) -> str:
     recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
         "auc_reward_expert_vs_random") is not None]
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
-             "γ-return random | γ-return policy | policy terminated | Pearson | Spearman | ρ distance |",
+             "γ-return random | γ-return policy | policy terminated (mean length) | Pearson | Spearman | "
+             "ρ distance |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
                                          r["env"], r["seed"])):
@@ -185,7 +193,7 @@ def reward_quality(records: list[dict], budget: str) -> str:
             f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
             f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('discounted_return_expert'))} | "
             f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('discounted_return_policy'))} | "
-            f"{terminated_fraction(r):.0%} | "
+            f"{policy_ended([r])} | "
             f"{_fmt(d.get('pearson_true_reward'))} | "
             f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
@@ -344,7 +352,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                  + f"; bars: {bars}; dashed lines: " + ", ".join(f"{m} {v:.2f}" for m, v in refs.items())
                  + " (same env and budget).", "", _img(p, figures, "Fig 8"), "",
                  "| σ | runs | seeds | score (mean ± std over seeds) | std over episodes | AUC reward | AUC f | "
-                 "γ-return expert | γ-return random | γ-return policy | policy terminated |",
+                 "γ-return expert | γ-return random | γ-return policy | policy terminated (mean length) |",
                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for row in rows:
             rs, scores = row["runs"], row["scores"]
@@ -355,7 +363,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                 "discounted_return_random", "discounted_return_policy")]
             lines.append(f"| {row['noise std']:.3g} | {row['source']} | {', '.join(str(r['seed']) for r in rs)} | "
                          f"{row['score']:.2f}{spread} | {row['episode std']:.2f} | "
-                         + " | ".join(cells) + f" | {np.mean([terminated_fraction(r) for r in rs]):.0%} |")
+                         + " | ".join(cells) + f" | {policy_ended(rs)} |")
         out += [*lines, ""]
     return out
 
@@ -463,7 +471,8 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
                       "trained policy's evaluation episodes: above the expert's, the reward's optimum is not the "
                       "expert's behaviour (RL found something it pays more for); below it, RL did not optimise the "
                       "reward (– for runs made before it was logged). Policy terminated: the share of its evaluation "
-                      "episodes the env ended before the time limit (a fall, the cart off the track). "
+                      "episodes the env ended before the time limit (a fall, the cart off the track), and their mean "
+                      "length. "
                       "The \"dimension lifts\" figures (under "
                       "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
                       "score of held-out expert states changes when that dimension alone takes random-policy "

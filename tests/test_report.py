@@ -134,7 +134,7 @@ def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_referenc
         ["| 0.316", "env spec", "0", "700.00"],
         ["| 1", "sweep", "0", "50.00"],
     ]
-    assert "| 7.50 | 0.30 |" in rows[0] and "| 10% |" in rows[0]  # episode std, AUC, terminated: mean over seeds
+    assert "| 7.50 | 0.30 |" in rows[0] and "| 10% (901) |" in rows[0]  # episode std, AUC, terminated (length): means
     assert "bars: std over evaluation episodes (one seed per point)" in fig8  # not every point has two seeds
     assert "constant 657.00" in fig8 and "env-reward 458.00" in fig8  # the reference lines, named
     assert (tmp_path / "figures" / "sweep-solo-irl-Walker2d-v5-quick.png").exists()
