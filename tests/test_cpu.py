@@ -1,5 +1,5 @@
 """glibc keeps freed activation-sized blocks for reuse once `keep_freed_memory` has run: a paper-size training
-step stops page-faulting its activations in anew."""
+step stops page-faulting its activations in anew. `configure` flushes denormals to zero."""
 
 from __future__ import annotations
 
@@ -43,3 +43,26 @@ def _faults_per_step(mode: str) -> float:
 def test_paper_size_steps_reuse_freed_activations():
     default, kept = _faults_per_step("default"), _faults_per_step("keep")
     assert kept < default / 10, (default, kept)
+
+
+_DENORMAL_AFTER_CONFIGURE = """
+import sys, torch
+if sys.argv[1] == "configure":
+    from bench.cpu import configure
+    configure(1)
+tiny = torch.finfo(torch.float32).tiny
+w = torch.full((64, 64), tiny / 4)  # denormal weights, as weight decay leaves them
+print((w @ torch.ones(64, 1)).abs().max().item(), (torch.tensor([tiny]) / 8).item())
+"""
+
+
+def _denormal_results(mode: str) -> list[float]:
+    out = subprocess.run([sys.executable, "-c", _DENORMAL_AFTER_CONFIGURE, mode], capture_output=True, text=True,
+                         check=True)
+    return [float(x) for x in out.stdout.split()]
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="flush-to-zero is x86's")
+def test_configure_flushes_denormals_to_zero():
+    assert all(x > 0 for x in _denormal_results("default"))  # IEEE gradual underflow without it
+    assert _denormal_results("configure") == [0.0, 0.0]
