@@ -197,7 +197,20 @@ def reward_quality(records: list[dict], budget: str) -> str:
             f"{_fmt(d.get('pearson_true_reward'))} | "
             f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
         )
+    flat = [f"{r['method']} on {r['env']} seed {r['seed']}" for r in recs if constant_reward(r)]
+    if flat:
+        lines += ["", "Learned rewards that came out constant (the same value on every expert and random state): "
+                  f"{', '.join(flat)}. A constant reward ranks nothing: where it is positive, RL on it earns what the "
+                  "`constant` row earns (survival alone, on an env that ends episodes early); where negative, it "
+                  "pays for ending episodes."]
     return "\n".join(lines)
+
+
+def constant_reward(record: dict) -> bool:
+    """A learned reward with no spread over the diagnostic states (the controls excepted: `constant` is one by
+    design, `env-reward` is CartPole's +1): a network that collapsed to its output bias."""
+    std = record.get("diagnostics", {}).get("reward_std_expert_and_random")
+    return record["method"] not in ("constant", "env-reward") and std is not None and std <= 1e-9
 
 
 FIGDIR = "{FIGDIR}"

@@ -1,6 +1,6 @@
 import json
 
-from bench.report import build, terminated_fraction, write_report
+from bench.report import build, reward_quality, terminated_fraction, write_report
 
 
 def _text(root):
@@ -163,3 +163,17 @@ def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
     assert with_sweep == grid_only  # the sweep's σ belongs to Fig. 8, not to the budget's deviations
     off_spec = [line for line in deviations([rec(0.5, False)]) if "/ solo-irl" in line]
     assert "`noise_std` = 0.5 (paper/default env spec, App. B.1)" in off_spec[0]
+
+
+def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
+    def record(method, seed, reward_std):
+        return {"method": method, "env": "CartPole-v1", "seed": seed, "budget": "paper",
+                "eval": {"mean": 500.0, "lengths": [500], "terminated": [False]},
+                "diagnostics": {"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std}}
+
+    text = reward_quality([record("logreg-irl", 0, 0.0), record("logreg-irl", 1, 0.3), record("constant", 0, 0.0)],
+                          "paper")
+    flagged = next(line for line in text.splitlines() if line.startswith("Learned rewards that came out constant"))
+    assert "logreg-irl on CartPole-v1 seed 0" in flagged
+    assert "seed 1" not in flagged and "constant on" not in flagged  # a varying reward; the control itself
+    assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")
