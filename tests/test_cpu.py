@@ -34,9 +34,14 @@ print(sorted(faults)[2])  # the median step: a one-off heap growth in one step d
 """
 
 
+def _run(script: str, mode: str) -> list[float]:
+    """The numbers `script` prints, run in a fresh interpreter (process settings must not leak between modes)."""
+    out = subprocess.run([sys.executable, "-c", script, mode], capture_output=True, text=True, check=True)
+    return [float(x) for x in out.stdout.split()]
+
+
 def _faults_per_step(mode: str) -> float:
-    out = subprocess.run([sys.executable, "-c", _FAULTS_PER_STEP, mode], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip())
+    return _run(_FAULTS_PER_STEP, mode)[0]
 
 
 @pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc only")
@@ -56,13 +61,7 @@ print((w @ torch.ones(64, 1)).abs().max().item(), (torch.tensor([tiny]) / 8).ite
 """
 
 
-def _denormal_results(mode: str) -> list[float]:
-    out = subprocess.run([sys.executable, "-c", _DENORMAL_AFTER_CONFIGURE, mode], capture_output=True, text=True,
-                         check=True)
-    return [float(x) for x in out.stdout.split()]
-
-
 @pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="flush-to-zero is x86's")
 def test_configure_flushes_denormals_to_zero():
-    assert all(x > 0 for x in _denormal_results("default"))  # IEEE gradual underflow without it
-    assert _denormal_results("configure") == [0.0, 0.0]
+    assert all(x > 0 for x in _run(_DENORMAL_AFTER_CONFIGURE, "default"))  # IEEE gradual underflow without it
+    assert _run(_DENORMAL_AFTER_CONFIGURE, "configure") == [0.0, 0.0]
