@@ -141,6 +141,10 @@ class EnvSpec:
     map_labels: tuple[str, str] = ("obs[0]", "obs[1]")
     terminates_early: bool = True
     """Episodes can end before the time limit, so a positive reward alone pays for survival."""
+    healthy_reward: float | None = None
+    """The per-step bonus for staying upright inside the env's true reward (gymnasium's `healthy_reward`; not paid
+    on the step that ends an episode), or None where there is none; CartPole's whole reward is survival, which the
+    `constant` row measures."""
 
     def make(self, **kwargs: Any) -> gym.Env:
         return gym.make(self.env_id, **kwargs)
@@ -223,6 +227,7 @@ SPECS: dict[str, EnvSpec] = {
         paper_scores=_paper(3682.28, 17.87, 5.30, 1084.46, 3677.99, 3633.72),
         map_dims=(5, 1),
         map_labels=("x-velocity", "torso angle"),
+        healthy_reward=1.0,  # gymnasium's default for Hopper-v5
     ),
     "Walker2d-v5": EnvSpec(
         "Walker2d-v5",
@@ -232,6 +237,7 @@ SPECS: dict[str, EnvSpec] = {
         paper_scores=_paper(5272.42, 1.87, 376.44, 774.87, 4920.64, 3868.98),
         map_dims=(8, 1),
         map_labels=("x-velocity", "torso angle"),
+        healthy_reward=1.0,  # gymnasium's default for Walker2d-v5
     ),
 }
 

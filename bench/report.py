@@ -62,10 +62,10 @@ def _envs(recs: list[dict]) -> list[str]:
     return [e for e in BENCHMARK_ENVS if e in present] + sorted(present - set(BENCHMARK_ENVS))
 
 
-def _cell(recs: list[dict]) -> str:
+def _cell(recs: list[dict], score=lambda r: r["eval"]["mean"]) -> str:
     if not recs:
         return "–"
-    means = np.array([r["eval"]["mean"] for r in recs])
+    means = np.array([score(r) for r in recs])
     eps = "/".join(str(e) for e in sorted({r["eval"]["n_episodes"] for r in recs}))
     if len(recs) == 1:  # a spread over one seed is undefined, not zero
         return f"{means[0]:.2f} (n=1×{eps})"
@@ -99,6 +99,42 @@ def table1(records: list[dict], budget: str) -> str:
     if ceiling:
         lines += ["", "RL-budget ceiling (env-reward: the same RL and steps on the env's true reward) — about the most "
                       "any learned reward can earn at this budget: " + "; ".join(ceiling) + "."]
+    beyond = beyond_survival_table(by, envs)
+    if beyond:
+        lines += ["", "Return beyond survival, on envs whose true reward pays a bonus for every step upright: the "
+                      "score less that bonus over the episode (what the policy earned by moving forward, less its "
+                      "control cost), mean ± std over seeds as above. A score near the episode length with ~0 here "
+                      "is a policy that stands still until the time limit.", "", beyond]
+    return "\n".join(lines)
+
+
+def beyond_survival(record: dict) -> float | None:
+    """Mean over evaluation episodes of return − healthy_reward × steps paid the bonus (every step but the one that
+    ended the episode); None where the env has no such bonus or the record has no per-episode returns."""
+    bonus = get_spec(record["env"]).healthy_reward if record["env"] in SPECS else None
+    ev = record["eval"]
+    if bonus is None or "returns" not in ev:
+        return None
+    limit = gym_spec(record["env"]).max_episode_steps
+    ended = np.array(ev["terminated"]) if "terminated" in ev else np.array(ev["lengths"]) < limit
+    paid = np.array(ev["lengths"]) - ended
+    return float(np.mean(np.array(ev["returns"]) - bonus * paid))
+
+
+def beyond_survival_table(by: dict, envs: list[str]) -> str:
+    envs = [e for e in envs if any(beyond_survival(r) is not None for m, env in by if env == e for r in by[(m, e)])]
+    if not envs:
+        return ""
+    lines = ["| method | " + " | ".join(f"{e} beyond survival | mean length" for e in envs) + " |",
+             "|---|" + "---|---|" * len(envs)]
+    for m in _ordered(k[0] for k in by):
+        cells = []
+        for e in envs:
+            recs = [r for r in by[(m, e)] if beyond_survival(r) is not None]
+            length = f"{np.mean([np.mean(r['eval']['lengths']) for r in recs]):.0f}" if recs else "–"
+            cells += [_cell(recs, beyond_survival), length]
+        if any(c != "–" for c in cells):
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

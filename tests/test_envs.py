@@ -40,3 +40,19 @@ def test_unknown_env_is_a_bench_error():
     with pytest.raises(BenchError):
         resolve_envs("CartPole-v1,NoSuchEnv-v0")
     assert resolve_envs("all") == list(BENCHMARK_ENVS)
+
+
+@pytest.mark.parametrize("env_id", ["Hopper-v5", "Walker2d-v5"])
+def test_healthy_reward_is_what_the_env_pays_for_every_step_but_the_last(env_id):
+    """The report subtracts healthy_reward × (length − terminated) from a score; the env must pay exactly that."""
+    spec = get_spec(env_id)
+    env = spec.make()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    survive, steps, terminated = 0.0, 0, False
+    while not terminated and steps < 200:
+        *_, terminated, _, info = env.step(env.action_space.sample())
+        survive += info["reward_survive"]
+        steps += 1
+    assert terminated  # random actions fall well within 200 steps
+    assert survive == pytest.approx(spec.healthy_reward * (steps - 1))

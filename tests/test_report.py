@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from bench.report import build, reward_quality, terminated_fraction, write_report
 
 
@@ -177,3 +179,21 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     assert "logreg-irl on CartPole-v1 seed 0" in flagged
     assert "seed 1" not in flagged and "constant on" not in flagged  # a varying reward; the control itself
     assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")
+
+
+def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path):
+    from bench.report import beyond_survival
+
+    stands_still = {"method": "solo-irl", "env": "Hopper-v5", "seed": 0, "budget": "quick",
+                    "eval": {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0],
+                             "lengths": [1000, 1000], "terminated": [False, False]}}
+    falls = {**stands_still, "eval": {"mean": 60.0, "std": 0.0, "n_episodes": 1, "returns": [60.0], "lengths": [11],
+                                      "terminated": [True]}}
+    assert beyond_survival(stands_still) == pytest.approx(3.0)  # 1000 steps paid: ~all of the score is survival
+    assert beyond_survival(falls) == pytest.approx(50.0)  # the falling step earns no bonus
+    assert beyond_survival({**falls, "env": "CartPole-v1"}) is None  # no bonus inside CartPole's reward
+    assert beyond_survival({**falls, "eval": {"mean": 60.0}}) is None  # records without per-episode returns
+    path = tmp_path / "runs" / "solo-irl" / "Hopper-v5" / "quick" / "seed0-x" / "record.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(stands_still))
+    assert "| solo-irl | 3.00 (n=1×2) | 1000 |" in _text(tmp_path)
