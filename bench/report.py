@@ -111,18 +111,20 @@ def table1(records: list[dict], budget: str) -> str:
 def beyond_survival(record: dict) -> float | None:
     """Mean over evaluation episodes of return − healthy_reward × steps paid the bonus (every step but the one that
     ended the episode); None where the env has no such bonus or the record has no per-episode returns."""
-    bonus = get_spec(record["env"]).healthy_reward if record["env"] in SPECS else None
+    bonus = _healthy_reward(record["env"])
     ev = record["eval"]
     if bonus is None or "returns" not in ev:
         return None
-    limit = gym_spec(record["env"]).max_episode_steps
-    ended = np.array(ev["terminated"]) if "terminated" in ev else np.array(ev["lengths"]) < limit
-    paid = np.array(ev["lengths"]) - ended
+    paid = np.array(ev["lengths"]) - _terminated(record)
     return float(np.mean(np.array(ev["returns"]) - bonus * paid))
 
 
+def _healthy_reward(env: str) -> float | None:
+    return SPECS[env].healthy_reward if env in SPECS else None
+
+
 def beyond_survival_table(by: dict, envs: list[str]) -> str:
-    envs = [e for e in envs if any(beyond_survival(r) is not None for m, env in by if env == e for r in by[(m, e)])]
+    envs = [e for e in envs if _healthy_reward(e) is not None]
     if not envs:
         return ""
     lines = ["| method | " + " | ".join(f"{e} beyond survival | mean length" for e in envs) + " |",
@@ -196,13 +198,17 @@ def _fmt(x) -> str:
 
 
 def terminated_fraction(record: dict) -> float:
-    """Share of the evaluation episodes the env ended (fell, left the track) rather than its time limit; runs
-    recorded before `terminated` was logged: episodes shorter than the time limit."""
+    """Share of the evaluation episodes the env ended (fell, left the track) rather than its time limit."""
+    return float(np.mean(_terminated(record)))
+
+
+def _terminated(record: dict) -> np.ndarray:
+    """Per evaluation episode: did the env end it (rather than its time limit)? Read from the record's flags, or for
+    runs recorded before they were logged, from lengths short of the time limit."""
     ev = record["eval"]
     if "terminated" in ev:
-        return float(np.mean(ev["terminated"]))
-    limit = gym_spec(record["env"]).max_episode_steps
-    return float(np.mean(np.array(ev["lengths"]) < limit))
+        return np.array(ev["terminated"], dtype=bool)
+    return np.array(ev["lengths"]) < gym_spec(record["env"]).max_episode_steps
 
 
 def policy_ended(recs: list[dict]) -> str:
