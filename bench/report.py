@@ -133,7 +133,7 @@ def beyond_survival_table(by: dict, envs: list[str]) -> str:
         cells = []
         for e in envs:
             recs = [r for r in by[(m, e)] if beyond_survival(r) is not None]
-            length = f"{np.mean([np.mean(r['eval']['lengths']) for r in recs]):.0f}" if recs else "–"
+            length = f"{_mean_length(recs):.0f}" if recs else "–"
             cells += [_cell(recs, beyond_survival), length]
         if any(c != "–" for c in cells):
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
@@ -215,7 +215,12 @@ def policy_ended(recs: list[dict]) -> str:
     """"terminated share (mean episode length)" of the runs' evaluation episodes, means over the runs: on an env
     that ends episodes early the length says how much of a score is survival."""
     share = np.mean([terminated_fraction(r) for r in recs])
-    return f"{share:.0%} ({np.mean([np.mean(r['eval']['lengths']) for r in recs]):.0f})"
+    return f"{share:.0%} ({_mean_length(recs):.0f})"
+
+
+def _mean_length(recs: list[dict]) -> float:
+    """Mean evaluation-episode length, a mean over the runs of each run's mean."""
+    return float(np.mean([np.mean(r["eval"]["lengths"]) for r in recs]))
 
 
 def reward_quality(records: list[dict], budget: str) -> str:

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from bench.report import build, reward_quality, terminated_fraction, write_report
+from bench.report import beyond_survival, build, reward_quality, terminated_fraction, write_report
 
 
 def _text(root):
@@ -182,8 +182,6 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
 
 
 def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path):
-    from bench.report import beyond_survival
-
     stands_still = {"method": "solo-irl", "env": "Hopper-v5", "seed": 0, "budget": "quick",
                     "eval": {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0],
                              "lengths": [1000, 1000], "terminated": [False, False]}}
