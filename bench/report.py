@@ -429,19 +429,24 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
 
 
 def expert_cards(results: Path) -> str:
-    """The score cards, each against 95% of the paper's expert (issue target) and with how training was resumed."""
+    """The score cards, each against 95% of the paper's expert (issue target) and with how training was resumed.
+    "Episodes at target" counts the evaluation episodes that reach it on their own: a mean below the target can be
+    an expert that is good on most starts and fails outright on a few."""
     lines = ["| env | algorithm | steps | seed | return (mean ± std) | episodes | ≥ 95% of paper's expert | "
-             "train wall time | resumed at step | replay buffer refilled at | settings |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "episodes at target | train wall time | resumed at step | replay buffer refilled at | settings |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in all_score_cards(results):
         ev, wall = c["eval"], c.get("train_wall_s")
         paper = SPECS[c["env"]].paper_scores.get("Expert") if c["env"] in SPECS else None
         target = "–" if paper is None else f"{'yes' if ev['mean'] >= 0.95 * paper else 'no'} ({0.95 * paper:.0f})"
+        returns = ev.get("returns")
+        at_target = ("–" if paper is None or not returns
+                     else f"{sum(r >= 0.95 * paper for r in returns)}/{len(returns)}")
         refilled = ", ".join(f"{s:,}" for s in c.get("replay_buffer_refilled_at", [])) or "–"
         resumed = f"{c['resumed_at_step']:,}" if c.get("resumed_at_step") else "–"
         lines.append(
             f"| {c['env']} | {c['algo']} | {c['timesteps']:,} | {c['seed']} | {ev['mean']:.2f} ± {ev['std']:.2f} "
-            f"| {ev['n_episodes']} | {target} | {f'{wall:.0f} s' if wall else '–'} "
+            f"| {ev['n_episodes']} | {target} | {at_target} | {f'{wall:.0f} s' if wall else '–'} "
             f"| {resumed} | {refilled} "
             f"| {c.get('algo_source', '')} |"
         )

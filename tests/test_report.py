@@ -87,19 +87,20 @@ def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
     assert scores["y"].tolist() == [[0.25], [0.75]]
 
 
-def test_expert_table_checks_the_target_and_says_how_training_was_resumed(tmp_path):
-    def card(env, mean, **extra):
+def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_training_was_resumed(tmp_path):
+    def card(env, mean, returns=None, **extra):
         path = tmp_path / "experts" / env / "td3-1000000-seed0" / "scorecard.json"
         path.parent.mkdir(parents=True)
-        path.write_text(json.dumps({"env": env, "algo": "TD3", "timesteps": 1_000_000, "seed": 0,
-                                    "eval": {"mean": mean, "std": 1.0, "n_episodes": 100}, **extra}))
+        ev = {"mean": mean, "std": 1.0, "n_episodes": len(returns or []) or 100, **({"returns": returns} if returns else {})}
+        path.write_text(json.dumps({"env": env, "algo": "TD3", "timesteps": 1_000_000, "seed": 0, "eval": ev, **extra}))
 
-    card("Hopper-v5", 3230.0)  # paper: 3682.28 (95%: 3498); Walker2d-v5: 5272.42 (95%: 5009)
+    # paper: Hopper-v5 3682.28 (95%: 3498), Walker2d-v5 5272.42 (95%: 5009). Hopper: good on two starts, falls on one.
+    card("Hopper-v5", 2394.0, returns=[3670.0, 3500.0, 12.0])
     card("Walker2d-v5", 5100.0, resumed_at_step=550_000, replay_buffer_refilled_at=[550_000])
     lines = _text(tmp_path).split("## Experts")[1].splitlines()
     hopper = next(line for line in lines if line.startswith("| Hopper-v5 |"))
     walker = next(line for line in lines if line.startswith("| Walker2d-v5 |"))
-    assert "| no (3498) |" in hopper and "| yes (5009) |" in walker
+    assert "| no (3498) | 2/3 |" in hopper and "| yes (5009) | – |" in walker  # Walker's card has no returns
     assert walker.count("550,000") == 2 and "550,000" not in hopper
 
 
