@@ -438,10 +438,10 @@ def expert_cards(results: Path) -> str:
     for c in all_score_cards(results):
         ev, wall = c["eval"], c.get("train_wall_s")
         paper = SPECS[c["env"]].paper_scores.get("Expert") if c["env"] in SPECS else None
-        target = "–" if paper is None else f"{'yes' if ev['mean'] >= 0.95 * paper else 'no'} ({0.95 * paper:.0f})"
+        bar = None if paper is None else 0.95 * paper
+        target = "–" if bar is None else f"{'yes' if ev['mean'] >= bar else 'no'} ({bar:.0f})"
         returns = ev.get("returns")
-        at_target = ("–" if paper is None or not returns
-                     else f"{sum(r >= 0.95 * paper for r in returns)}/{len(returns)}")
+        at_target = "–" if bar is None or not returns else f"{sum(r >= bar for r in returns)}/{len(returns)}"
         refilled = ", ".join(f"{s:,}" for s in c.get("replay_buffer_refilled_at", [])) or "–"
         resumed = f"{c['resumed_at_step']:,}" if c.get("resumed_at_step") else "–"
         lines.append(
