@@ -91,7 +91,9 @@ def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_t
     def card(env, mean, returns=None, **extra):
         path = tmp_path / "experts" / env / "td3-1000000-seed0" / "scorecard.json"
         path.parent.mkdir(parents=True)
-        ev = {"mean": mean, "std": 1.0, "n_episodes": len(returns or []) or 100, **({"returns": returns} if returns else {})}
+        ev = {"mean": mean, "std": 1.0, "n_episodes": 100}
+        if returns:
+            ev.update(returns=returns, n_episodes=len(returns))
         path.write_text(json.dumps({"env": env, "algo": "TD3", "timesteps": 1_000_000, "seed": 0, "eval": ev, **extra}))
 
     # paper: Hopper-v5 3682.28 (95%: 3498), Walker2d-v5 5272.42 (95%: 5009). Hopper: good on two starts, falls on one.
