@@ -343,23 +343,41 @@ def perf(
 
 @app.command()
 @guarded
-def status(results: Results = Path("results")) -> None:
+def status(
+    results: Results = Path("results"),
+    diagnose: Annotated[bool, typer.Option(
+        "--diagnose", help="Score reward-learning checkpoints: AUC of f and r̃, held-out expert vs random states.",
+    )] = False,
+) -> None:
     """Unfinished work under results/ (experts, reward learning, RL), read from its checkpoints."""
-    from bench.status import unfinished
+    from bench import status as status_mod
 
-    rows = unfinished(results)
+    rows = status_mod.unfinished(results)
     if not rows:
         console.print(f"no unfinished work under {results}")
         return
-    table = Table("work", "where", "stage", "done", "of", "wall so far", "last checkpoint")
+    columns = ["work", "where", "stage", "done", "of", "wall so far", "last checkpoint"]
+    table = Table(*columns, *(["AUC f", "AUC r̃"] if diagnose else []))
     for u in rows:
         if u.problem:
-            table.add_row(u.kind, u.where, u.stage, "–", "–", "–", u.problem)
-            continue
-        of = f"{u.total:,} ({u.done / u.total:.0%})" if u.total else "?"
-        wall = f"{u.wall_s / 3600:.2f} h" if u.wall_s is not None else "?"
-        table.add_row(u.kind, u.where, u.stage, f"{u.done:,}", of, wall, f"{u.age_s / 60:.0f} min ago")
+            cells = [u.kind, u.where, u.stage, "–", "–", "–", u.problem]
+        else:
+            of = f"{u.total:,} ({u.done / u.total:.0%})" if u.total else "?"
+            wall = f"{u.wall_s / 3600:.2f} h" if u.wall_s is not None else "?"
+            cells = [u.kind, u.where, u.stage, f"{u.done:,}", of, wall, f"{u.age_s / 60:.0f} min ago"]
+        if diagnose:
+            cells += _interim_aucs(status_mod, results, u)
+        table.add_row(*cells)
     console.print(table)
+
+
+def _interim_aucs(status_mod, results: Path, u) -> list[str]:
+    if u.kind != "reward learning" or u.problem:
+        return ["–", "–"]
+    aucs = status_mod.diagnose(results, u)
+    if isinstance(aucs, str):
+        return [aucs, "–"]
+    return [f"{aucs[k]:.3f}" if k in aucs else "–" for k in ("f", "r")]
 
 
 def _print_cards(cards: list[dict]) -> None:

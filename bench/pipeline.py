@@ -86,9 +86,12 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     return Inputs(spec, budget, expert, key.name, demos, source)
 
 
+def _baseline_path(results: Path, env_id: str, budget: Budget) -> Path:
+    return demos_mod.demo_path(results, env_id, "random", budget.baseline_episodes, budget.expert_seed)
+
+
 def baseline_path(inputs: Inputs, results: Path) -> Path:
-    budget = inputs.budget
-    return demos_mod.demo_path(results, inputs.spec.env_id, "random", budget.baseline_episodes, budget.expert_seed)
+    return _baseline_path(results, inputs.spec.env_id, inputs.budget)
 
 
 def baseline(inputs: Inputs, results: Path) -> Demonstrations:
@@ -97,12 +100,30 @@ def baseline(inputs: Inputs, results: Path) -> Demonstrations:
     return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
 
 
+def _diagnostic_episodes(budget: Budget) -> int:
+    return max(2, min(budget.demo_episodes, 10))
+
+
+def _diagnostic_path(results: Path, env_id: str, budget: Budget, expert_name: str, source: str) -> Path:
+    return demos_mod.demo_path(results, env_id, f"{source}-{expert_name}", _diagnostic_episodes(budget),
+                               budget.expert_seed)
+
+
 def _diagnostic_demos(inputs: Inputs, results: Path, source: str, policy: Policy, seed_base: int) -> Demonstrations:
     """A few episodes (cached) with seeds of their own range, which no method saw: for the reward diagnostics."""
-    spec, n, seed = inputs.spec, max(2, min(inputs.budget.demo_episodes, 10)), inputs.budget.expert_seed
-    path = demos_mod.demo_path(results, spec.env_id, f"{source}-{inputs.expert_name}", n, seed)
-    seeds = episode_seeds(seed_base, seed, n)
+    spec, budget = inputs.spec, inputs.budget
+    path = _diagnostic_path(results, spec.env_id, budget, inputs.expert_name, source)
+    n = _diagnostic_episodes(budget)
+    seeds = episode_seeds(seed_base, budget.expert_seed, n)
     return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
+
+
+def diagnostic_files(env_id: str, budget: Budget, results: Path) -> tuple[Path, Path]:
+    """Where the held-out expert and the random-policy states of an env under a budget are cached, whether or
+    not they exist yet: what `bench status --diagnose` scores a running fit's networks on (it never collects)."""
+    budget = budget.for_env(env_id)
+    expert_name = expert_key(get_spec(env_id), budget).name
+    return _diagnostic_path(results, env_id, budget, expert_name, "heldout"), _baseline_path(results, env_id, budget)
 
 
 def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:

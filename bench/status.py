@@ -2,6 +2,9 @@
 
 Expert training (experts/ENV/NAME/checkpoint/), reward learning (runs/.../work/*.pt, SOLO-IRL and LogReg-IRL) and
 RL on a learned reward (runs/.../work/rl/). Rerunning the command that started a piece of work continues it.
+With `--diagnose`, a reward-learning checkpoint's networks are scored as a finished run's are (ROC-AUC of held-out
+expert vs random-policy states), so an hours-long fit shows early whether its f, and later r̃, rank states the
+right way round.
 """
 
 from __future__ import annotations
@@ -10,7 +13,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench import resumable
+import numpy as np
+import torch
+
+from bench import demos, resumable
+from bench.config import load_budget
+from bench.diagnostics import auc
+from bench.envs import get_spec
+from bench.pipeline import diagnostic_files
 from methods.lmdp import Checkpoint
 
 
@@ -52,3 +62,19 @@ def unfinished(results: Path) -> list[Unfinished]:
         rows.append(_read("RL", f.parent.parent.parent, results, f,
                           lambda p: ("RL", *resumable.progress(p.parent))))
     return rows
+
+
+def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
+    """ROC-AUC of f, and in stage 2 of r̃ ({"f": …, "r": …}), of a reward-learning checkpoint, held-out expert vs
+    random-policy states of its env and budget, as `reward_diagnostics` scores a finished run (f without
+    LogReg-IRL's Eq. 11 constant, which no AUC sees); or why it cannot be scored."""
+    _, _, env_id, budget, _ = Path(u.where).parts  # runs/METHOD/ENV/BUDGET/seed…
+    spec = get_spec(env_id)
+    paths = diagnostic_files(env_id, load_budget(budget), results)
+    if missing := [p for p in paths if not p.exists()]:
+        return f"no {missing[0].relative_to(results)} yet (made when a first run of the env is diagnosed)"
+    held_out, random = (torch.as_tensor(demos.load(p, spec).obs, dtype=torch.float32) for p in paths)
+    (file,) = sorted((results / u.where / "work").glob("*.pt"))
+    nets = Checkpoint.networks(file)
+    return {name: auc(np.asarray(nets[name](held_out)), np.asarray(nets[name](random)))
+            for name in ("f", "r") if name in nets}

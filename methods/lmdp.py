@@ -8,6 +8,7 @@ Eq. (17)  D2(s, s') = σ(f(s) + r̃(s) + γṼ(s') − Ṽ(s))
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,6 +90,29 @@ def d2_logit(
 def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...], masks: DropoutMasks = "torch") -> nn.Module:
     """f, r̃ or Ṽ: the Table 4 network with one output."""
     return table4_mlp(n_in, 1, hidden, dropout, masks)
+
+
+def eval_forward(state: dict[str, torch.Tensor]) -> Callable[[torch.Tensor], torch.Tensor]:
+    """A `scalar_net`'s forward in eval mode, (batch, |S|) -> (batch,), rebuilt from its state dict alone: its
+    Linear layers in order with leaky ReLU between them, after the standardisation that `normalize_obs` puts in
+    front (a module with `mean` and `std` buffers, as SOLO-IRL's). Dropout has no parameters and is the identity
+    in eval mode, so no config is needed: a checkpoint is enough to score states with a running fit's networks."""
+    mean, std = state.get("0.mean"), state.get("0.std")
+    prefix = "1." if mean is not None else ""
+    index = sorted({int(k[len(prefix):].split(".")[0]) for k in state if k.startswith(prefix) and k.endswith("weight")})
+    layers = [(state[f"{prefix}{i}.weight"].float(), state[f"{prefix}{i}.bias"].float()) for i in index]
+
+    def forward(x: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            if mean is not None:
+                x = (x - mean) / std
+            for i, (w, b) in enumerate(layers):
+                x = nn.functional.linear(x, w, b)
+                if i < len(layers) - 1:
+                    x = nn.functional.leaky_relu(x)
+            return x.squeeze(-1)
+
+    return forward
 
 
 class ExpertSampler:
@@ -179,6 +203,13 @@ class Checkpoint:
         totals = state["totals"]
         done = state["step"] + (totals["stage1"] if state["stage"] == "stage2" else 0)
         return state["stage"], done, sum(totals.values()), state.get("wall_s")
+
+    @staticmethod
+    def networks(path: Path) -> dict[str, Callable[[torch.Tensor], torch.Tensor]]:
+        """f, and from stage 2 on r̃ and Ṽ ("f", "r", "v"), of a file, as their eval-mode forwards (`eval_forward`):
+        what a fit still running has learned so far (`bench status --diagnose`)."""
+        modules = torch.load(path, weights_only=True, map_location="cpu")["modules"]
+        return {name: eval_forward(modules[name]) for name in ("f", "r", "v") if name in modules}
 
     def step(self, stage: str, done: int, totals: dict[str, int], modules: dict, log) -> None:
         if self.path is None or (done % self.every and done != totals[stage]):

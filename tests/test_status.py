@@ -4,19 +4,26 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 from test_rl import _kill_after, _KilledAt, _Survive
-from toy_tasks import ChainLMDP
+from toy_tasks import ChainLMDP, ring, toy_spec
 from typer.testing import CliRunner
 
+from bench import demos as demos_mod
 from bench import resumable
 from bench.cli import app
+from bench.config import load_budget
+from bench.diagnostics import auc
 from bench.envs import AlgoSpec, get_spec
+from bench.pipeline import diagnostic_files
 from bench.rl import train_on_reward
-from bench.status import unfinished
+from bench.status import diagnose, unfinished
 from methods import get_method
 from methods.base import RunLog, Task
+from methods.lmdp import eval_forward, scalar_net
+from methods.nets import PAPER_DROPOUT
 
 
 class _DieAt(RunLog):
@@ -70,3 +77,60 @@ def test_status_shows_killed_reward_learning_and_rl(tmp_path, monkeypatch):
 def test_status_of_an_empty_results_dir(tmp_path):
     out = CliRunner().invoke(app, ["status", "--results", str(tmp_path)])
     assert out.exit_code == 0 and "no unfinished work" in out.output
+
+
+@pytest.mark.parametrize("name", ["solo-irl", "solo-irl-norm"])
+@pytest.mark.parametrize("masks", ["torch", "bits16"])
+def test_eval_forward_from_a_state_dict_is_the_networks_eval_forward(name, masks):
+    method = get_method(name)
+    cfg = method.config_cls(hidden=32, gen_hidden=32, gen_latent=8, disc_dropout=PAPER_DROPOUT, dropout_masks=masks,
+                            epochs_stage1=1, epochs_stage2=1, steps_per_epoch_stage1=3, steps_per_epoch_stage2=3,
+                            batch_size=64, lr_f=1e-2, lr_r=1e-2, lr_v=1e-2)
+    reward = method.fit(Task(toy_spec(0.3), ring(5, 20, seed=0), None, torch.device("cpu"), None), cfg, 0,
+                        RunLog()).reward
+    x = torch.as_tensor(np.random.default_rng(1).normal(0, 2, (50, 2)), dtype=torch.float32)
+    for net in (reward.f, reward.r, reward.v):  # in eval mode, as StateReward keeps them
+        with torch.no_grad():
+            expected = net(x).squeeze(-1)
+        assert expected.std() > 0
+        torch.testing.assert_close(eval_forward(net.state_dict())(x), expected, rtol=1e-5, atol=1e-6)
+
+
+class _DieInStage2(RunLog):
+    def log(self, step: int, **values: float) -> None:
+        if "stage2_loss_d" in values and step == 20:
+            raise KeyboardInterrupt
+        super().log(step, **values)
+
+
+def test_status_diagnose_scores_a_running_fit_from_its_checkpoint(tmp_path):
+    results = tmp_path / "results"
+    spec = get_spec("CartPole-v1")
+    run = results / "runs" / "solo-irl" / "CartPole-v1" / "smoke" / "seed0-abc"
+    task = Task(spec, demos_mod.collect_baseline(spec, 10, seed=0), None, torch.device("cpu"), run / "work")
+    method = get_method("solo-irl")
+    cfg = method.config_cls(hidden=32, gen_hidden=32, gen_latent=8, epochs_stage1=1, steps_per_epoch_stage1=30,
+                            epochs_stage2=1, steps_per_epoch_stage2=30, batch_size=64, checkpoint_every=10,
+                            lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
+    with pytest.raises(KeyboardInterrupt):
+        method.fit(task, cfg, 0, _DieInStage2())
+    (row,) = unfinished(results)
+    held_out_file, random_file = diagnostic_files("CartPole-v1", load_budget("smoke"), results)
+    assert diagnose(results, row).startswith(f"no {held_out_file.relative_to(results)} yet")
+
+    held_out, random = demos_mod.collect_baseline(spec, 3, seed=1), demos_mod.collect_baseline(spec, 30, seed=2)
+    held_out.save(held_out_file)
+    random.save(random_file)
+    state = torch.load(run / "work" / "solo_irl.pt", weights_only=True)["modules"]
+    expected = {}
+    for name in ("f", "r"):  # the networks as the fit built them, restored from the checkpoint, in eval mode
+        net = scalar_net(4, 32, cfg.disc_dropout, cfg.dropout_masks)
+        net.load_state_dict(state[name])
+        with torch.no_grad():
+            scores = [net.eval()(torch.as_tensor(d.obs)).squeeze(-1).numpy() for d in (held_out, random)]
+        expected[name] = auc(*scores)
+    assert diagnose(results, row) == pytest.approx(expected, abs=1e-9)
+
+    out = CliRunner().invoke(app, ["status", "--diagnose", "--results", str(results)])
+    assert out.exit_code == 0, out.output
+    assert f"{expected['f']:.3f}" in out.output and f"{expected['r']:.3f}" in out.output
