@@ -350,9 +350,9 @@ def status(
     )] = False,
 ) -> None:
     """Unfinished work under results/ (experts, reward learning, RL), read from its checkpoints."""
-    from bench import status as status_mod
+    from bench.status import unfinished
 
-    rows = status_mod.unfinished(results)
+    rows = unfinished(results)
     if not rows:
         console.print(f"no unfinished work under {results}")
         return
@@ -366,15 +366,17 @@ def status(
             wall = f"{u.wall_s / 3600:.2f} h" if u.wall_s is not None else "?"
             cells = [u.kind, u.where, u.stage, f"{u.done:,}", of, wall, f"{u.age_s / 60:.0f} min ago"]
         if diagnose:
-            cells += _interim_aucs(status_mod, results, u)
+            cells += _interim_aucs(results, u)
         table.add_row(*cells)
     console.print(table)
 
 
-def _interim_aucs(status_mod, results: Path, u) -> list[str]:
+def _interim_aucs(results: Path, u) -> list[str]:
+    from bench.status import diagnose
+
     if u.kind != "reward learning" or u.problem:
         return ["–", "–"]
-    aucs = status_mod.diagnose(results, u)
+    aucs = diagnose(results, u)
     if isinstance(aucs, str):
         return [aucs, "–"]
     return [f"{aucs[k]:.3f}" if k in aucs else "–" for k in ("f", "r")]

@@ -36,6 +36,8 @@ class Unfinished:
     wall_s: float | None
     age_s: float
     """Seconds since the checkpoint was last written (a running job writes it every few minutes)."""
+    file: Path
+    """The checkpoint file it was read from."""
     problem: str | None = None
     """Why the checkpoint could not be read (it is then shown, not skipped)."""
 
@@ -46,8 +48,8 @@ def _read(kind: str, where: Path, results: Path, file: Path, read) -> Unfinished
     try:
         stage, done, total, wall = read(file)
     except Exception as e:  # a half-written or foreign file: report it, keep listing the rest
-        return Unfinished(kind, rel, "?", 0, None, None, age, f"unreadable checkpoint {file.name}: {e}")
-    return Unfinished(kind, rel, stage, done, total, wall, age)
+        return Unfinished(kind, rel, "?", 0, None, None, age, file, f"unreadable checkpoint {file.name}: {e}")
+    return Unfinished(kind, rel, stage, done, total, wall, age, file)
 
 
 def unfinished(results: Path) -> list[Unfinished]:
@@ -74,7 +76,6 @@ def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
     if missing := [p for p in paths if not p.exists()]:
         return f"no {missing[0].relative_to(results)} yet (made when a first run of the env is diagnosed)"
     held_out, random = (torch.as_tensor(demos.load(p, spec).obs, dtype=torch.float32) for p in paths)
-    (file,) = sorted((results / u.where / "work").glob("*.pt"))
-    nets = Checkpoint.networks(file)
+    nets = Checkpoint.networks(u.file)
     return {name: auc(np.asarray(nets[name](held_out)), np.asarray(nets[name](random)))
             for name in ("f", "r") if name in nets}
