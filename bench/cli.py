@@ -228,10 +228,11 @@ def demos_cmd(
     results: Results = Path("results"),
     check: Annotated[Path | None, typer.Option(help="Validate this .npz file instead of collecting.")] = None,
 ) -> None:
-    """Collect (or validate) demonstrations: expert trajectories and the random-policy baseline."""
+    """Collect (or validate) demonstrations: expert trajectories, the random-policy baseline and the held-out
+    expert episodes that the reward diagnostics (and `bench status --diagnose`) score on."""
     from bench import demos as demos_mod
     from bench.envs import get_spec
-    from bench.pipeline import baseline, prepare
+    from bench.pipeline import baseline, held_out_expert, prepare
 
     spec = get_spec(env)
     if check is not None:
@@ -241,6 +242,7 @@ def demos_cmd(
     inputs = prepare(env, _budget(budget, None, None), results)
     console.print(f"expert demos ({inputs.demos_source}): {demos_mod.summary(inputs.demos)}")
     console.print(f"random baseline: {demos_mod.summary(baseline(inputs, results))}")
+    console.print(f"held-out expert episodes: {demos_mod.summary(held_out_expert(inputs, results))}")
 
 
 @experts_app.command("train")

@@ -74,7 +74,7 @@ def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
     spec = get_spec(env_id)
     paths = diagnostic_files(env_id, load_budget(budget), results)
     if missing := [p for p in paths if not p.exists()]:
-        return f"no {missing[0].relative_to(results)} yet (made when a first run of the env is diagnosed)"
+        return f"no {missing[0].relative_to(results)} yet: `bench demos {env_id} --budget {budget}` collects it"
     held_out, random = (torch.as_tensor(demos.load(p, spec).obs, dtype=torch.float32) for p in paths)
     nets = Checkpoint.networks(u.file)
     return {name: auc(np.asarray(nets[name](held_out)), np.asarray(nets[name](random)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,17 +104,27 @@ class _DieInStage2(RunLog):
         super().log(step, **values)
 
 
-def test_status_diagnose_scores_a_running_fit_from_its_checkpoint(tmp_path):
-    results = tmp_path / "results"
+_SMALL_SOLO = dict(hidden=32, gen_hidden=32, gen_latent=8, epochs_stage1=1, steps_per_epoch_stage1=30,
+                   epochs_stage2=1, steps_per_epoch_stage2=30, batch_size=64, checkpoint_every=10,
+                   lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
+
+
+def _solo_killed_in_stage2(results: Path) -> Path:
+    """A small SOLO-IRL fit on CartPole under the smoke budget's run path, killed in stage 2; its run dir."""
     spec = get_spec("CartPole-v1")
     run = results / "runs" / "solo-irl" / "CartPole-v1" / "smoke" / "seed0-abc"
     task = Task(spec, demos_mod.collect_baseline(spec, 10, seed=0), None, torch.device("cpu"), run / "work")
     method = get_method("solo-irl")
-    cfg = method.config_cls(hidden=32, gen_hidden=32, gen_latent=8, epochs_stage1=1, steps_per_epoch_stage1=30,
-                            epochs_stage2=1, steps_per_epoch_stage2=30, batch_size=64, checkpoint_every=10,
-                            lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
     with pytest.raises(KeyboardInterrupt):
-        method.fit(task, cfg, 0, _DieInStage2())
+        method.fit(task, method.config_cls(**_SMALL_SOLO), 0, _DieInStage2())
+    return run
+
+
+def test_status_diagnose_scores_a_running_fit_from_its_checkpoint(tmp_path):
+    results = tmp_path / "results"
+    spec = get_spec("CartPole-v1")
+    run = _solo_killed_in_stage2(results)
+    cfg = get_method("solo-irl").config_cls(**_SMALL_SOLO)
     (row,) = unfinished(results)
     held_out_file, random_file = diagnostic_files("CartPole-v1", load_budget("smoke"), results)
     assert diagnose(results, row).startswith(f"no {held_out_file.relative_to(results)} yet")
@@ -134,3 +145,19 @@ def test_status_diagnose_scores_a_running_fit_from_its_checkpoint(tmp_path):
     out = CliRunner().invoke(app, ["status", "--diagnose", "--results", str(results)])
     assert out.exit_code == 0, out.output
     assert f"{expected['f']:.3f}" in out.output and f"{expected['r']:.3f}" in out.output
+
+
+def test_status_diagnose_names_the_command_that_collects_the_states_it_needs(tmp_path):
+    """On a fresh checkout the git-ignored paper-budget states are missing: the command the message names must
+    collect what `diagnose` scores on (here under the smoke budget, whose expert it trains in seconds)."""
+    results = tmp_path / "results"
+    _solo_killed_in_stage2(results)
+    (row,) = unfinished(results)
+    message = diagnose(results, row)
+    assert isinstance(message, str)
+    command = message.split("`")[1]
+    assert command == "bench demos CartPole-v1 --budget smoke"
+    out = CliRunner().invoke(app, [*command.split()[1:], "--results", str(results)])
+    assert out.exit_code == 0, out.output
+    scores = diagnose(results, row)
+    assert set(scores) == {"f", "r"} and all(0.0 <= v <= 1.0 for v in scores.values())
