@@ -13,6 +13,7 @@ import numpy as np
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
@@ -51,11 +52,19 @@ def build_agent(
 ) -> BaseAlgorithm:
     kwargs = resolve_hyperparams(algo, env.action_space, timesteps)
     cls = ALGOS[algo.algo]
-    return cls(
+    return _without_log_folder(cls(
         "MlpPolicy", env, seed=seed, device=device, verbose=0,
         tensorboard_log=str(tensorboard) if tensorboard else None, **kwargs,
-    )
+    ))
 
 
 def load_agent(algo: str, path: Path, env: VecEnv | None = None, device: str = "auto") -> BaseAlgorithm:
-    return ALGOS[algo].load(str(path), env=env, device=device)
+    return _without_log_folder(ALGOS[algo].load(str(path), env=env, device=device))
+
+
+def _without_log_folder(model: BaseAlgorithm) -> BaseAlgorithm:
+    """Without TensorBoard, SB3's default logger makes an empty /tmp/SB3-<time> folder on every `learn`, one per run
+    of the grid; a logger with no outputs records the same values and writes nothing."""
+    if model.tensorboard_log is None:
+        model.set_logger(Logger(folder=None, output_formats=[]))
+    return model

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tempfile
+
 import numpy as np
 import pytest
 from stable_baselines3 import TD3
@@ -37,6 +39,9 @@ def _kill_after(step: int):
 ])
 def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, algo, steps):
     monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)  # checkpoint every 5% even of a short run
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
     spec, ckpt = get_spec(env_id), tmp_path / "rl"
     with pytest.raises(_KilledAt):
         train_on_reward(spec, _Survive(), steps, seed=0, algo=algo, on_progress=_kill_after(steps // 2),
@@ -53,6 +58,7 @@ def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, al
     assert run.curve[-1][0] > saved["num_timesteps"]
     assert run.wall_s > saved["wall_s"]
     assert not ckpt.exists(), "a finished run leaves no checkpoint (replay buffers are large)"
+    assert not list(temp.glob("SB3-*")), "neither the fresh nor the resumed model left a log folder in the temp dir"
 
 
 def test_short_rl_is_not_checkpointed(tmp_path):
