@@ -288,7 +288,8 @@ def _run(
     eval_wall = time.monotonic() - t0
     if result.learned_returns is not None:  # beside discounted_return_expert/_random: the reward's own verdict
         diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
-    write_json(out / "curves.json", run_log.curves)
+    # Compact: a paper-budget run logs ~10^5 points per curve, and indented JSON of them passes 8 MB.
+    write_json(out / "curves.json", run_log.curves, indent=None)
     record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)})  # the full config
     record.update(
         needs=sorted(method.needs),

@@ -50,8 +50,9 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def write_json(path: Path, data: Any) -> None:
-    text = json.dumps(data, indent=2, default=_json_default, sort_keys=True) + "\n"
+def write_json(path: Path, data: Any, indent: int | None = 2) -> None:
+    """`indent=None` writes one compact line: for long curves, which are read by code, not by people."""
+    text = json.dumps(data, indent=indent, default=_json_default, sort_keys=True) + "\n"
     atomic_write(path, lambda tmp: tmp.write_text(text))
 
 

@@ -86,6 +86,10 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
                       rtol=1e-5, atol=1e-7)  # another thread count: fp32 sums may reorder
     for key, rec in reference.items():
         assert (rec["path"].parent / REWARD_FILE).exists() == (key[0] == "solo-irl"), key
+    # Curves are one compact line (a paper-budget run's indented curves passed 8 MB); the record stays readable.
+    curves = run / "curves.json"
+    assert len(curves.read_text().splitlines()) == 1 and json.loads(curves.read_text())["rl_true_return"]
+    assert len((run / "record.json").read_text().splitlines()) > 1
 
 
 def test_two_runners_on_one_results_dir(tmp_path):
