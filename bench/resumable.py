@@ -107,7 +107,8 @@ class _Checkpoint(BaseCallback):
         atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
         write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "total_timesteps": self.total,
                                                  "wall_s": self.wall(), **self.extra(),
-                                                 **({REFILLED_KEY: self.refilled_at} if self.refilled_at else {})})
+                                                 **({REFILLED_KEY: self.refilled_at} if self.refilled_at else {})},
+                   indent=None)  # it holds the RL curve so far, as curves.json does
 
     def wall(self) -> float:
         return self.wall_before + time.monotonic() - self.t0
