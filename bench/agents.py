@@ -44,7 +44,8 @@ def resolve_hyperparams(algo: AlgoSpec, action_space: gym.Space, timesteps: int)
 
 
 def make_env(spec: EnvSpec, n_envs: int, seed: int, wrapper: Any = None) -> VecEnv:
-    return make_vec_env(spec.env_id, n_envs=n_envs, seed=seed, wrapper_class=wrapper)
+    """`n_envs` copies of the env under the spec's protocol (SB3 wraps each in a Monitor)."""
+    return make_vec_env(spec.make, n_envs=n_envs, seed=seed, wrapper_class=wrapper)
 
 
 def build_agent(

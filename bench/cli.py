@@ -33,6 +33,11 @@ err = Console(stderr=True)
 Results = Annotated[Path, typer.Option("--results", help="Results directory.", envvar="BENCH_RESULTS")]
 BudgetOpt = Annotated[str, typer.Option("--budget", help="smoke, quick or paper.")]
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML file overriding budget fields.")]
+ProtocolOpt = Annotated[
+    str | None,
+    typer.Option("--protocol", help="paper (episodes end on failure) or fixed (full horizon, no termination); "
+                 "default: the budget's."),
+]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override one field: key=value (repeatable).")]
 
 
@@ -55,11 +60,13 @@ def guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _budget(name: str, config: Path | None, sets: list[str] | None):
+def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: str | None = None):
     from bench.config import deep_merge, load_budget, parse_set, read_toml
 
     overrides: dict[str, Any] = read_toml(config) if config else {}
     overrides = deep_merge(overrides, parse_set(sets or []))
+    if protocol is not None:
+        overrides["protocol"] = protocol
     return load_budget(name, overrides)
 
 
@@ -70,6 +77,8 @@ def _seeds(arg: str) -> list[int]:
         raise BenchError(f"--seeds expects comma-separated integers, got '{arg}'") from None
     if not seeds or any(s < 0 for s in seeds):
         raise BenchError(f"--seeds expects non-negative integers, got '{arg}'")
+    if len(set(seeds)) != len(seeds):
+        raise BenchError(f"--seeds lists a seed twice: '{arg}' (each seed is one run)")
     return seeds
 
 
@@ -85,8 +94,10 @@ def _setup(
     ] = 0,
 ) -> None:
     from bench.cpu import configure
+    from bench.store import attempt
 
     configure(threads)
+    attempt()  # the commit and dirty flag of the code this process imported, read now
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING, format="%(message)s",
         handlers=[RichHandler(console=err, show_path=False)],
@@ -113,6 +124,7 @@ def run(
     envs: Annotated[str, typer.Option(help="'all' or comma-separated gymnasium ids.")] = "all",
     seeds: Annotated[str, typer.Option(help="Comma-separated seeds.")] = "0",
     budget: BudgetOpt = "quick",
+    protocol: ProtocolOpt = None,
     results: Results = Path("results"),
     demos: Annotated[Path | None, typer.Option(help="User demonstrations (.npz) instead of the expert's.")] = None,
     config: ConfigOpt = None,
@@ -137,7 +149,7 @@ def run(
     from bench.runner import estimate, run_grid
     from methods import resolve_methods
 
-    b = _budget(budget, config, set_)
+    b = _budget(budget, config, set_, protocol)
     method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
     if demos is not None and len(env_ids) != 1:
         raise BenchError("--demos gives demonstrations for one env: pass exactly one --envs id")
@@ -193,6 +205,7 @@ def sweep(
     param: Annotated[str, typer.Option(help="field=v1,v2,... (e.g. noise.std=1e-3,1e-2,1e-1,1).")],
     seeds: Annotated[str, typer.Option(help="Comma-separated seeds.")] = "0",
     budget: BudgetOpt = "quick",
+    protocol: ProtocolOpt = None,
     results: Results = Path("results"),
     config: ConfigOpt = None,
     set_: SetOpt = None,
@@ -213,7 +226,7 @@ def sweep(
         values = [float(v) for v in raw.split(",") if v.strip()]
     except ValueError:
         raise BenchError(f"--param values must be numbers, got '{raw}'") from None
-    inputs = prepare(env, _budget(budget, config, set_), results)
+    inputs = prepare(env, _budget(budget, config, set_, protocol), results)
     for value in values:
         for seed in _seeds(seeds):
             rec = run_job(Job(method, env, seed), inputs, results, sweep={"param": field, "value": value})
@@ -225,6 +238,7 @@ def sweep(
 def demos_cmd(
     env: Annotated[str, typer.Argument(help="Gymnasium id.")],
     budget: BudgetOpt = "quick",
+    protocol: ProtocolOpt = None,
     results: Results = Path("results"),
     check: Annotated[Path | None, typer.Option(help="Validate this .npz file instead of collecting.")] = None,
 ) -> None:
@@ -234,12 +248,13 @@ def demos_cmd(
     from bench.envs import get_spec
     from bench.pipeline import baseline, held_out_expert, prepare
 
-    spec = get_spec(env)
+    b = _budget(budget, None, None, protocol)
+    spec = get_spec(env).under(b.protocol)
     if check is not None:
         summary = demos_mod.summary(demos_mod.load(check, spec))
-        console.print(f"{check}: valid for {env}: {summary}")
+        console.print(f"{check}: valid for {env} ({b.protocol} protocol): {summary}")
         return
-    inputs = prepare(env, _budget(budget, None, None), results)
+    inputs = prepare(env, b, results)
     console.print(f"expert demos ({inputs.demos_source}): {demos_mod.summary(inputs.demos)}")
     console.print(f"random baseline: {demos_mod.summary(baseline(inputs, results))}")
     console.print(f"held-out expert episodes: {demos_mod.summary(held_out_expert(inputs, results))}")
@@ -303,11 +318,19 @@ def experts_show(results: Results = Path("results")) -> None:
 def report(
     results: Results = Path("results"),
     out: Annotated[Path, typer.Option(help="Where to write the report.")] = Path("REPORT.md"),
+    budgets: Annotated[str, typer.Option(help="Comma-separated budgets to report (smoke runs are CI's).")]
+    = "quick,paper",
 ) -> None:
     """Write REPORT.md from the finished runs under results/ (never trains anything)."""
+    from bench.config import budget_names
     from bench.report import write_report
 
-    for problem in write_report(results, out):
+    chosen = tuple(b.strip() for b in budgets.split(",") if b.strip())
+    unknown = [b for b in chosen if b not in budget_names()]
+    if not chosen or unknown:
+        raise BenchError(f"--budgets: unknown budget(s) {', '.join(unknown) or '(none given)'} "
+                         f"(choose from {', '.join(budget_names())})")
+    for problem in write_report(results, out, budgets=chosen):
         err.print(f"warning: {problem}")
     console.print(f"wrote {out}")
 

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 from bench.errors import BenchError
 
@@ -36,6 +36,9 @@ class Budget:
     expert_timesteps: int = 0
     """Expert training steps; 0: the env spec's (expert level)."""
     expert_seed: int = 0
+    protocol: Literal["paper", "fixed"] = "paper"
+    """How episodes end (`bench.envs.PROTOCOLS`): `paper` as the paper ran the envs, `fixed` at the full horizon
+    with no termination. `bench run --protocol` sets it."""
     demo_episodes: int = 50
     """Expert demonstration episodes given to every method."""
     baseline_episodes: int = 50

@@ -19,6 +19,12 @@ from bench.errors import BenchError
 
 BENCHMARK_ENVS = ("CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5")
 
+Protocol = Literal["paper", "fixed"]
+PROTOCOLS: tuple[Protocol, ...] = ("paper", "fixed")
+"""How episodes end. `paper`: as the paper ran the envs, an episode ends when the agent fails, so any positive
+reward pays for survival. `fixed`: every episode lasts the env's full horizon and no termination reaches the
+agent (seals' semantics), so a reward is judged by the states it leads to, not by how long the agent lives."""
+
 
 def _frozen(d: Mapping[str, Any]) -> Mapping[str, Any]:
     return MappingProxyType(dict(d))
@@ -123,6 +129,50 @@ def _bipedal_noise() -> NoiseSpec:
 
 
 @dataclass(frozen=True)
+class SealsEnv:
+    """The `fixed` env is a seals env: `seals/CartPole-v0` is CartPole-v1 that never terminates, 500 steps,
+    +1 only while pole and cart are within bounds (its observation space widens to |θ| ≤ π)."""
+
+    seals_id: str
+
+    def make(self, env_id: str, **kwargs: Any) -> gym.Env:
+        import seals  # noqa: F401  (registers the seals/ ids)
+
+        return gym.make(self.seals_id, **kwargs)
+
+
+@dataclass(frozen=True)
+class NoTermination:
+    """The `fixed` env is the gymnasium env built with kwargs that switch termination off. seals' Hopper and
+    Walker2d subclass the v4 envs, so for v5 the same semantics come from v5's own constructor
+    (`terminate_when_unhealthy=False`); on v5 the healthy bonus is then paid only while healthy."""
+
+    kwargs: tuple[tuple[str, Any], ...]
+
+    def make(self, env_id: str, **kwargs: Any) -> gym.Env:
+        return gym.make(env_id, **{**dict(self.kwargs), **kwargs})
+
+
+@dataclass(frozen=True)
+class AbsorbAfterDone:
+    """The `fixed` env continues after the env's own end in an absorbing state until the time limit: the
+    terminal observation repeated, true reward 0 (seals' `AbsorbAfterDoneWrapper`, which it uses for
+    MountainCar). The env's time limit stays outermost, so the horizon counts the absorbing steps too."""
+
+    def make(self, env_id: str, **kwargs: Any) -> gym.Env:
+        from gymnasium.wrappers import TimeLimit
+        from seals.util import AbsorbAfterDoneWrapper
+
+        horizon = gym.spec(env_id).max_episode_steps
+        if horizon is None:
+            raise BenchError(f"env '{env_id}' has no time limit, so the fixed-horizon protocol has no horizon")
+        return TimeLimit(AbsorbAfterDoneWrapper(gym.make(env_id, **kwargs)), horizon)
+
+
+FixedHorizon = SealsEnv | NoTermination | AbsorbAfterDone
+
+
+@dataclass(frozen=True)
 class EnvSpec:
     """Everything the pipeline needs to know about one environment."""
 
@@ -146,12 +196,32 @@ class EnvSpec:
     on the step that ends an episode), or None where there is none; CartPole's whole reward is survival, which the
     `constant` row measures."""
 
+    fixed_horizon: FixedHorizon | None = None
+    """How this env is built under the `fixed` protocol; None: the default for its kind (`AbsorbAfterDone`)."""
+    protocol: Protocol = "paper"
+    """The protocol this spec builds its env under (`under` picks it; experts always train under `paper`)."""
+
+    def under(self, protocol: Protocol) -> EnvSpec:
+        """This env under another protocol: every env it makes (RL, demonstrations, evaluation) follows it."""
+        if protocol not in PROTOCOLS:
+            raise BenchError(f"unknown protocol '{protocol}' (choose from {', '.join(PROTOCOLS)})")
+        return replace(self, protocol=protocol)
+
+    @property
+    def is_fixed_horizon(self) -> bool:
+        return self.protocol == "fixed"
+
+    @property
+    def ends_early(self) -> bool:
+        """Episodes of this env, under this protocol, can end before the time limit (survival pays)."""
+        return self.terminates_early and not self.is_fixed_horizon
+
     def make(self, **kwargs: Any) -> gym.Env:
-        return gym.make(self.env_id, **kwargs)
+        return _make(self.env_id, self.protocol, self.fixed_horizon, **kwargs)
 
     @property
     def spaces(self) -> tuple[gym.Space, gym.Space]:
-        return _spaces(self.env_id)
+        return _spaces(self.env_id, self.protocol, self.fixed_horizon)
 
     @property
     def obs_dim(self) -> int:
@@ -162,9 +232,16 @@ class EnvSpec:
         return isinstance(self.spaces[1], gym.spaces.Discrete)
 
 
+def _make(env_id: str, protocol: Protocol, fixed: FixedHorizon | None, **kwargs: Any) -> gym.Env:
+    if protocol == "paper":
+        return gym.make(env_id, **kwargs)
+    return (fixed or AbsorbAfterDone()).make(env_id, **kwargs)
+
+
 @cache
-def _spaces(env_id: str) -> tuple[gym.Space, gym.Space]:
-    env = gym.make(env_id)
+def _spaces(env_id: str, protocol: Protocol = "paper", fixed: FixedHorizon | None = None
+            ) -> tuple[gym.Space, gym.Space]:
+    env = _make(env_id, protocol, fixed)
     try:
         return env.observation_space, env.action_space
     finally:
@@ -182,6 +259,8 @@ _PAPER_ROWS = ("Expert", "Random", "LogReg-IRL", "SOLO-IRL", "Behavioral cloning
 def _paper(*values: float | None) -> Mapping[str, float]:
     return _frozen({k: v for k, v in zip(_PAPER_ROWS, values, strict=True) if v is not None})
 
+
+_NO_TERMINATION = NoTermination((("terminate_when_unhealthy", False),))
 
 SPECS: dict[str, EnvSpec] = {
     "CartPole-v1": EnvSpec(
@@ -209,6 +288,7 @@ SPECS: dict[str, EnvSpec] = {
         paper_scores=_paper(499.96, 22.50, 498.42, 449.11, 500.00, None),
         map_dims=(2, 3),
         map_labels=("pole angle θ", "pole angular velocity θ̇"),
+        fixed_horizon=SealsEnv("seals/CartPole-v0"),
     ),
     "BipedalWalker-v3": EnvSpec(
         "BipedalWalker-v3",
@@ -218,6 +298,7 @@ SPECS: dict[str, EnvSpec] = {
         paper_scores=_paper(321.69, -99.61, -118.85, 226.16, 135.13, None),
         map_dims=(2, 4),  # as the paper's Figs. 3-5
         map_labels=("x-velocity", "hip 1 angle"),
+        fixed_horizon=AbsorbAfterDone(),  # seals has no BipedalWalker
     ),
     "Hopper-v5": EnvSpec(
         "Hopper-v5",
@@ -228,6 +309,7 @@ SPECS: dict[str, EnvSpec] = {
         map_dims=(5, 1),
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Hopper-v5
+        fixed_horizon=_NO_TERMINATION,
     ),
     "Walker2d-v5": EnvSpec(
         "Walker2d-v5",
@@ -238,6 +320,7 @@ SPECS: dict[str, EnvSpec] = {
         map_dims=(8, 1),
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Walker2d-v5
+        fixed_horizon=_NO_TERMINATION,
     ),
 }
 

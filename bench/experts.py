@@ -49,6 +49,9 @@ class ExpertKey:
 
 
 def expert_key(spec: EnvSpec, budget: Budget, seed: int | None = None) -> ExpertKey:
+    """Experts train and are scored under the `paper` protocol whatever the run's protocol: the same expert
+    gives the demonstrations of every protocol."""
+    spec = spec.under("paper")
     steps = budget.expert_timesteps or spec.expert.timesteps
     algo = spec.expert.with_overrides(budget.expert_hyperparams)
     return ExpertKey(spec, steps, budget.expert_seed if seed is None else seed, algo)

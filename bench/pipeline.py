@@ -31,11 +31,12 @@ from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, 
 from bench.store import (
     RECORD,
     REWARD_FILE,
+    attempt,
     config_hash,
-    git_commit,
     locked,
     read_json,
     run_dir,
+    utc_now,
     versions,
     write_json,
     write_npz,
@@ -70,15 +71,16 @@ class Inputs:
 
 def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
     """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
-    spec = get_spec(env_id)
     budget = budget.for_env(env_id)
+    spec = get_spec(env_id).under(budget.protocol)
     user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
     key = expert_key(spec, budget)
     expert = ensure_expert(key, results, _eval_episodes(spec, budget))  # trains under the expert's lock
     if user_demos is not None:
         demos, source = user_demos, str(demos_file)
     else:
-        path = demos_mod.demo_path(results, env_id, f"expert-{key.name}", budget.demo_episodes, key.seed)
+        path = demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
+                                   key.seed)
         demos = demos_mod.ensure(
             path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
         )
@@ -86,8 +88,15 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     return Inputs(spec, budget, expert, key.name, demos, source)
 
 
+def _collected_as(source: str, budget: Budget) -> str:
+    """A demonstration file's source name: under a protocol other than `paper` the episodes come from that
+    protocol's env (full horizon), so they are other files; `paper` keeps the names the committed files have."""
+    return source if budget.protocol == "paper" else f"{source}-{budget.protocol}"
+
+
 def _baseline_path(results: Path, env_id: str, budget: Budget) -> Path:
-    return demos_mod.demo_path(results, env_id, "random", budget.baseline_episodes, budget.expert_seed)
+    return demos_mod.demo_path(results, env_id, _collected_as("random", budget), budget.baseline_episodes,
+                               budget.expert_seed)
 
 
 def baseline_path(inputs: Inputs, results: Path) -> Path:
@@ -105,8 +114,8 @@ def _diagnostic_episodes(budget: Budget) -> int:
 
 
 def _diagnostic_path(results: Path, env_id: str, budget: Budget, expert_name: str, source: str) -> Path:
-    return demos_mod.demo_path(results, env_id, f"{source}-{expert_name}", _diagnostic_episodes(budget),
-                               budget.expert_seed)
+    return demos_mod.demo_path(results, env_id, _collected_as(f"{source}-{expert_name}", budget),
+                               _diagnostic_episodes(budget), budget.expert_seed)
 
 
 def _diagnostic_demos(inputs: Inputs, results: Path, source: str, policy: Policy, seed_base: int) -> Demonstrations:
@@ -142,18 +151,37 @@ def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
     return budget.eval_episodes or spec.eval_episodes
 
 
-def _record_base(job: Job, inputs: Inputs, cfg: dict) -> dict:
+ATTEMPTS = "attempts.json"
+"""In a run's work/: every attempt at the run (commit, dirty tree, start time), kept across kills."""
+
+
+def _start_attempt(out: Path) -> list[dict]:
+    """Log this attempt beside the run's checkpoints and return every attempt so far, this one last. A
+    paper-budget run from a tree with uncommitted changes is allowed but loudly marked (here and in REPORT.md)."""
+    path = out / "work" / ATTEMPTS
+    attempts = [*(read_json(path) if path.exists() else []), attempt()]
+    write_json(path, attempts)
+    if attempts[-1]["git_dirty"]:
+        log.warning("%s: the code has uncommitted changes; the record will say so (git_dirty)", out)
+    return attempts
+
+
+def _record_base(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict]) -> dict:
     return {
         "method": job.method,
         "env": job.env_id,
         "seed": job.seed,
         "budget": inputs.budget.name,
+        "protocol": inputs.budget.protocol,
         "config": cfg,
         "expert": inputs.expert_name,
         "demos": {"source": inputs.demos_source, **demos_mod.summary(inputs.demos)},
         "command": sys.argv,
         "versions": versions(),
-        "git_commit": git_commit(),
+        "git_commit": attempts[-1]["git_commit"],  # the attempt that finished the run
+        "git_dirty": any(a["git_dirty"] for a in attempts),
+        "attempts": attempts,
+        "finished_at": utc_now(),
     }
 
 
@@ -166,7 +194,8 @@ def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Pa
     """The Expert and Random rows of every table, evaluated like any method."""
     spec = inputs.spec
     n_eval = _eval_episodes(spec, inputs.budget)
-    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None}
+    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None,
+           **_protocol_key(inputs.budget)}
     out = run_dir(results, row, job_env, inputs.budget.name, seed, config_hash(cfg))
     with locked(out / ".lock"):
         if (done := _finished(out)) is not None:
@@ -178,8 +207,9 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
     spec, n_eval = inputs.spec, cfg["eval_episodes"]
     policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
     t0 = time.monotonic()
+    attempts = [attempt()]
     result = evaluate(policy, spec, n_eval, seed)
-    record = _record_base(Job(row, job_env, seed), inputs, cfg)
+    record = _record_base(Job(row, job_env, seed), inputs, cfg, attempts)
     record.update(eval=result.to_dict(), cost={"eval": {"wall_s": time.monotonic() - t0}})
     write_json(out / RECORD, record)
     return record
@@ -192,6 +222,23 @@ def method_config(name: str, budget: Budget, extra: dict | None = None):
     overrides = {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name),
                  **(extra or {})}
     return build_config(method.config_cls, overrides, where=f"method '{name}'")
+
+
+def _protocol_key(budget: Budget) -> dict:
+    """The protocol enters a run key only when it is not `paper`, so that the records made before the protocol
+    became an axis keep their keys (the rule `option_added_later` gives method configs)."""
+    return {} if budget.protocol == "paper" else {"protocol": budget.protocol}
+
+
+def _rl_key(method, inputs: Inputs) -> dict:
+    """The RL settings, part of the key of a method whose reward RL trains on. A method that returns a policy runs
+    no RL, so under any protocol but `paper` its key leaves them out and a change of RL settings reruns nothing;
+    `paper`-protocol keys keep them, as the records made before this rule were keyed."""
+    if method.returns == "policy" and inputs.budget.protocol != "paper":
+        return {}
+    budget = inputs.budget
+    return {"rl_timesteps": budget.rl_timesteps,
+            "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams)}
 
 
 StageHook = Callable[[str, int | None, int], None]
@@ -219,9 +266,9 @@ def run_job(
         "demos": inputs.demos_source,
         "demo_transitions": len(inputs.demos),
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
-        "rl_timesteps": budget.rl_timesteps,
-        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams),
+        **_rl_key(method, inputs),
         **({"sweep": sweep} if sweep is not None else {}),
+        **_protocol_key(budget),
     }
     out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
     if (done := _finished(out)) is not None:
@@ -240,6 +287,7 @@ def _run(
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
+    attempts = _start_attempt(out)
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,
@@ -290,7 +338,7 @@ def _run(
         diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
     # Compact: a paper-budget run logs ~10^5 points per curve, and indented JSON of them passes 8 MB.
     write_json(out / "curves.json", run_log.curves, indent=None)
-    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)})  # the full config
+    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)  # the full config
     record.update(
         needs=sorted(method.needs),
         eval=result.to_dict(),

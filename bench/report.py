@@ -30,26 +30,70 @@ ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "solo-irl-norm", "l
 LMDP_METHODS = ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl")
 """The paper's two methods and their variants: they have f, and all but LogReg-IRL have generators."""
 REWARD_METHODS = (*LMDP_METHODS, "red", "airl-transfer", "constant")
+CONTROLS = ("constant", "env-reward")
+"""Rewards given, not learned: the survival control and the RL ceiling."""
 
 
 @dataclass
 class Collected:
     records: list[dict] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
+    superseded: list[str] = field(default_factory=list)
+    """Records left out because a later one of the same run counts (`one_record_per_run`)."""
+
+
+def section_of(budget: str, protocol: str) -> str:
+    """A report section: one budget under one protocol (`quick`, `quick-fixed`); `paper`-protocol sections keep the
+    budget's name, which the figures of records made before the protocol was an axis are named after."""
+    return budget if protocol == "paper" else f"{budget}-{protocol}"
+
+
+def _section(record: dict) -> str:
+    return section_of(record["budget"], record.get("protocol", "paper"))
 
 
 def collect(results: Path) -> Collected:
-    """Every finished record; a corrupted one is listed by path, not fatal."""
+    """Every finished record; a corrupted one is listed by path, not fatal. Records made before the protocol was
+    an axis ran under `paper`."""
     out = Collected()
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         try:
             rec = json.loads(path.read_text())
             rec["eval"]["mean"], rec["eval"]["n_episodes"], rec["method"], rec["env"], rec["budget"]  # noqa: B018
             rec["_dir"] = path.parent
+            rec.setdefault("protocol", "paper")
             out.records.append(rec)
         except (OSError, ValueError, KeyError, TypeError) as e:
             out.problems.append(f"{path.relative_to(results)}: unreadable record ({type(e).__name__}: {e})")
+    out.records, superseded = one_record_per_run(out.records)
+    out.superseded = [f"{old['_dir'].relative_to(results)}: superseded by {new['_dir'].relative_to(results)} (same "
+                     "method, env, budget, protocol and seed; the later finished record counts)"
+                     for old, new in superseded]
     return out
+
+
+def run_identity(record: dict) -> tuple:
+    """What Table 1 counts once: one method on one env with one seed, under one budget and protocol (a sweep
+    point is its own run)."""
+    sweep = record.get("sweep") or {}
+    return (record["method"], record["env"], record["budget"], record.get("protocol", "paper"), record["seed"],
+            sweep.get("param"), sweep.get("value"))
+
+
+def one_record_per_run(records: list[dict]) -> tuple[list[dict], list[tuple[dict, dict]]]:
+    """The one rule for two finished records of one run (e.g. after a key field changed, the run was redone
+    under its new key): the later finished one counts (`finished_at`; records made before it was logged count
+    as older, then by directory name), everywhere the report reads records. Returns the records that count and
+    (superseded, kept) pairs, which the report names."""
+    latest: dict[tuple, dict] = {}
+    superseded = []
+    for rec in sorted(records, key=lambda r: (r.get("finished_at") or "", str(r["_dir"]))):
+        key = run_identity(rec)
+        if key in latest:
+            superseded.append((latest[key], rec))
+        latest[key] = rec
+    kept = {id(r) for r in latest.values()}
+    return [r for r in records if id(r) in kept], superseded
 
 
 def _ordered(names) -> list[str]:
@@ -78,7 +122,7 @@ def _main_runs(recs: list[dict]) -> list[dict]:
 
 
 def table1(records: list[dict], budget: str) -> str:
-    recs = _main_runs([r for r in records if r["budget"] == budget])
+    recs = _main_runs([r for r in records if _section(r) == budget])
     envs = _envs(recs)
     by = defaultdict(list)
     for r in recs:
@@ -90,9 +134,15 @@ def table1(records: list[dict], budget: str) -> str:
             paper = SPECS[e].paper_scores.get(PAPER_ROW.get(m, "")) if e in SPECS else None
             cells += [_cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    fixed = any(r.get("protocol") == "fixed" for r in recs)
     survival = [f"{e}: {_cell(by[('constant', e)])}" for e in envs
-                if get_spec(e).terminates_early and by[("constant", e)]]
-    if survival:
+                if (fixed or get_spec(e).terminates_early) and by[("constant", e)]]
+    if survival and fixed:
+        lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
+                      "episode ends early: a reward that does not rank states earns about what a random policy "
+                      "does, so this row near Random is the protocol's acceptance test: " + "; ".join(survival)
+                      + "."]
+    elif survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
     ceiling = [f"{e}: {_cell(by[('env-reward', e)])}" for e in envs if by[("env-reward", e)]]
@@ -113,8 +163,8 @@ def beyond_survival(record: dict) -> float | None:
     ended the episode); None where the env has no such bonus or the record has no per-episode returns."""
     bonus = _healthy_reward(record["env"])
     ev = record["eval"]
-    if bonus is None or "returns" not in ev:
-        return None
+    if bonus is None or "returns" not in ev or record.get("protocol", "paper") != "paper":
+        return None  # under `fixed` the bonus is paid only on the healthy steps, which the record does not count
     paid = np.array(ev["lengths"]) - _terminated(record)
     return float(np.mean(np.array(ev["returns"]) - bonus * paid))
 
@@ -148,22 +198,34 @@ def _with_ci(point_low_high: np.ndarray, seeds: int) -> str:
 def normalised_section(records: list[dict], budget: str, figures: Path) -> list[str]:
     from bench import plots, stats
 
-    recs = _main_runs([r for r in records if r["budget"] == budget])
+    recs = _main_runs([r for r in records if _section(r) == budget])
     scores, covered = stats.normalised(recs)
+    _, unusable = stats.reference_scores(recs)
+    left_out = [f"{e} – ({why})" for e, why in unusable.items() if any(r["env"] == e for r in recs)]
     if not scores:
-        return []
+        return [f"Normalised scores: – for {'; '.join(left_out)}."] if left_out else []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable: its random_state deprecation
         agg = stats.aggregates(scores)
-    lines = ["Normalised score (expert = 1, random = 0, per env and seed) over the envs each method ran on, with "
-             "the seeds it ran on all of them; 95% stratified-bootstrap confidence intervals (rliable, 2000 "
-             "resamples; – where one seed gives the bootstrap nothing to resample). Compare rows only where they "
-             "cover the same envs.", "",
+    lines = ["Normalised score of each run, (its mean return − random) / (expert − random), where expert and random "
+             "are the env's means over their seeds of the Expert and Random rows; over the envs each method ran on, "
+             "with the seeds it ran on all of them. 95% stratified-bootstrap confidence intervals (rliable, 2000 "
+             "resamples; – where one seed gives the bootstrap nothing to resample): they resample the seeds, so "
+             "they reflect seed-to-seed variation of reward learning and RL only (one expert, one demonstration "
+             "set per env), and with 3 seeds they are narrow. Compare rows only where they cover the same envs."
+             + (f" Left out, where expert ≤ random makes a normalised score meaningless: {'; '.join(left_out)}."
+                if left_out else ""), "",
              "| method | envs | seeds × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|---|"]
     for m in _ordered(scores):
         seeds = scores[m].shape[0]
         mean, iqm = (_with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
         lines.append(f"| {m} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
+    rank = stats.auc_score_rank_correlation([r for r in recs if r["method"] not in CONTROLS])
+    if rank is not None:
+        lines += ["", f"Does this protocol rank rewards? Spearman's ρ over runs between a learned reward's AUC "
+                      f"(held-out expert vs random states) and the run's normalised score: **ρ = {rank[0]:.2f}** "
+                      f"over {rank[1]} runs of the reward-learning methods (controls left out). Near 0 or below, "
+                      "the score does not follow the reward's quality."]
     taus = np.linspace(-0.25, 1.25, 61)
     path = plots.performance_profile(taus, stats.performance_profiles(scores, taus),
                                      figures / f"profile-{budget}.png")
@@ -171,7 +233,7 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
 
 
 def cost_table(records: list[dict], budget: str) -> str:
-    recs = _main_runs([r for r in records if r["budget"] == budget and "cost" in r and r["method"] not in
+    recs = _main_runs([r for r in records if _section(r) == budget and "cost" in r and r["method"] not in
                        ("expert", "random")])
     by = defaultdict(list)
     for r in recs:
@@ -224,7 +286,7 @@ def _mean_length(recs: list[dict]) -> float:
 
 
 def reward_quality(records: list[dict], budget: str) -> str:
-    recs = [r for r in _main_runs(records) if r["budget"] == budget and r.get("diagnostics", {}).get(
+    recs = [r for r in _main_runs(records) if _section(r) == budget and r.get("diagnostics", {}).get(
         "auc_reward_expert_vs_random") is not None]
     if not recs:
         return ""
@@ -295,7 +357,7 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     from bench import plots
     from bench.demos import load as load_demos
 
-    recs = _main_runs([r for r in records if r["budget"] == budget])
+    recs = _main_runs([r for r in records if _section(r) == budget])
     out: list[str] = []
     for env in _envs(recs):
         spec = get_spec(env)
@@ -377,7 +439,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
     sweeps = defaultdict(list)
     for r in records:
         if "sweep" in r:
-            sweeps[(r["method"], r["env"], r["budget"], r["sweep"]["param"])].append(r)
+            sweeps[(r["method"], r["env"], _section(r), r["sweep"]["param"])].append(r)
     grid = _main_runs(records)
     out = []
     for (method, env, budget, param), recs in sorted(sweeps.items()):
@@ -385,7 +447,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
         default = spec_noise_std(env) if param == "noise_std" else None
         if default is not None:
             points += [(default, "env spec", r) for r in grid
-                       if (r["method"], r["env"], r["budget"]) == (method, env, budget)]
+                       if (r["method"], r["env"], _section(r)) == (method, env, budget)]
         by_x = defaultdict(list)
         for x, src, r in points:
             by_x[(x, src)].append(r)
@@ -399,7 +461,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
             episode_std = float(np.mean([r["eval"]["std"] for r in rs]))
             rows.append({"noise std": x, "score": scores.mean(), "err": scores.std() if over_seeds else episode_std,
                          "source": src, "runs": rs, "scores": scores, "episode std": episode_std})
-        same = [r for r in grid if r["env"] == env and r["budget"] == budget]
+        same = [r for r in grid if r["env"] == env and _section(r) == budget]
         refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
                 if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
         p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), refs, bars,
@@ -497,11 +559,26 @@ def budget_deviations(budgets: list[str]) -> list[str]:
     return out
 
 
-def build(results: Path, figures: Path) -> tuple[str, list[str]]:
+REPORTED_BUDGETS = ("quick", "paper")
+"""What `bench report` covers unless asked (`--budgets`): smoke numbers mean nothing (CI runs them)."""
+
+PROTOCOL_TEXT = {
+    "fixed": "protocol `fixed`: every episode lasts the env's full horizon and none terminates (seals' semantics: "
+             "CartPole pays +1 only while in bounds, Hopper/Walker2d their healthy bonus only while healthy, "
+             "BipedalWalker absorbs after a fall with reward 0), so a reward cannot score by keeping the agent "
+             "alive or by ending the episode",
+    "paper": "protocol `paper`: the envs as the paper ran them, episodes end when the agent fails, so any "
+             "positive reward pays for survival",
+}
+
+
+def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDGETS) -> tuple[str, list[str]]:
     import methods.solo_irl as solo
 
     got = collect(results)
-    budgets = [b for b in ("smoke", "quick", "paper") if any(r["budget"] == b for r in got.records)]
+    got.records = [r for r in got.records if r["budget"] in budgets]
+    sections = [(b, p) for b in budgets for p in ("fixed", "paper")
+                if any((r["budget"], r["protocol"]) == (b, p) for r in got.records)]
     parts = [
         "# Benchmark report", "",
         "Generated by `bench report` from the finished runs under `results/`; every number comes from a run "
@@ -512,11 +589,13 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
         "A seed varies reward learning, RL and evaluation; the expert and its demonstrations are the same for every "
         "seed (one expert per env), so the spread is over training runs, not over demonstration sets.", "",
     ]
-    if not budgets:
+    if not sections:
         parts += ["No finished runs yet: `bench run …` writes them.", ""]
-    for b in budgets:
-        parts += [f"## Budget `{b}`", "", "### Table 1", "", table1(got.records, b), ""]
-        if all(r["method"] in ("expert", "random") for r in got.records if r["budget"] == b):
+    for budget, protocol in sections:
+        b = section_of(budget, protocol)
+        parts += [f"## Budget `{budget}`, protocol `{protocol}`", "", f"Under the {PROTOCOL_TEXT[protocol]}.", "",
+                  "### Table 1", "", table1(got.records, b), ""]
+        if all(r["method"] in ("expert", "random") for r in got.records if _section(r) == b):
             parts += ["No method has finished at this budget yet (`bench status` shows the work in progress).", ""]
             continue
         cost, quality = cost_table(got.records, b), reward_quality(got.records, b)
@@ -562,16 +641,20 @@ def build(results: Path, figures: Path) -> tuple[str, list[str]]:
               "step count; experts use settings that reach expert level on this stack (score cards name them).", ""]
     if got.problems:
         parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
+    if got.superseded:
+        parts += ["## Superseded records", "", "Left out of every table: a later record of the same run counts.", "",
+                  *[f"- {p}" for p in got.superseded], ""]
     parts += ["## Library versions (of this report's process)", "", *[f"- {k}: {v}" for k, v in versions().items()],
               ""]
     return "\n".join(parts), got.problems
 
 
-def write_report(results: Path, out: Path, figures: Path | None = None) -> list[str]:
+def write_report(results: Path, out: Path, figures: Path | None = None,
+                 budgets: tuple[str, ...] = REPORTED_BUDGETS) -> list[str]:
     """Write REPORT.md (figures beside it under `figures`); returns the problems found (corrupted records)."""
     figures = figures or results / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    text, problems = build(results, figures)
+    text, problems = build(results, figures, budgets)
     text = text.replace(FIGDIR, Path(os.path.relpath(figures.resolve(), out.parent.resolve())).as_posix())
     atomic_write(out, lambda p: p.write_text(text))
     return problems

@@ -16,15 +16,43 @@ def seed_means(records: list[dict]) -> dict[tuple[str, str], dict[int, float]]:
     return out
 
 
+def reference_scores(records: list[dict]) -> tuple[dict[str, tuple[float, float]], dict[str, str]]:
+    """env → (expert, random), each the env's mean over seeds of its reference row, where expert > random; and
+    env → why not, for the envs where it cannot normalise (a row missing, or an expert no better than random,
+    which would flip or blow up every normalised score)."""
+    means = seed_means(records)
+    ends: dict[str, tuple[float, float]] = {}
+    unusable: dict[str, str] = {}
+    for env in sorted({env for (_, env) in means}):
+        if ("expert", env) not in means or ("random", env) not in means:
+            unusable[env] = "no expert or no random row"
+            continue
+        expert = float(np.mean(list(means[("expert", env)].values())))
+        random = float(np.mean(list(means[("random", env)].values())))
+        if expert <= random:
+            unusable[env] = f"expert {expert:.2f} ≤ random {random:.2f}"
+        else:
+            ends[env] = (expert, random)
+    return ends, unusable
+
+
+def normalise(score: float, ends: tuple[float, float]) -> float:
+    """(score − random) / (expert − random): expert 1, random 0."""
+    expert, random = ends
+    return (score - random) / (expert - random)
+
+
 def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
-    """(score − random) / (expert − random) per env and seed; expert and random are each env's mean over seeds.
+    """(score − random) / (expert − random) per run (a seed's mean return on one env), where expert and random
+    are that env's means over their seeds (`reference_scores`; envs where expert ≤ random are left out).
 
     Returns method → array (seeds × envs) and method → those envs: the envs (with an expert and a random row)
     where the method ran, and the seeds it ran on all of them (a rectangle, as rliable's bootstrap needs). Rows
     of methods that cover different envs are therefore not comparable; the report says which envs each covers.
     """
     means = seed_means(records)
-    envs = sorted({env for (m, env) in means if m == "expert"} & {env for (m, env) in means if m == "random"})
+    ends, _ = reference_scores(records)
+    envs = sorted(ends)
     methods = sorted({m for (m, _) in means} - {"expert", "random"})
     out: dict[str, np.ndarray] = {}
     covered: dict[str, list[str]] = {}
@@ -35,13 +63,27 @@ def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], dict[str, li
         seeds = sorted(set.intersection(*(set(means[(m, e)]) for e in usable)))
         if not seeds:
             continue
-        cols = []
-        for e in usable:
-            expert = np.mean(list(means[("expert", e)].values()))
-            random = np.mean(list(means[("random", e)].values()))
-            cols.append([(means[(m, e)][s] - random) / (expert - random) for s in seeds])
+        cols = [[normalise(means[(m, e)][s], ends[e]) for s in seeds] for e in usable]
         out[m], covered[m] = np.array(cols).T, usable
     return out, covered
+
+
+def auc_score_rank_correlation(records: list[dict], auc_key: str = "auc_reward_expert_vs_random"
+                               ) -> tuple[float, int] | None:
+    """Spearman's ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's
+    normalised score, with the number of runs; None with fewer than 3 runs or no spread. A protocol that ranks
+    rewards shows ρ clearly above 0: a reward that ranks expert states higher makes RL score higher."""
+    from scipy import stats as sps
+
+    ends, _ = reference_scores(records)
+    pairs = [(r["diagnostics"][auc_key], normalise(float(r["eval"]["mean"]), ends[r["env"]])) for r in records
+             if r["env"] in ends and isinstance(r.get("diagnostics", {}).get(auc_key), int | float)]
+    if len(pairs) < 3:
+        return None
+    auc, score = np.array(pairs).T
+    if np.ptp(auc) == 0 or np.ptp(score) == 0:
+        return None
+    return float(sps.spearmanr(auc, score).statistic), len(pairs)
 
 
 def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, tuple]]:

@@ -11,6 +11,8 @@ import subprocess
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from datetime import datetime, timezone
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -105,6 +107,36 @@ def git_commit() -> str | None:
         return res.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None
+
+
+def git_dirty() -> bool | None:
+    """Whether the package's git tree has uncommitted changes to tracked files (None outside a git checkout):
+    a record's commit names its code only where this is False."""
+    try:
+        res = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, check=True,
+            cwd=Path(__file__).resolve().parent,
+        )
+        return bool(res.stdout.strip())
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+@cache
+def _code_provenance() -> tuple[str | None, bool | None]:
+    return git_commit(), git_dirty()
+
+
+def attempt() -> dict[str, Any]:
+    """Who ran this attempt at a job: the code's commit, whether its tree was dirty, and when it started. The
+    commit and dirty flag are read once per process, at its first attempt: the code a process runs is what it
+    imported then, whatever is edited in the tree while it runs."""
+    commit, dirty = _code_provenance()
+    return {"git_commit": commit, "git_dirty": dirty, "started_at": utc_now()}
 
 
 def run_dir(results: Path, method: str, env_id: str, budget: str, seed: int, cfg_hash: str) -> Path:

@@ -9,6 +9,8 @@
 Variable horizons: CartPole, Hopper, Walker2d and BipedalWalker end episodes early. imitation refuses that unless
 `allow_variable_horizon=True`, because episode length then leaks information: a discriminator reward that is
 positive on average pays the generator to survive (Kostrikov et al. 2019) — compare with the `constant` control.
+Under the `fixed` protocol every episode lasts the full horizon, so imitation runs with its check on
+(`allow_variable_horizon=False`) whatever the config says: a variable-length episode there is a bug.
 Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs,
 demo batch 1024, 8 discriminator updates a round); its tuned MuJoCo runs use 10⁷ steps.
 """
@@ -82,7 +84,7 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
         venv=venv,
         gen_algo=learner,
         reward_net=reward_net,
-        allow_variable_horizon=cfg.allow_variable_horizon,
+        allow_variable_horizon=cfg.allow_variable_horizon and not task.spec.is_fixed_horizon,
         log_dir=str(workdir or "."),
         custom_logger=imit_logger.configure(str(workdir) if workdir else None, ["csv"]),
     )

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from bench.envs import BENCHMARK_ENVS, LabelNoise, NormalNoise, get_spec, resolve_envs
@@ -56,3 +57,89 @@ def test_healthy_reward_is_what_the_env_pays_for_every_step_but_the_last(env_id)
         steps += 1
     assert terminated  # random actions fall well within 200 steps
     assert survive == pytest.approx(spec.healthy_reward * (steps - 1))
+
+
+# --- the fixed-horizon protocol: every episode lasts the horizon, no termination reaches the agent -------------
+
+HORIZON = {"CartPole-v1": 500, "BipedalWalker-v3": 1600, "Hopper-v5": 1000, "Walker2d-v5": 1000}
+
+
+def _random_episode(spec, seed: int = 0, steps: int | None = None):
+    """Random actions until the env says the episode is over; (rewards, terminated flags, infos, obs, truncated)."""
+    env = spec.make()
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    rewards, terms, infos, observations = [], [], [], [obs]
+    truncated = False
+    while not truncated and (steps is None or len(rewards) < steps):
+        obs, r, terminated, truncated, info = env.step(env.action_space.sample())
+        rewards.append(float(r))
+        terms.append(bool(terminated))
+        infos.append(info)
+        observations.append(obs)
+        if terminated:
+            break
+    env.close()
+    return rewards, terms, infos, observations, truncated
+
+
+@pytest.mark.parametrize("env_id", BENCHMARK_ENVS)
+def test_fixed_protocol_lasts_the_full_horizon_without_termination(env_id):
+    spec = get_spec(env_id).under("fixed")
+    rewards, terms, _, _, truncated = _random_episode(spec)
+    assert len(rewards) == HORIZON[env_id]
+    assert truncated and not any(terms)
+    assert not spec.ends_early
+    paper = get_spec(env_id)
+    assert paper.ends_early
+    assert len(_random_episode(paper)[0]) < HORIZON[env_id]  # a random policy fails early under `paper`
+
+
+def test_fixed_cartpole_pays_one_only_within_bounds():
+    spec = get_spec("CartPole-v1").under("fixed")
+    rewards, _, _, obs, _ = _random_episode(spec)
+    x = np.array([o[0] for o in obs[1:]])
+    theta = np.array([o[2] for o in obs[1:]])
+    in_bounds = (np.abs(x) < 2.4) & (np.abs(theta) < 12 * 2 * np.pi / 360)
+    assert np.array_equal(np.array(rewards), in_bounds.astype(float))
+    assert 0 < sum(rewards) < 100  # the random pole falls, and stays fallen: it earns nothing after
+
+
+@pytest.mark.parametrize("env_id", ["Hopper-v5", "Walker2d-v5"])
+def test_fixed_mujoco_pays_the_healthy_bonus_only_while_healthy(env_id):
+    spec = get_spec(env_id).under("fixed")
+    env = spec.make()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    healthy_steps = unhealthy_steps = 0
+    for _ in range(HORIZON[env_id]):
+        *_, terminated, truncated, info = env.step(env.action_space.sample())
+        assert not terminated
+        healthy = env.unwrapped.is_healthy
+        assert info["reward_survive"] == (spec.healthy_reward if healthy else 0.0)
+        healthy_steps += healthy
+        unhealthy_steps += not healthy
+    assert healthy_steps > 0 and unhealthy_steps > 0  # both cases exercised
+
+
+def test_fixed_bipedal_walker_absorbs_after_a_fall():
+    spec = get_spec("BipedalWalker-v3").under("fixed")
+    paper_rewards, paper_terms, _, paper_obs, _ = _random_episode(get_spec("BipedalWalker-v3"))
+    assert paper_terms[-1]  # the random walker falls (reward -100 on that step)
+    fall = len(paper_rewards)
+    rewards, _, _, obs, _ = _random_episode(spec)
+    # Same seed, same actions: identical up to the fall, then the terminal observation repeated with reward 0.
+    np.testing.assert_allclose(rewards[:fall], paper_rewards)
+    np.testing.assert_allclose(obs[fall], paper_obs[-1])
+    assert all(r == 0.0 for r in rewards[fall:])
+    for o in obs[fall + 1:]:
+        np.testing.assert_array_equal(o, obs[fall])
+
+
+def test_fixed_protocol_spaces_and_unknown_protocol():
+    cart = get_spec("CartPole-v1")
+    assert cart.spaces[0].high[2] == pytest.approx(0.4189, abs=1e-3)
+    assert cart.under("fixed").spaces[0].high[2] == pytest.approx(np.pi)  # seals: a fallen pole is observable
+    assert get_spec("Pendulum-v1").under("fixed").make() is not None  # any id with a time limit works
+    with pytest.raises(BenchError, match="unknown protocol 'nope'"):
+        cart.under("nope")

@@ -2,18 +2,21 @@ import json
 
 import pytest
 
-from bench.report import beyond_survival, build, reward_quality, terminated_fraction, write_report
+from bench.report import beyond_survival, build, collect, reward_quality, terminated_fraction, write_report
 
 
-def _text(root):
-    return build(root, root / "figures")[0]
+def _text(root, budgets=("quick", "paper")):
+    return build(root, root / "figures", budgets)[0]
 
 
-def _record(root, method, env, seed, mean, budget="quick"):
-    path = root / "runs" / method / env / budget / f"seed{seed}-x" / "record.json"
+def _record(root, method, env, seed, mean, budget="quick", protocol=None, **extra):
+    path = root / "runs" / method / env / budget / f"seed{seed}-{protocol or 'x'}" / "record.json"
     path.parent.mkdir(parents=True)
-    path.write_text(json.dumps({"method": method, "env": env, "seed": seed, "budget": budget,
-                                "eval": {"mean": mean, "std": 0.0, "n_episodes": 10}}))
+    rec = {"method": method, "env": env, "seed": seed, "budget": budget,
+           "eval": {"mean": mean, "std": 0.0, "n_episodes": 10}, **extra}
+    if protocol is not None:  # records made before the protocol was an axis have no such field
+        rec["protocol"] = protocol
+    path.write_text(json.dumps(rec))
 
 
 def test_table_shows_numbers_dashes_and_paper(tmp_path):
@@ -58,19 +61,68 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     for v in (0.01, 0.1):
         run_job(Job("solo-irl", "CartPole-v1", 0), inputs, tmp_path, sweep={"param": "noise_std", "value": v})
     out = tmp_path / "REPORT.md"
-    assert write_report(tmp_path, out) == []
+    assert write_report(tmp_path, out, budgets=("smoke",)) == []
     text = out.read_text()
     solo = next(r for r in records if r["method"] == "solo-irl")
     row = next(line for line in text.splitlines() if line.startswith("| solo-irl |"))
     assert f"| {solo['eval']['mean']:.2f} (n=1×3) |" in row and "449.11" in row
-    normalised = [line for line in text.split("### Normalised scores")[1].splitlines() if line.startswith("| solo")]
-    assert normalised and "[–]" in normalised[0]  # one seed: no bootstrap interval
+    section = text.split("### Normalised scores")[1].split("###")[0]
+    normalised = [line for line in section.splitlines() if line.startswith("| solo")]
+    refs = {r["method"]: r["eval"]["mean"] for r in collect(tmp_path).records if r["method"] in ("expert", "random")}
+    if refs["expert"] > refs["random"]:
+        assert normalised and "[–]" in normalised[0]  # one seed: no bootstrap interval
+        assert (tmp_path / "figures" / "profile-smoke.png").exists()
+    else:  # a smoke expert (3000 steps) can score below random: then no number, and the reason
+        assert not normalised and f"expert {refs['expert']:.2f} ≤ random {refs['random']:.2f}" in section
     assert "Survival-bias control" in text and "Fig. 8" in text
     figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert {"dynamics-smoke-CartPole-v1.png", "states-smoke-CartPole-v1.png",
-            "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png", "profile-smoke.png",
+            "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png",
             "sweep-solo-irl-CartPole-v1-smoke.png", "lifts-smoke-CartPole-v1.png"} <= figures
     assert "](figures/dynamics-smoke-CartPole-v1.png)" in text
+
+
+def test_smoke_runs_stay_out_of_the_report_unless_asked(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)
+    _record(tmp_path, "bc", "CartPole-v1", 0, 17.0, budget="smoke")
+    assert "Budget `smoke`" not in _text(tmp_path) and "17.00" not in _text(tmp_path)
+    assert "17.00 (n=1×10)" in _text(tmp_path, budgets=("smoke",))
+
+
+def test_each_protocol_gets_its_own_table_fixed_first(tmp_path):
+    _record(tmp_path, "constant", "CartPole-v1", 0, 500.0)  # an old record: the paper protocol
+    _record(tmp_path, "constant", "CartPole-v1", 0, 8.3, protocol="fixed")
+    text = _text(tmp_path)
+    fixed, paper = text.index("## Budget `quick`, protocol `fixed`"), text.index("## Budget `quick`, protocol `paper`")
+    assert fixed < paper
+    assert "8.30 (n=1×10)" in text[fixed:paper] and "500.00" not in text[fixed:paper]
+    assert "500.00 (n=1×10)" in text[paper:] and "8.30" not in text[paper:]
+    assert "acceptance test" in text[fixed:paper] and "Survival-bias control" in text[paper:]
+
+
+def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path):
+    _record(tmp_path, "expert", "CartPole-v1", 0, 17.0)
+    _record(tmp_path, "random", "CartPole-v1", 0, 19.67)
+    _record(tmp_path, "bc", "CartPole-v1", 0, 15.0)
+    text = _text(tmp_path)
+    assert "expert 17.00 ≤ random 19.67" in text
+    assert "| bc | CartPole-v1 |" not in text.split("### Normalised scores")[-1]
+
+
+def test_rank_correlation_of_auc_and_score():
+    from bench.stats import auc_score_rank_correlation
+
+    def run(m, seed, mean, auc=None):
+        return {"method": m, "env": "A", "seed": seed, "eval": {"mean": mean},
+                "diagnostics": {} if auc is None else {"auc_reward_expert_vs_random": auc}}
+
+    refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
+    agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
+    assert auc_score_rank_correlation(refs + agreeing) == (pytest.approx(1.0), 4)
+    flipped = [run(r["method"], r["seed"], 100.0 - r["eval"]["mean"], r["diagnostics"]["auc_reward_expert_vs_random"])
+               for r in agreeing]
+    assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
+    assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
 
 
 def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
@@ -198,3 +250,14 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps(stands_still))
     assert "| solo-irl | 3.00 (n=1×2) | 1000 |" in _text(tmp_path)
+
+
+def test_two_records_of_one_run_count_once_the_later_one(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)  # made before `finished_at` was logged: the older
+    _record(tmp_path, "bc", "CartPole-v1", 0, 300.0, protocol="paper", finished_at="2026-12-15T20:00:00+00:00")
+    got = collect(tmp_path)
+    assert [r["eval"]["mean"] for r in got.records] == [300.0]
+    assert not got.problems
+    assert len(got.superseded) == 1 and "seed0-x" in got.superseded[0] and "superseded by" in got.superseded[0]
+    bc = next(line for line in _text(tmp_path).splitlines() if line.startswith("| bc |"))
+    assert "300.00 (n=1×10)" in bc  # the table and every other section read the same one record
