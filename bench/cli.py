@@ -70,6 +70,18 @@ def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: st
     return load_budget(name, overrides)
 
 
+def _writable(results: Path) -> Path:
+    """The results directory, created if missing; one clear line if it cannot be (before any work starts)."""
+    try:
+        results.mkdir(parents=True, exist_ok=True)
+        probe = results / ".write-check"
+        probe.touch()
+        probe.unlink()
+    except OSError as e:
+        raise BenchError(f"results directory {results} cannot be written: {e.strerror or e}") from None
+    return results
+
+
 def _seeds(arg: str) -> list[int]:
     try:
         seeds = [int(s) for s in arg.split(",") if s.strip()]
@@ -153,6 +165,8 @@ def run(
     method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
     if demos is not None and len(env_ids) != 1:
         raise BenchError("--demos gives demonstrations for one env: pass exactly one --envs id")
+    if not dry_run:
+        _writable(results)
     if dry_run:
         table = Table("job", "stages", "work")
         for row in estimate(method_names, env_ids, seed_list, b):
@@ -226,9 +240,10 @@ def sweep(
         values = [float(v) for v in raw.split(",") if v.strip()]
     except ValueError:
         raise BenchError(f"--param values must be numbers, got '{raw}'") from None
-    inputs = prepare(env, _budget(budget, config, set_, protocol), results)
+    seed_list = _seeds(seeds)
+    inputs = prepare(env, _budget(budget, config, set_, protocol), _writable(results))
     for value in values:
-        for seed in _seeds(seeds):
+        for seed in seed_list:
             rec = run_job(Job(method, env, seed), inputs, results, sweep={"param": field, "value": value})
             console.print(f"{method} {env} {field}={value:g} seed {seed}: {rec['eval']['mean']:.2f}")
 
@@ -254,7 +269,7 @@ def demos_cmd(
         summary = demos_mod.summary(demos_mod.load(check, spec))
         console.print(f"{check}: valid for {env} ({b.protocol} protocol): {summary}")
         return
-    inputs = prepare(env, b, results)
+    inputs = prepare(env, b, _writable(results))
     console.print(f"expert demos ({inputs.demos_source}): {demos_mod.summary(inputs.demos)}")
     console.print(f"random baseline: {demos_mod.summary(baseline(inputs, results))}")
     console.print(f"held-out expert episodes: {demos_mod.summary(held_out_expert(inputs, results))}")
@@ -277,7 +292,7 @@ def experts_train(
     spec = get_spec(env)
     b = _budget(budget, config, set_).for_env(env)
     key = expert_key(spec, b, seed)
-    card = train_expert(key, results, b.eval_episodes or spec.eval_episodes, progress=not quiet())
+    card = train_expert(key, _writable(results), b.eval_episodes or spec.eval_episodes, progress=not quiet())
     _print_cards([card])
 
 

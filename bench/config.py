@@ -29,12 +29,13 @@ C = TypeVar("C")
 
 @dataclass(frozen=True)
 class Budget:
-    """How much compute each pipeline stage gets. 0 means "the env spec's value" (paper settings)."""
+    """How much compute each pipeline stage gets. A field left out (None) takes the env spec's value (the paper's
+    settings); a value that makes no sense (0 episodes, negative steps) is rejected when the budget is built."""
 
     name: str
     description: str = ""
-    expert_timesteps: int = 0
-    """Expert training steps; 0: the env spec's (expert level)."""
+    expert_timesteps: int | None = None
+    """Expert training steps; None: the env spec's (expert level)."""
     expert_seed: int = 0
     protocol: Literal["paper", "fixed"] = "paper"
     """How episodes end (`bench.envs.PROTOCOLS`): `paper` as the paper ran the envs, `fixed` at the full horizon
@@ -43,16 +44,25 @@ class Budget:
     """Expert demonstration episodes given to every method."""
     baseline_episodes: int = 50
     """Uniform-random-policy episodes (LogReg-IRL's baseline trajectories)."""
-    eval_episodes: int = 0
-    """Evaluation episodes per policy; 0: the env spec's (1000, as in the paper)."""
-    rl_timesteps: int = 0
-    """RL steps on a learned reward; 0: the env spec's (paper Tables 2–3)."""
+    eval_episodes: int | None = None
+    """Evaluation episodes per policy; None: the env spec's (1000, as in the paper)."""
+    rl_timesteps: int | None = None
+    """RL steps on a learned reward; None: the env spec's (paper Tables 2–3)."""
     expert_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Overrides of the expert's hyperparameters, by algorithm: {"TD3": {"batch_size": 64}}."""
     rl_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Overrides of the RL-on-learned-reward hyperparameters, by algorithm."""
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     envs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("expert_timesteps", "eval_episodes", "rl_timesteps", "demo_episodes", "baseline_episodes"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                spec = " or left out (the env spec's value)" if name in _SPEC_VALUED else ""
+                raise BenchError(f"budget '{self.name}': {name} must be a positive integer{spec}, got {value}")
+        if self.expert_seed < 0:
+            raise BenchError(f"budget '{self.name}': expert_seed must be non-negative, got {self.expert_seed}")
 
     def for_env(self, env_id: str) -> Budget:
         """This budget with the env's own overrides applied."""
@@ -65,6 +75,9 @@ class Budget:
 
     def method_overrides(self, method: str) -> Mapping[str, Any]:
         return self.methods.get(method, {})
+
+
+_SPEC_VALUED = ("expert_timesteps", "eval_episodes", "rl_timesteps")
 
 
 def _as_dict(budget: Budget) -> dict[str, Any]:
@@ -141,12 +154,19 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
     if hint is Any:
         return value
     if origin in (typing.Union, types.UnionType):
+        arms = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(arms) == 1:  # Optional: None, or what the one other arm accepts (with its message)
+            return None if value is None else _coerce(value, arms[0], where)
         for arm in typing.get_args(hint):
             try:
                 return _coerce(value, arm, where)
             except BenchError:
                 continue
         raise BenchError(f"{where} expects {hint}, got {value!r}")
+    if hint is type(None):
+        if value is not None:
+            raise BenchError(f"{where} expects nothing, got {value!r}")
+        return value
     if origin is typing.Literal:
         if value not in typing.get_args(hint):
             raise BenchError(f"{where} must be one of {typing.get_args(hint)}, got {value!r}")

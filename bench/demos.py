@@ -121,6 +121,13 @@ def load(path: Path, spec: EnvSpec) -> Demonstrations:
     where = str(path)
     if not path.exists():
         raise BenchError(f"{where}: demonstrations file not found")
+    if path.is_dir():
+        raise BenchError(f"{where}: is a directory, not a .npz file")
+    with open(path, "rb") as fh:
+        head = fh.read(6)
+    if not head.startswith(b"PK"):  # np.load would read a .npy or text file as something else, not as a .npz
+        kind = "a single .npy array" if head == b"\x93NUMPY" else "not a zip archive"
+        raise BenchError(f"{where}: not a .npz file ({kind}); save named arrays with numpy.savez")
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -182,11 +189,13 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
             )
     for name in ("obs", "next_obs", "acts", "rewards"):
         arr = getattr(d, name)
-        if not np.issubdtype(arr.dtype, np.number):
-            raise BenchError(f"{where}: array '{name}' is not numeric ({arr.dtype})")
+        if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+            raise BenchError(f"{where}: array '{name}' is not real-valued numeric ({arr.dtype})")
         if not np.all(np.isfinite(arr)):
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0])
             raise BenchError(f"{where}: array '{name}' has NaN or inf values (first at transition {bad})")
+    for name in ("obs", "next_obs"):
+        _check_bounds(getattr(d, name), obs_space, f"{where}: {name}", spec)
     if isinstance(act_space, gym.spaces.Box) and (
         np.any(d.acts < act_space.low - 1e-6) or np.any(d.acts > act_space.high + 1e-6)
     ):
@@ -195,7 +204,8 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
     if lengths.ndim != 1 or len(lengths) == 0 or not np.issubdtype(lengths.dtype, np.integer):
         raise BenchError(f"{where}: episode_lengths must be a non-empty integer array")
     if np.any(lengths <= 0):
-        raise BenchError(f"{where}: episode {int(np.flatnonzero(lengths <= 0)[0])} has length 0")
+        i = int(np.flatnonzero(lengths <= 0)[0])
+        raise BenchError(f"{where}: episode {i} has length {int(lengths[i])} (lengths must be positive)")
     if int(lengths.sum()) != n:
         raise BenchError(f"{where}: episode_lengths sum to {int(lengths.sum())}, there are {n} transitions")
     ends = np.cumsum(lengths) - 1
@@ -206,6 +216,20 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
     chained = mid[:-1]
     if np.any(d.next_obs[:-1][chained] != d.obs[1:][chained]):
         raise BenchError(f"{where}: next_obs[t] != obs[t+1] inside an episode (transitions out of order?)")
+
+
+def _check_bounds(arr: np.ndarray, space: gym.Space, where: str, spec: EnvSpec) -> None:
+    """Observations outside the env's observation-space bounds (e.g. CartPole's θ beyond ±0.418) are not states
+    of this env: name the first dimension and transition that leaves them."""
+    if not isinstance(space, gym.spaces.Box):
+        return
+    flat = arr.reshape(len(arr), -1)
+    low, high = space.low.ravel(), space.high.ravel()
+    outside = (flat < low - 1e-6) | (flat > high + 1e-6)
+    if outside.any():
+        t, dim = (int(i[0]) for i in np.nonzero(outside))
+        raise BenchError(f"{where} dimension {dim} is {flat[t, dim]:.4g} at transition {t}, outside {spec.env_id}'s "
+                         f"observation bounds [{low[dim]:.4g}, {high[dim]:.4g}] ({spec.protocol} protocol)")
 
 
 def summary(d: Demonstrations) -> dict:

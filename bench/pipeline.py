@@ -237,7 +237,8 @@ def _rl_key(method, inputs: Inputs) -> dict:
     if method.returns == "policy" and inputs.budget.protocol != "paper":
         return {}
     budget = inputs.budget
-    return {"rl_timesteps": budget.rl_timesteps,
+    # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys.
+    return {"rl_timesteps": budget.rl_timesteps or 0,
             "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams)}
 
 

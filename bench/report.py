@@ -541,6 +541,15 @@ def deviations(records: list[dict]) -> list[str]:
     return budget_deviations(sorted({r["budget"] for r in records})) + lines
 
 
+def dirty_runs(records: list[dict], results: Path) -> list[str]:
+    """Runs an attempt of which ran code with uncommitted changes: their commit does not name all of their code."""
+    dirty = sorted(str(r["_dir"].relative_to(results)) for r in records if r.get("git_dirty"))
+    if not dirty:
+        return []
+    return ["**Runs made from a tree with uncommitted changes** (the recorded commit does not name all of their "
+            f"code; `attempts` in each record says which attempt): {', '.join(f'`{d}`' for d in dirty)}.", ""]
+
+
 def budget_deviations(budgets: list[str]) -> list[str]:
     """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...)."""
     from bench.config import load_budget
@@ -635,6 +644,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     parts += ["## Deviations from the paper", "",
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
               *(deviations(got.records) or ["- none"]), "",
+              *dirty_runs(got.records, results),
               "SOLO-IRL ambiguities the paper leaves open, each a named config field (methods/solo_irl.py):", "",
               "> Ambiguities " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), "",
               "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3) at the budget's "

@@ -14,7 +14,8 @@ Ambiguities the paper leaves open, each resolved by a named config field (listed
 `d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample),
 `rec_weight` (1), dropout as drop probability after each layer, `gen_hidden`/`gen_latent` (encoder and decoder
 are three-layer MLPs of unstated width), one noise draw shared by R2 and R3, D step before G step, f in eval
-mode once frozen, `normalize_obs` (off: raw observations).
+mode once frozen, `normalize_obs` (off: raw observations), and the leaky-ReLU slope (PyTorch's default 0.01 here;
+the paper names none; Chainer, which the paper's RL library was built on, defaults to 0.2).
 """
 
 from __future__ import annotations

@@ -45,8 +45,23 @@ def _bad_demos(tmp_path, cartpole_demos, kind):
         arrays["next_obs"][3, 1] = np.nan
     elif kind == "empty-episode":
         arrays["episode_lengths"] = np.array([0, *arrays["episode_lengths"]])
+    elif kind == "negative-length":
+        n = int(arrays["episode_lengths"].sum())
+        arrays["episode_lengths"] = np.array([-5, n + 5])
+    elif kind == "complex":
+        arrays["obs"] = arrays["obs"].astype(np.complex64)
+    elif kind == "out-of-bounds":
+        arrays["obs"] = arrays["obs"].copy()
+        arrays["obs"][0, 2] = 1e30  # θ: CartPole-v1's observation space bounds it to ±0.418
     elif kind == "pickle":
         arrays["acts"] = np.array([None] * len(cartpole_demos), dtype=object)
+    elif kind == "npy":
+        np.save(path.with_suffix(".npy"), arrays["obs"])
+        path.with_suffix(".npy").rename(path)  # a user's obs.npy under any name
+        return path
+    elif kind == "text":
+        path.write_text("obs,next_obs\n0.1,0.2\n")
+        return path
     with open(path, "wb") as fh:
         np.savez(fh, allow_pickle=True, **arrays)
     if kind == "truncated":
@@ -61,6 +76,13 @@ BAD = {
     "bad seeds": (["run", "--seeds", "0,x"], "--seeds"),
     "unknown field": (["run", "--set", "eval_episodez=3"], "unknown field"),
     "expert missing": (["experts", "eval", "CartPole-v1"], "no expert at"),
+    "seed twice": (["run", "--seeds", "0,0"], "lists a seed twice"),
+    "negative steps": (["run", "--methods", "constant", "--set", "rl_timesteps=-5"],
+                       "rl_timesteps must be a positive integer"),
+    "zero episodes": (["run", "--set", "eval_episodes=0"], "eval_episodes must be a positive integer or left out"),
+    "a string for steps": (["run", "--set", "rl_timesteps=many"], "field 'rl_timesteps' expects"),
+    "unknown protocol": (["run", "--protocol", "endless"], "protocol"),
+    "report budget": (["report", "--budgets", "huge"], "unknown budget(s) huge"),
 }
 
 
@@ -84,9 +106,23 @@ def test_config_that_does_not_parse(tmp_path, results):
     assert _snapshot(results) == before
 
 
+def test_results_directory_that_cannot_be_created(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    for args in (["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke"],
+                 ["demos", "CartPole-v1", "--budget", "smoke"], ["experts", "train", "CartPole-v1", "--budget", "smoke"]):
+        res = runner.invoke(app, [*args, "--results", str(blocker / "results")])
+        assert res.exit_code == 2, res.output
+        assert "cannot be written" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert blocker.read_text() == "not a directory"
+
+
 @pytest.mark.parametrize("kind, message", [
     ("shape", "obs has shape"), ("nan", "NaN or inf"), ("empty-episode", "has length 0"),
+    ("negative-length", "episode 0 has length -5"), ("complex", "'obs' is not real-valued"),
+    ("out-of-bounds", "obs dimension 2 is 1e+30 at transition 0, outside CartPole-v1's observation bounds"),
     ("pickle", "pickle"), ("truncated", "truncated or corrupt"),
+    ("npy", "not a .npz file (a single .npy array)"), ("text", "not a .npz file (not a zip archive)"),
 ])
 def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, message):
     path = _bad_demos(tmp_path, cartpole_demos, kind)
@@ -96,6 +132,15 @@ def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, messa
     assert res.exit_code == 2, res.output
     assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert _snapshot(results) == before  # failed before training any expert
+    check = runner.invoke(app, ["demos", "CartPole-v1", "--check", str(path), "--results", str(results)])
+    assert check.exit_code == 2 and message in check.stderr and len(check.stderr.strip().splitlines()) == 1
+
+
+def test_check_accepts_a_plain_npy_name_only_as_an_error(tmp_path, results):
+    obs = tmp_path / "obs.npy"
+    np.save(obs, np.zeros((3, 4), dtype=np.float32))
+    res = runner.invoke(app, ["demos", "CartPole-v1", "--check", str(obs), "--results", str(results)])
+    assert res.exit_code == 2 and "a single .npy array" in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
 def test_list_shows_needs():

@@ -261,3 +261,23 @@ def test_two_records_of_one_run_count_once_the_later_one(tmp_path):
     assert len(got.superseded) == 1 and "seed0-x" in got.superseded[0] and "superseded by" in got.superseded[0]
     bc = next(line for line in _text(tmp_path).splitlines() if line.startswith("| bc |"))
     assert "300.00 (n=1×10)" in bc  # the table and every other section read the same one record
+
+
+def test_runs_from_a_dirty_tree_are_named(tmp_path):
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, git_dirty=True)
+    _record(tmp_path, "bc", "CartPole-v1", 1, 480.0, git_dirty=False)
+    text = _text(tmp_path)
+    line = next(line for line in text.splitlines() if "uncommitted changes" in line)
+    assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line
+
+
+def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):
+    import dataclasses
+
+    from methods.solo_irl import SoloIRLConfig
+
+    cfg = {**dataclasses.asdict(SoloIRLConfig()), "amp": "bf16", "dropout_masks": "bits16"}
+    cfg = {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}
+    _record(tmp_path, "solo-irl", "CartPole-v1", 0, 9.34, budget="paper", config={"method": cfg})
+    line = next(line for line in _text(tmp_path).splitlines() if line.startswith("- `paper` / solo-irl:"))
+    assert "`amp` = bf16" in line and "`dropout_masks` = bits16" in line and "hidden" not in line

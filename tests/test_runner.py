@@ -113,3 +113,25 @@ def test_ray_executor_matches_process_executor(tmp_path):
     assert a.keys() == b.keys() and len(a) == 8
     for key in a:
         assert a[key]["returns"] == b[key]["returns"], key
+
+
+def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
+    """A killed run's attempts survive in its work/ beside the checkpoints; the record keeps them all."""
+    from bench.pipeline import ATTEMPTS, Job, run_job
+    from bench.store import git_commit, git_dirty
+
+    budget = load_budget("smoke")
+    inputs = prepare("CartPole-v1", budget, tmp_path)
+    first = run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path)
+    assert len(first["attempts"]) == 1 and first["git_commit"] == git_commit()
+    assert first["git_dirty"] == git_dirty() and first["finished_at"] >= first["attempts"][0]["started_at"]
+    # The same job again, as a rerun after a kill: an earlier attempt (another commit) waits in work/.
+    run = next((tmp_path / "runs" / "constant").glob("*/*/*"))
+    (run / "record.json").unlink()
+    earlier = {"git_commit": "0" * 40, "git_dirty": True, "started_at": "2026-01-01T00:00:00+00:00"}
+    (run / "work").mkdir()
+    (run / "work" / ATTEMPTS).write_text(json.dumps([earlier]))
+    again = run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path)
+    assert again["attempts"][0] == earlier and len(again["attempts"]) == 2
+    assert again["git_dirty"] is True  # any dirty attempt marks the run
+    assert again["git_commit"] == git_commit()  # the attempt that finished it
