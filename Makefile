@@ -7,7 +7,7 @@ BUDGET ?= quick
 SEEDS  ?= 0
 export BENCH_THREADS ?= 0
 
-.PHONY: setup bench test smoke report lint clean
+.PHONY: setup bench test test-fast mutants smoke report lint clean
 
 setup: $(STAMP)
 
@@ -27,6 +27,20 @@ bench: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# The maths, the reward wrapper, the statistics and the validators: a couple of minutes here.
+FAST_TESTS := tests/test_maths.py tests/test_wrapper.py tests/test_stats.py tests/test_irl.py tests/test_config.py \
+              tests/test_demos.py tests/test_envs.py
+test-fast: setup
+	$(BIN)/python -m pytest -q $(FAST_TESTS)
+
+# Mutation testing ([tool.mutmut] in pyproject.toml names the files and the tests); prints the killed share and
+# the surviving mutants. Long: hours on 2 cores for the whole set; `make mutants MUTANTS='bench.stats*'` for one
+# module.
+MUTANTS ?=
+mutants: setup
+	BENCH_THREADS=1 $(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
+	$(BIN)/python -m bench.mutation_summary
 
 smoke: setup
 	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke

@@ -46,22 +46,35 @@ def test_red_rewards_expert_pairs_above_random_ones(tmp_path, cartpole_demos):
 
 
 def test_red_target_network_stays_fixed(tmp_path, cartpole_demos):
+    """The target f is the random network it was initialised as, weight for weight, after the predictor trained
+    (RED's TF1 code also updated it through a variable-scope match)."""
+    from methods.red import _Features, _mlp
+
     red = get_method("red")
-    torch.manual_seed(0)
-    learned = red.fit(Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path), red.config_cls(epochs=1),
-                      3, RunLog())
-    target = learned.reward.target
-    assert not any(p.requires_grad for p in target.parameters())
+    cfg = red.config_cls(epochs=3)
+    learned = red.fit(Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path), cfg, 3, RunLog())
+    torch.manual_seed(3)  # what fit does before it builds the target, its first network
+    n_in = _Features(CART.spaces[1], cfg.state_only).dim(CART.obs_dim)
+    initial = _mlp(n_in, cfg.width, 4, cfg.out_dim)
+    trained = learned.reward.target.state_dict()
+    assert trained.keys() == initial.state_dict().keys()
+    assert all(torch.equal(v, trained[k]) for k, v in initial.state_dict().items())
+    assert not all(torch.equal(v, learned.reward.predictor.state_dict()[k])  # the predictor did train
+                   for k, v in _mlp(n_in, cfg.width, 1, cfg.out_dim).state_dict().items())
 
 
 def test_constant_control_learns_to_survive():
-    """+1 per step and CartPole's early termination: surviving is the whole task, no demonstrations needed."""
+    """+1 per step and CartPole's early termination: surviving is the whole task, no demonstrations needed. A
+    short PPO run on it keeps the pole up several times longer than a random policy does."""
+    from bench.policies import RandomPolicy
     from bench.rl import train_on_reward
 
     learned = get_method("constant").fit(None, get_method("constant").config_cls(), 0, RunLog())
-    short = train_on_reward(CART, learned.reward, timesteps=4096, seed=0)
-    assert short.env_steps >= 4096 and short.curve
-    assert evaluate(short.policy, CART, 3, seed=0).mean > 0
+    run = train_on_reward(CART, learned.reward, timesteps=20_000, seed=0)
+    assert run.env_steps >= 20_000 and run.curve
+    trained = evaluate(run.policy, CART, 10, seed=0)
+    random = evaluate(RandomPolicy(CART.spaces[1], 0), CART, 10, seed=0)
+    assert np.mean(trained.lengths) > 3 * np.mean(random.lengths), (trained.lengths, random.lengths)
 
 
 def test_env_reward_control_trains_on_the_env_reward():

@@ -6,6 +6,7 @@ import tempfile
 
 import numpy as np
 import pytest
+import torch
 from stable_baselines3 import TD3
 
 from bench import resumable
@@ -50,6 +51,12 @@ def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, al
     assert 0 < saved["num_timesteps"] <= steps // 2
     if algo.algo == "TD3":
         assert (ckpt / "replay_buffer.pkl").exists()
+    # The resume starts from the checkpoint's weights, not from a fresh network with the same seed.
+    saved_weights = resumable.load_agent(algo.algo, ckpt / "model.zip", device="cpu").policy.state_dict()
+    fresh_weights = resumable.build_agent(algo, make_env(spec, 1, 0), steps, 0, "cpu").policy.state_dict()
+    restored = resumable.resume_or_build(ckpt, algo, make_env(spec, 1, 0), steps, 0, "cpu").model
+    assert all(torch.equal(v, restored.policy.state_dict()[k]) for k, v in saved_weights.items())
+    assert not all(torch.equal(v, fresh_weights[k]) for k, v in saved_weights.items())
     run = train_on_reward(spec, _Survive(), steps, seed=0, algo=algo, checkpoint=ckpt)
     assert run.resumed_at == saved["num_timesteps"], "it continued from the checkpoint, not from step 0"
     assert run.env_steps >= steps

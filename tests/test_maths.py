@@ -1,0 +1,196 @@
+"""Known answers for the maths: each loss of Eqs. (15), (18), (22)–(25) and D2's logit (Eqs. 16–17) against a
+value computed by hand on a tiny batch, with every term made to matter (a swapped or dropped term fails); what
+each network of SOLO-IRL's stage loops is trained on; LogReg-IRL's batching and Eq. (11)'s correction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+from toy_tasks import ring, toy_spec
+
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.lmdp import StateReward, d2_logit
+from methods.logreg_irl import _CorrectedStateReward, _LabelledSampler, cross_entropy
+from methods.solo_irl import lsgan_d_loss, lsgan_g_loss, reconstruction
+
+CPU = torch.device("cpu")
+T = torch.tensor
+
+
+def _linear(weights: list[float], bias: float) -> nn.Module:
+    """s ↦ w·s + b, a network with a known output."""
+    net = nn.Linear(len(weights), 1)
+    with torch.no_grad():
+        net.weight.copy_(T([weights]))
+        net.bias.fill_(bias)
+    return net
+
+
+# ---- Eqs. (22)–(25): SOLO-IRL's losses ------------------------------------------------------------------------
+
+
+def test_eq22_discriminator_loss():
+    # ½E[(D(x) − 1)²] + ½E[D(x̃)²] = ½·(0.25 + 0.01)/2 + ½·(0.04 + 0.16)/2 = 0.065 + 0.05
+    assert lsgan_d_loss(T([0.5, 0.9]), T([0.2, 0.4])).item() == pytest.approx(0.115)
+    # the two classes are not interchangeable: swapped, the loss is ½·(0.64 + 0.36)/2 + ½·(0.25 + 0.81)/2
+    assert lsgan_d_loss(T([0.2, 0.4]), T([0.5, 0.9])).item() == pytest.approx(0.515)
+
+
+def test_eq23_generator_loss_pulls_fakes_toward_real():
+    # ½E[(D(x̃) − 1)²] = ½·(0.64 + 0.36)/2; the inverted objective ½E[D(x̃)²] would give 0.05
+    assert lsgan_g_loss(T([0.2, 0.4])).item() == pytest.approx(0.25)
+    d = T([0.2, 0.4], requires_grad=True)
+    lsgan_g_loss(d).backward()
+    assert (d.grad < 0).all()  # descending it raises D on the fakes
+
+
+def test_eq24_reconstruction_norm_per_sample():
+    target, fake = T([[0.0, 0.0], [1.0, 1.0]]), T([[3.0, 4.0], [1.0, 1.0]])
+    assert reconstruction(target, fake, "l2").item() == pytest.approx(2.5, abs=1e-5)  # mean(‖(3, 4)‖, 0)
+    assert reconstruction(target, fake, "squared").item() == pytest.approx(12.5)  # mean(25, 0)
+
+
+def test_eq25_and_eq22_make_each_term_matter_in_a_generator_step():
+    """The stage-2 generator loss is L_adv + L_rec(s) + L_rec(s'): zeroing any one term changes it."""
+    d = T([0.3])
+    s, s_fake, s2, s2_fake = T([[0.0, 0.0]]), T([[3.0, 4.0]]), T([[1.0, 1.0]]), T([[1.0, 2.0]])
+    total = lsgan_g_loss(d) + reconstruction(s, s_fake, "l2") + reconstruction(s2, s2_fake, "l2")
+    assert total.item() == pytest.approx(0.5 * 0.49 + 5.0 + 1.0, abs=1e-5)
+
+
+# ---- Eqs. (16)–(17): the LMDP discriminator ----------------------------------------------------------------------
+
+
+def test_eq16_d2_logit_with_distinct_f_r_v():
+    f, r, v = _linear([1.0, 0.0], 0.5), _linear([0.0, 2.0], -1.0), _linear([3.0, 1.0], 0.25)
+    s, s_next, gamma = T([[1.0, 2.0]]), T([[3.0, 5.0]]), 0.9
+    # f(s) = 1.5, r̃(s) = 3, Ṽ(s) = 5.25, Ṽ(s') = 14.25: 1.5 + 3 + 0.9·14.25 − 5.25 = 12.075
+    assert d2_logit(f, r, v, s, s_next, gamma).item() == pytest.approx(12.075, abs=1e-5)
+    # a swapped shaping term, γṼ(s) − Ṽ(s'), gives 1.5 + 3 + 4.725 − 14.25 = −5.025; a dropped one gives 4.5
+    assert d2_logit(f, r, v, s, s_next, 0.0).item() == pytest.approx(1.5 + 3.0 - 5.25, abs=1e-5)
+
+
+def test_state_reward_sources_on_known_networks():
+    f, r, v = _linear([1.0, 0.0], 0.5), _linear([0.0, 2.0], -1.0), _linear([3.0, 1.0], 0.25)
+    reward = StateReward(f, r, v, 0.9, CPU)
+    s, s_next = np.array([[1.0, 2.0]]), np.array([[3.0, 5.0]])
+    assert reward.reward(s, None, s_next) == pytest.approx([3.0])  # r̃(s_t) alone: the paper's RL reward
+    assert reward.shaped(s, None, s_next) == pytest.approx([3.0 + 0.9 * 14.25 - 5.25])
+    assert reward.state_score(s) == pytest.approx([1.5])
+    from bench.rl import learned_reward
+
+    assert learned_reward(reward, "logit", s, None, s_next) == pytest.approx([12.075])  # solo-irl-neg's reward
+    assert learned_reward(reward, "shaped", s, None, s_next) == pytest.approx([10.575])
+    corrected = _CorrectedStateReward(f, r, v, 0.9, CPU, correction=math.log(3))
+    assert corrected.state_score(s) == pytest.approx([1.5 + math.log(3)])  # Eq. (11)
+    assert corrected.reward(s, None, s_next) == pytest.approx([3.0])  # r̃ is unaffected
+
+
+# ---- Eqs. (15), (18), (11): LogReg-IRL ---------------------------------------------------------------------------
+
+
+def test_eq15_cross_entropy_balanced_and_pooled():
+    logit, label = T([0.0, math.log(3)]), T([1.0, 0.0])
+    # −log σ(0) = log 2 for the expert; −log(1 − σ(log 3)) = log 4 for the baseline
+    assert cross_entropy(logit, label, "balanced").item() == pytest.approx(math.log(2) + math.log(4))
+    assert cross_entropy(logit, label, "pooled").item() == pytest.approx((math.log(2) + math.log(4)) / 2)
+    # balanced weighs each class by its own mean, whatever their counts
+    logit3, label3 = T([0.0, 0.0, math.log(3)]), T([1.0, 1.0, 0.0])
+    assert cross_entropy(logit3, label3, "balanced").item() == pytest.approx(math.log(2) + math.log(4))
+    assert cross_entropy(logit3, label3, "pooled").item() == pytest.approx((2 * math.log(2) + math.log(4)) / 3)
+
+
+class _Demos:
+    def __init__(self, n: int, value: float) -> None:
+        self.obs = np.full((n, 1), value, dtype=np.float32)
+        self.next_obs = self.obs + 1
+
+
+def test_pooled_batches_draw_classes_by_their_counts_and_eq11_corrects_for_it():
+    expert, baseline = _Demos(100, 1.0), _Demos(300, -1.0)
+    pooled = _LabelledSampler(expert, baseline, "pooled", CPU, seed=0)
+    assert pooled.log_ratio_correction == pytest.approx(math.log(3))
+    labels = torch.cat([pooled.sample(256)[2] for _ in range(20)])
+    assert len(labels) == 20 * 512 and labels.mean().item() == pytest.approx(0.25, abs=0.02)
+    s, s_next, label = pooled.sample(256)
+    assert torch.equal(s[label == 1], torch.ones_like(s[label == 1]))  # labels follow the samples' class
+    assert torch.equal(s_next[label == 0], torch.zeros_like(s_next[label == 0]))
+    balanced = _LabelledSampler(expert, baseline, "balanced", CPU, seed=0)
+    assert balanced.log_ratio_correction == 0.0
+    assert balanced.sample(64)[2].tolist() == [1.0] * 64 + [0.0] * 64
+
+
+# ---- SOLO-IRL's stage loops: which parameters move under which loss ---------------------------------------------
+
+
+def _solo(monkeypatch, record_steps: dict, **cfg):
+    """Fit SOLO-IRL on a tiny ring, with every optimiser step recorded by the parameters it changed."""
+    import methods.solo_irl as solo
+
+    real_descend = solo.descend
+
+    def spy(opt, loss):
+        before = [p.detach().clone() for g in opt.param_groups for p in g["params"]]
+        real_descend(opt, loss)
+        after = [p.detach() for g in opt.param_groups for p in g["params"]]
+        moved = sum(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
+        record_steps.setdefault(id(opt), []).append(moved)
+
+    monkeypatch.setattr(solo, "descend", spy)
+    small = dict(hidden=16, gen_hidden=16, gen_latent=4, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                 steps_per_epoch_stage1=30, epochs_stage2=1, steps_per_epoch_stage2=30, batch_size=64, lr_f=1e-3,
+                 lr_r=1e-3, lr_v=1e-3, lr_gen=1e-3)
+    method = get_method("solo-irl")
+    log = RunLog()
+    learned = method.fit(Task(toy_spec(0.3), ring(3, 20, seed=0), None, CPU, None),
+                         method.config_cls(**{**small, **cfg}), 0, log)
+    return learned.reward, log
+
+
+def test_stage_one_generator_step_raises_d_on_its_fakes_and_leaves_f_alone(monkeypatch):
+    """Eq. (23) without the reconstruction term and with f's learning rate 0: only R1 learns, and it learns to
+    fool D1 — D on the fakes rises. The same fit with the objective inverted (½E[D(x̃)²]) makes it fall."""
+    import methods.solo_irl as solo
+
+    def d_fake_change(**cfg) -> float:
+        steps: dict = {}
+        _, log = _solo(monkeypatch, steps, rec_weight=0.0, lr_f=0.0, lr_gen=1e-2, steps_per_epoch_stage1=100, **cfg)
+        f_steps, r1_steps = list(steps.values())[:2]
+        assert set(f_steps) == {0}  # lr 0: f never moves
+        assert all(m > 0 for m in r1_steps)
+        d_fake = [v for _, v in log.curves["stage1_d_fake"]]
+        return d_fake[-1] - d_fake[0]
+
+    assert d_fake_change() > 0.01
+    monkeypatch.setattr(solo, "lsgan_g_loss", lambda d: 0.5 * (d**2).mean())
+    assert d_fake_change() < 0
+
+
+def test_each_stage_trains_only_its_own_networks(monkeypatch):
+    steps: dict = {}
+    reward, _ = _solo(monkeypatch, steps)
+    opt_f, opt_r1, opt_d2, opt_g2 = steps.values()
+    assert len(opt_f) == len(opt_r1) == len(opt_d2) == len(opt_g2) == 30
+    assert all(m > 0 for m in opt_f + opt_r1 + opt_d2 + opt_g2)  # every step moves its own parameters
+    # f is frozen in stage 2: its weights are what stage 1 left (checked through the returned reward's f)
+    assert not any(p.requires_grad for p in reward.f.parameters())
+
+
+def test_frozen_f_does_not_change_during_stage_two(monkeypatch):
+    import methods.solo_irl as solo
+
+    snapshots = []
+    real = solo.cast_once
+
+    def after_stage1(f):
+        snapshots.append({k: v.clone() for k, v in f.state_dict().items()})
+        return real(f)
+
+    monkeypatch.setattr(solo, "cast_once", after_stage1)
+    reward, _ = _solo(monkeypatch, {}, amp="bf16")  # cast_once is called where stage 2 starts
+    assert snapshots and all(torch.equal(v, reward.f.state_dict()[k]) for k, v in snapshots[0].items())

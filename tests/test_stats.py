@@ -1,0 +1,89 @@
+"""Statistics of the report: normalisation, rliable's aggregates and bootstrap CIs against a direct numpy
+computation, performance profiles, and the cost table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bench.report import cost_table
+from bench.stats import aggregates, normalise, normalised, performance_profiles, reference_scores
+
+finite = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@given(expert=finite, random=finite, score=finite)
+def test_normalisation_maps_expert_to_one_and_random_to_zero(expert, random, score):
+    if expert - random < 1e-3:
+        return
+    ends = (expert, random)
+    assert normalise(expert, ends) == pytest.approx(1.0)
+    assert normalise(random, ends) == pytest.approx(0.0, abs=1e-9)
+    mid = normalise((expert + random) / 2, ends)
+    assert mid == pytest.approx(0.5)
+    assert (normalise(score, ends) > 1) == (score > expert) or abs(score - expert) < 1e-6
+
+
+def _rec(m, env, seed, mean):
+    return {"method": m, "env": env, "seed": seed, "eval": {"mean": mean}}
+
+
+def test_reference_scores_refuse_an_expert_no_better_than_random():
+    recs = [_rec("expert", "A", 0, 17.0), _rec("random", "A", 0, 19.67), _rec("expert", "B", 0, 10.0),
+            _rec("random", "B", 0, 0.0), _rec("x", "A", 0, 5.0), _rec("x", "B", 0, 5.0)]
+    ends, unusable = reference_scores(recs)
+    assert ends == {"B": (10.0, 0.0)} and "expert 17.00 ≤ random 19.67" in unusable["A"]
+    scores, covered = normalised(recs)
+    assert covered == {"x": ["B"]} and scores["x"].tolist() == [[0.5]]  # A gives no number at all
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-10, 10, allow_nan=False), min_size=8, max_size=8))
+def test_iqm_is_the_mean_of_the_middle_half(values):
+    scores = {"m": np.array(values).reshape(4, 2)}
+    agg = aggregates(scores, reps=20)
+    middle = np.sort(values)[2:6]
+    assert agg["m"]["iqm"][0] == pytest.approx(middle.mean(), abs=1e-9)
+    assert agg["m"]["mean"][0] == pytest.approx(np.mean(values), abs=1e-9)
+
+
+def test_bootstrap_cis_match_a_direct_stratified_bootstrap():
+    rng = np.random.default_rng(0)
+    scores = {"m": rng.normal([0.2, 0.8], [0.1, 0.3], size=(6, 2))}
+    agg = aggregates(scores, reps=4000, seed=1)
+    # Direct: resample the runs (rows) of each env (column) independently, 95% percentile interval.
+    x = scores["m"]
+    boot = np.empty((4000, 2))
+    for b in range(4000):
+        sample = np.stack([x[rng.integers(0, 6, 6), j] for j in range(2)], axis=1)
+        flat = np.sort(sample.ravel())
+        boot[b] = sample.mean(), flat[3:9].mean()  # 12 values: IQM is the mean of the middle 6
+    for k, name in enumerate(("mean", "iqm")):
+        low, high = np.percentile(boot[:, k], [2.5, 97.5])
+        point, ci_low, ci_high = agg["m"][name]
+        assert ci_low < point < ci_high
+        width = high - low
+        assert ci_low == pytest.approx(low, abs=0.1 * width) and ci_high == pytest.approx(high, abs=0.1 * width)
+
+
+def test_performance_profile_is_the_share_of_runs_above_tau():
+    scores = {"m": np.array([[0.0, 0.5], [1.0, 1.5]])}
+    taus = np.array([-1.0, 0.25, 0.75, 1.25, 2.0])
+    assert performance_profiles(scores, taus)["m"].tolist() == [1.0, 0.75, 0.5, 0.25, 0.0]
+
+
+def test_cost_table_averages_each_methods_cost_per_env():
+    def rec(seed, learn_steps, learn_s, rl_steps, rl_s):
+        return {"method": "solo-irl", "env": "CartPole-v1", "seed": seed, "budget": "quick",
+                "eval": {"mean": 1.0}, "cost": {"reward_or_policy_learning": {"env_steps": learn_steps,
+                                                                             "wall_s": learn_s},
+                                                "rl": {"env_steps": rl_steps, "wall_s": rl_s}}}
+
+    recs = [rec(0, 0, 100.0, 1000, 10.0), rec(1, 0, 300.0, 3000, 30.0),
+            {"method": "expert", "env": "CartPole-v1", "seed": 0, "budget": "quick", "eval": {"mean": 500.0},
+             "cost": {"eval": {"wall_s": 1.0}}}]
+    table = cost_table(recs, "quick")
+    assert "| solo-irl | CartPole-v1 | 0 | 200 | 2,000 | 20 |" in table
+    assert "expert" not in table  # the reference rows learn nothing

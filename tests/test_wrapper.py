@@ -1,0 +1,83 @@
+"""The learned-reward VecEnv wrapper over several episodes that end by termination and by truncation: at every
+step RL's reward is model(s_t, a_t, s_{t+1}) with s_t what the agent saw (after an auto-reset, the reset
+observation, never the last episode's terminal one) and s_{t+1} the true next observation (at an episode's end,
+the terminal observation, not the next episode's first)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from bench.rl import LearnedRewardVecEnv
+
+
+class Counter(gym.Env):
+    """obs = (episode number, step in episode, env id); terminates at step `end` of even episodes, runs into the
+    time limit on odd ones; true reward 1 a step."""
+
+    observation_space = gym.spaces.Box(-1e6, 1e6, (3,), np.float64)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, env_id: int, end: int) -> None:
+        self.env_id, self.end, self.episode, self.t = env_id, end, -1, 0
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self.episode, self.t, self.env_id], dtype=np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode, self.t = self.episode + 1, 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.t += 1
+        return self._obs(), 1.0, self.episode % 2 == 0 and self.t == self.end, False, {}
+
+
+class Encode:
+    """A reward that says exactly which (s_t, a_t, s_{t+1}) it was given."""
+
+    def reward(self, obs, acts, next_obs):
+        return 1e4 * obs[:, 0] + 1e3 * obs[:, 1] + 100 * next_obs[:, 0] + 10 * next_obs[:, 1] + acts
+
+
+def _decode(r: float) -> tuple[int, int, int, int, int]:
+    r = int(round(r))
+    return r // 10_000, r // 1000 % 10, r // 100 % 10, r // 10 % 10, r % 10
+
+
+def test_wrapper_sees_s_t_and_s_t1_across_terminations_truncations_and_resets():
+    horizon = 5
+    venv = DummyVecEnv([lambda i=i: Monitor(TimeLimit(Counter(i, end=3 + i), horizon)) for i in range(2)])
+    wrapped = LearnedRewardVecEnv(venv, Encode())
+    obs = wrapped.reset()
+    # What each env's agent should see: (episode, step) of s_t and of s_{t+1}.
+    seen = {i: (0, 0) for i in range(2)}
+    ends = {i: [] for i in range(2)}
+    true_return = {i: 0.0 for i in range(2)}
+    for step in range(24):
+        actions = np.array([step % 2, 1 - step % 2])
+        obs, rewards, dones, infos = wrapped.step(actions)
+        for i in range(2):
+            ep, t = seen[i]
+            final = (ep, t + 1)
+            assert _decode(rewards[i]) == (ep, t, *final, actions[i]), (step, i)
+            assert infos[i]["true_reward"] == 1.0
+            true_return[i] += infos[i]["true_reward"]
+            if dones[i]:
+                truncated = infos[i].get("TimeLimit.truncated", False)
+                ends[i].append(("truncated" if truncated else "terminated", t + 1))
+                assert infos[i]["episode"]["r"] == true_return[i] == t + 1  # Monitor: the true return
+                true_return[i] = 0.0
+                np.testing.assert_array_equal(infos[i]["terminal_observation"][:2], final)
+                assert tuple(obs[i][:2]) == (ep + 1, 0)  # the reset observation is next step's s_t
+                seen[i] = (ep + 1, 0)
+            else:
+                assert tuple(obs[i][:2]) == final
+                seen[i] = final
+    # Both kinds of ending happened, several times, on both envs.
+    assert ends[0][:4] == [("terminated", 3), ("truncated", 5), ("terminated", 3), ("truncated", 5)]
+    assert ends[1][:3] == [("terminated", 4), ("truncated", 5), ("terminated", 4)]
