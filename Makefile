@@ -40,7 +40,10 @@ test-fast: setup
 MUTANTS ?=
 mutants: setup
 	BENCH_THREADS=1 $(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
-	$(BIN)/python -m bench.mutation_summary
+	$(BIN)/mutmut results --all true | awk -F': ' '/: /{n[$$NF]++} END{for (s in n) print s, n[s]; \
+	  t = 0; for (s in n) if (s != "not checked") t += n[s]; \
+	  if (t) printf "killed %d of %d checked (%.1f%%; no tests and timeouts count as survivors)\n", n["killed"], t, 100 * n["killed"] / t}'
+	$(BIN)/mutmut results
 
 smoke: setup
 	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke

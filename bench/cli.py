@@ -146,6 +146,8 @@ def run(
     ray_address: Annotated[str | None, typer.Option(help="An existing Ray cluster (default: a local one).")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the jobs and their work per stage; run none.")]
     = False,
+    stages: Annotated[str, typer.Option(help="all, or reward: reward learning and its diagnostics only (no RL, "
+                                              "no evaluation; kept out of Table 1).")] = "all",
 ) -> None:
     """Run methods × envs × seeds: expert → demos → method → evaluation → a record under results/runs/."""
     from rich.progress import (
@@ -163,6 +165,9 @@ def run(
 
     b = _budget(budget, config, set_, protocol)
     method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
+    if stages not in ("all", "reward"):
+        raise BenchError(f"--stages must be all or reward, got '{stages}'")
+
     if demos is not None and len(env_ids) != 1:
         raise BenchError("--demos gives demonstrations for one env: pass exactly one --envs id")
     if not dry_run:
@@ -175,6 +180,11 @@ def run(
         return
 
     def line(rec: dict) -> str:
+        if rec.get("stages") == "reward":
+            d = rec["diagnostics"]
+            return (f"{rec['method']:>13} {rec['env']:<18} seed {rec['seed']}: reward only, AUC r̃ "
+                    f"{d.get('auc_reward_expert_vs_random', float('nan')):.3f}, AUC f "
+                    f"{d.get('auc_f_expert_vs_random', float('nan')):.3f}")
         ev = rec["eval"]
         return (f"{rec['method']:>13} {rec['env']:<18} seed {rec['seed']}: "
                 f"{ev['mean']:9.2f} ± {ev['std']:7.2f} over {ev['n_episodes']} episodes")
@@ -182,7 +192,7 @@ def run(
     grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
     if quiet():
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(line(r)),
-                 on_phase=lambda name, n: console.print(f"-- {name}: {n}"), **grid_args)
+                 on_phase=lambda name, n: console.print(f"-- {name}: {n}"), stages=stages, **grid_args)
         return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
@@ -205,7 +215,7 @@ def run(
             progress.update(stage, description=f"  {name}", total=total or 1, completed=done, visible=True)
 
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
-                 on_stage=on_stage, **grid_args)
+                 on_stage=on_stage, stages=stages, **grid_args)
 
 
 PARAM_ALIASES = {"noise.std": "noise_std"}
@@ -313,6 +323,37 @@ def experts_eval(
     key = expert_key(spec, _budget(budget, None, None).for_env(env), seed)
     load_expert(key, results)  # a clear error before anything is written
     _print_cards([score_card(key, results, episodes)])
+
+
+@experts_app.command("select")
+@guarded
+def experts_select(
+    env: Annotated[str, typer.Argument(help="Gymnasium id.")],
+    seeds: Annotated[str, typer.Option(help="Comma-separated expert seeds: the candidates.")] = "0",
+    episodes: Annotated[int, typer.Option(help="Selection episodes per candidate.")] = 1000,
+    budget: BudgetOpt = "quick",
+    results: Results = Path("results"),
+) -> None:
+    """Score candidate experts on the selection episodes (seeds no run uses) and name the best; the budget's
+    `expert_seed` then picks it."""
+    from bench.envs import get_spec
+    from bench.experts import expert_key, load_expert, selection_card
+
+    spec = get_spec(env)
+    b = _budget(budget, None, None).for_env(env)
+    keys = [expert_key(spec, b, s) for s in _seeds(seeds)]
+    for key in keys:
+        load_expert(key, results)  # every candidate exists, before any is scored
+    table = Table("expert", "selection mean ± std", "episodes", "ended early", "shortest fall")
+    cards = []
+    for key in keys:
+        card = selection_card(key, _writable(results), episodes)
+        sel, falls = card["selection"], card["selection"]["falls"]
+        table.add_row(key.name, f"{sel['mean']:.2f} ± {sel['std']:.2f}", str(sel["n_episodes"]), str(len(falls)),
+                      str(min(f["length"] for f in falls)) if falls else "–")
+        cards.append((sel["mean"], key.name))
+    console.print(table)
+    console.print(f"best on the selection episodes: {max(cards)[1]}")
 
 
 @experts_app.command("show")

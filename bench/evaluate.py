@@ -51,11 +51,13 @@ class EvalResult:
 
 
 def evaluate(
-    policy: Policy, spec: EnvSpec, n_episodes: int, seed: int, reward=None, gamma: float = 0.99
+    policy: Policy, spec: EnvSpec, n_episodes: int, seed: int, reward=None, gamma: float = 0.99,
+    seed_base: int = EVAL_SEED_BASE,
 ) -> EvalResult:
     """Run `n_episodes` seeded episodes of `policy`; seeds never overlap training or demonstration seeds.
-    With `reward` (a model with `reward(obs, acts, next_obs)`), also each episode's Σ γ^t r̃_t under it."""
-    seeds = episode_seeds(EVAL_SEED_BASE, seed, n_episodes)
+    With `reward` (a model with `reward(obs, acts, next_obs)`), also each episode's Σ γ^t r̃_t under it.
+    `seed_base` picks another range of episode seeds (`SELECTION_SEED_BASE`: choosing an expert)."""
+    seeds = episode_seeds(seed_base, seed, n_episodes)
     episodes = rollout(policy, spec, seeds, record=reward is not None)
     learned = None
     if reward is not None:

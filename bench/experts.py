@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from operator import attrgetter
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from bench.agents import load_agent, make_env
@@ -22,7 +23,7 @@ from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.policies import SB3Policy
 from bench.resumable import checkpoint_every, learn_resumably, resume_or_build
-from bench.seeding import seed_everything
+from bench.seeding import SELECTION_SEED_BASE, seed_everything
 from bench.store import atomic_write, config_hash, locked, read_json, versions, write_json
 
 log = logging.getLogger(__name__)
@@ -135,6 +136,29 @@ def score_card(
         "eval": result.to_dict(),
         "versions": versions(),
     }
+    write_json(out / "scorecard.json", card)
+    return card
+
+
+def selection_card(key: ExpertKey, results: Path, n_episodes: int) -> dict:
+    """Score a candidate expert on the selection episodes (seeds of `SELECTION_SEED_BASE`, which no
+    demonstration, diagnostic or grid evaluation uses) and keep the result in its score card under "selection",
+    with every episode the env ended early: its seed, length, return and initial state, so that the starts an
+    expert still fails from can be looked at. Choosing an expert by this true return is legitimate (it is the
+    data source, not a method under test); the report says it was done."""
+    out = key.dir(results)
+    card = read_json(out / "scorecard.json")
+    result = evaluate(load_expert(key, results), key.spec, n_episodes, seed=0, seed_base=SELECTION_SEED_BASE)
+    falls = []
+    env = key.spec.make()
+    try:
+        for i in np.flatnonzero(result.terminated):
+            first_obs, _ = env.reset(seed=result.seeds[i])
+            falls.append({"seed": result.seeds[i], "length": int(result.lengths[i]),
+                          "return": float(result.returns[i]), "initial_obs": first_obs.tolist()})
+    finally:
+        env.close()
+    card["selection"] = {**result.to_dict(), "seed_base": SELECTION_SEED_BASE, "falls": falls}
     write_json(out / "scorecard.json", card)
     return card
 

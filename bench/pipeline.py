@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from bench.config import Budget, build_config, config_dict, run_key_config
 from bench.demos import Demonstrations
 from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.envs import EnvSpec, get_spec
+from bench.errors import BenchError
 from bench.evaluate import evaluate
 from bench.experts import ensure_expert, expert_key
 from bench.policies import Policy, RandomPolicy
@@ -48,6 +50,8 @@ from methods.nets import pick_device
 log = logging.getLogger(__name__)
 
 REFERENCE_ROWS = ("expert", "random")
+UNLEARNED_REWARDS = ("constant", "env-reward")
+"""Methods that return a reward they did not learn (the controls): nothing for a reward-only run to diagnose."""
 
 
 @dataclass(frozen=True)
@@ -250,14 +254,27 @@ def _no_stage(name: str, total: int | None, done: int) -> None:
     return None
 
 
+def learns_reward(name: str) -> bool:
+    """Whether a method returns a reward it learned (not a policy, not a control's given reward)."""
+    return get_method(name).returns == "reward" and name not in UNLEARNED_REWARDS
+
+
+Stages = Literal["all", "reward"]
+"""Which stages a job runs: "all" (the grid), or "reward" — reward learning and the reward diagnostics without
+RL or evaluation (ablations of a learned reward; such records stay out of Table 1)."""
+
+
 def run_job(
-    job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = _no_stage
+    job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = _no_stage,
+    stages: Stages = "all",
 ) -> dict:
     """One method on one env with one seed; returns its record (the existing one if already finished).
 
     `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
     """
     method = get_method(job.method)
+    if stages == "reward" and not learns_reward(job.method):
+        raise BenchError(f"--stages reward diagnoses a learned reward; '{job.method}' learns none")
     budget = inputs.budget
     cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
     key_data = {
@@ -270,6 +287,7 @@ def run_job(
         **_rl_key(method, inputs),
         **({"sweep": sweep} if sweep is not None else {}),
         **_protocol_key(budget),
+        **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
     }
     out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
     if (done := _finished(out)) is not None:
@@ -278,11 +296,12 @@ def run_job(
     with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
         if (done := _finished(out)) is not None:
             return done
-        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage)
+        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage, stages)
 
 
 def _run(
-    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook
+    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook,
+    stages: Stages = "all",
 ) -> dict:
     budget = inputs.budget
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
@@ -321,6 +340,16 @@ def _run(
             grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
             write_npz(out / "reward_map.npz", grid)
             baseline_source = str(baseline_path(inputs, results).relative_to(results))
+        if stages == "reward":
+            write_json(out / "curves.json", run_log.curves, indent=None)
+            record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)
+            record.update(stages="reward", needs=sorted(method.needs), diagnostics={**run_log.metrics, **diagnostics},
+                          baseline_source=baseline_source, **({"sweep": sweep} if sweep is not None else {}),
+                          cost={"reward_or_policy_learning": {"env_steps": run_log.env_steps,
+                                                              "wall_s": run_log.wall_s}})
+            write_json(out / RECORD, record)  # last, as for a whole run
+            shutil.rmtree(out / "work", ignore_errors=True)
+            return record
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
                              algo=algo, on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
                              checkpoint=out / "work" / "rl")

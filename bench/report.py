@@ -40,6 +40,8 @@ class Collected:
     problems: list[str] = field(default_factory=list)
     superseded: list[str] = field(default_factory=list)
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
+    reward_only: list[dict] = field(default_factory=list)
+    """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
 
 
 def section_of(budget: str, protocol: str) -> str:
@@ -59,9 +61,14 @@ def collect(results: Path) -> Collected:
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         try:
             rec = json.loads(path.read_text())
-            rec["eval"]["mean"], rec["eval"]["n_episodes"], rec["method"], rec["env"], rec["budget"]  # noqa: B018
+            rec["method"], rec["env"], rec["budget"], rec["seed"]  # noqa: B018
             rec["_dir"] = path.parent
             rec.setdefault("protocol", "paper")
+            if rec.get("stages") == "reward":  # no RL, no score: an ablation of the reward, never in Table 1
+                rec["diagnostics"]["auc_f_expert_vs_random"]  # noqa: B018
+                out.reward_only.append(rec)
+                continue
+            rec["eval"]["mean"], rec["eval"]["n_episodes"]  # noqa: B018
             out.records.append(rec)
         except (OSError, ValueError, KeyError, TypeError) as e:
             out.problems.append(f"{path.relative_to(results)}: unreadable record ({type(e).__name__}: {e})")
@@ -495,8 +502,9 @@ def expert_cards(results: Path) -> str:
     "Episodes at target" counts the evaluation episodes that reach it on their own: a mean below the target can be
     an expert that is good on most starts and fails outright on a few."""
     lines = ["| env | algorithm | steps | seed | return (mean ± std) | episodes | ≥ 95% of paper's expert | "
-             "episodes at target | train wall time | resumed at step | replay buffer refilled at | settings |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "episodes at target | selection episodes: mean ± std (n, ended early) | train wall time | "
+             "resumed at step | replay buffer refilled at | settings |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in all_score_cards(results):
         ev, wall = c["eval"], c.get("train_wall_s")
         paper = SPECS[c["env"]].paper_scores.get("Expert") if c["env"] in SPECS else None
@@ -506,9 +514,12 @@ def expert_cards(results: Path) -> str:
         at_target = "–" if bar is None or not returns else f"{sum(r >= bar for r in returns)}/{len(returns)}"
         refilled = ", ".join(f"{s:,}" for s in c.get("replay_buffer_refilled_at", [])) or "–"
         resumed = f"{c['resumed_at_step']:,}" if c.get("resumed_at_step") else "–"
+        sel = c.get("selection")
+        selection = (f"{sel['mean']:.2f} ± {sel['std']:.2f} ({sel['n_episodes']}, {len(sel['falls'])})" if sel
+                     else "–")
         lines.append(
             f"| {c['env']} | {c['algo']} | {c['timesteps']:,} | {c['seed']} | {ev['mean']:.2f} ± {ev['std']:.2f} "
-            f"| {ev['n_episodes']} | {target} | {at_target} | {f'{wall:.0f} s' if wall else '–'} "
+            f"| {ev['n_episodes']} | {target} | {at_target} | {selection} | {f'{wall:.0f} s' if wall else '–'} "
             f"| {resumed} | {refilled} "
             f"| {c.get('algo_source', '')} |"
         )
@@ -539,6 +550,47 @@ def deviations(records: list[dict]) -> list[str]:
                 diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})")
     lines = [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
     return budget_deviations(sorted({r["budget"] for r in records})) + lines
+
+
+def _config_changes(record: dict) -> str:
+    """The method-config fields a run set away from its method's defaults (what an ablation changed)."""
+    from methods import available
+
+    cls = available().get(record["method"])
+    cfg = record.get("config", {}).get("method", {})
+    if cls is None:
+        return "–"
+    default = dataclasses.asdict(cls.config_cls())
+    changed = [f"{k}={v}" for k, v in sorted(cfg.items()) if (list(d) if isinstance(d := default.get(k), tuple)
+                                                                else d) != v]
+    return ", ".join(changed) or "defaults"
+
+
+def _top_lift_std_ratios(d: dict, k: int = 2) -> str:
+    """The generator's fake-std ÷ expert-std in the k state dimensions where f's lift is largest: below 1 the
+    fakes are under-dispersed exactly where f decides (the mechanism of an inverted reward)."""
+    lifts, ratios = d.get("f_lift_by_dim"), d.get("fake_std_over_expert_std_stage1")
+    if not lifts or not ratios:
+        return "–"
+    top = np.argsort(-np.abs(np.asarray(lifts, dtype=float)))[:k]
+    return ", ".join(f"dim {i}: {ratios[i]:.2f}" if ratios[i] is not None else f"dim {i}: –" for i in top)
+
+
+def reward_only_section(records: list[dict]) -> list[str]:
+    """Reward-only runs (ablations of a learned reward), one row each: what the run changed, AUC of f and r̃
+    (held-out expert vs random states), and the fakes' dispersion where f decides."""
+    if not records:
+        return []
+    lines = ["Reward learning and its diagnostics only (`bench run --stages reward`): no RL, no score, never in "
+             "Table 1. AUC 0.5 = chance, < 0.5 = inverted (random states scored above the expert's).", "",
+             "| method | env | budget | protocol | seed | config changed | AUC f | AUC r̃ | fake std ÷ expert std "
+             "(top-lift dims of f) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(records, key=lambda r: (r["method"], r["env"], r["budget"], _config_changes(r), r["seed"])):
+        d = r["diagnostics"]
+        lines.append(f"| {r['method']} | {r['env']} | {r['budget']} | {r['protocol']} | {r['seed']} | "
+                     f"{_config_changes(r)} | {_fmt(d.get('auc_f_expert_vs_random'))} | "
+                     f"{_fmt(d.get('auc_reward_expert_vs_random'))} | {_top_lift_std_ratios(d)} |")
+    return lines
 
 
 def dirty_runs(records: list[dict], results: Path) -> list[str]:
@@ -640,6 +692,9 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     sweep = sweep_section(got.records, figures)
     if sweep:
         parts += ["## Fig. 8: noise sensitivity", "", *sweep]
+    reward_only = reward_only_section([r for r in got.reward_only if r["budget"] in budgets])
+    if reward_only:
+        parts += ["## Reward-only runs", "", *reward_only, ""]
     parts += ["## Experts", "", expert_cards(results), ""]
     parts += ["## Deviations from the paper", "",
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",

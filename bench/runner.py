@@ -21,7 +21,17 @@ from typing import Any, Literal
 from bench.config import Budget
 from bench.cpu import configure
 from bench.errors import BenchError
-from bench.pipeline import REFERENCE_ROWS, Job, StageHook, method_config, prepare, run_job, run_reference
+from bench.pipeline import (
+    REFERENCE_ROWS,
+    Job,
+    StageHook,
+    Stages,
+    learns_reward,
+    method_config,
+    prepare,
+    run_job,
+    run_reference,
+)
 
 log = logging.getLogger(__name__)
 
@@ -37,11 +47,13 @@ class GridSpec:
     demos_file: Path | None = None
     threads: int = 1
     """Torch threads per worker: workers × threads should not exceed the cores (OpenMP spins otherwise)."""
+    stages: Stages = "all"
 
 
-def expand(methods: list[str], envs: list[str], seeds: list[int]) -> list[Job]:
-    """Env-major, then seed, then the reference rows and methods in the order given."""
-    return [Job(m, e, s) for e in envs for s in seeds for m in (*REFERENCE_ROWS, *methods)]
+def expand(methods: list[str], envs: list[str], seeds: list[int], references: bool = True) -> list[Job]:
+    """Env-major, then seed, then the reference rows (unless left out) and methods in the order given."""
+    rows = (*REFERENCE_ROWS, *methods) if references else tuple(methods)
+    return [Job(m, e, s) for e in envs for s in seeds for m in rows]
 
 
 def prepare_env(env_id: str, grid: GridSpec) -> str:
@@ -57,7 +69,7 @@ def execute(job: Job, grid: GridSpec, on_stage: StageHook | None = None) -> dict
     inputs = prepare(job.env_id, grid.budget, grid.results, grid.demos_file)
     if job.method in REFERENCE_ROWS:
         return run_reference(job.method, job.env_id, job.seed, inputs, grid.results)
-    return run_job(job, inputs, grid.results, on_stage=on_stage or (lambda *a: None))
+    return run_job(job, inputs, grid.results, on_stage=on_stage or (lambda *a: None), stages=grid.stages)
 
 
 def _inline(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: str | None):
@@ -118,21 +130,27 @@ def run_grid(
     on_record: Callable[[dict], Any] | None = None,
     on_phase: Callable[[str, int], Any] | None = None,
     on_stage: StageHook | None = None,
+    stages: Stages = "all",
 ) -> list[dict]:
-    """Run every job; records come back in completion order (sorted into grid order at the end)."""
+    """Run every job; records come back in completion order (sorted into grid order at the end). With
+    `stages="reward"` only reward learning and its diagnostics run, and the Expert and Random rows are left out."""
     if executor not in EXECUTORS:
         raise BenchError(f"unknown executor '{executor}' (choose from {', '.join(EXECUTORS)})")
     if workers < 1:
         raise BenchError(f"--workers must be at least 1, got {workers}")
     if threads <= 0:
         threads = max(1, (os.cpu_count() or 1) // workers) if executor != "inline" else 0
-    grid = GridSpec(budget, results, demos_file, threads)
+    grid = GridSpec(budget, results, demos_file, threads, stages)
     run = EXECUTORS[executor]
     if on_phase:
         on_phase("experts and demonstrations", len(envs))
     for env_id in run(prepare_env, envs, grid, workers, ray_address):
         log.info("prepared %s", env_id)
-    jobs = expand(methods, envs, seeds)
+    if stages == "reward":  # what a reward-only grid can diagnose: the methods that learn a reward
+        methods = [m for m in methods if learns_reward(m)]
+        if not methods:
+            raise BenchError("--stages reward: none of these methods learns a reward")
+    jobs = expand(methods, envs, seeds, references=stages == "all")
     if on_phase:
         on_phase("runs", len(jobs))
     records = []

@@ -12,6 +12,8 @@ EVAL_SEED_BASE = 1_000_000
 DEMO_SEED_BASE = 2_000_000
 BASELINE_SEED_BASE = 3_000_000
 HELD_OUT_SEED_BASE = 4_000_000
+SELECTION_SEED_BASE = 5_000_000
+"""Episodes that choose between expert candidates: no demonstration, diagnostic or grid evaluation uses them."""
 EPISODES_PER_SEED = 100_000
 
 

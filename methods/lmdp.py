@@ -20,7 +20,7 @@ from torch import nn
 
 from bench.config import not_in_run_key, option_added_later
 from bench.store import atomic_write
-from methods.nets import PAPER_DROPOUT, DropoutMasks, table4_mlp
+from methods.nets import LEAKY_SLOPE, PAPER_DROPOUT, DropoutMasks, Init, initialise, table4_mlp
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,11 @@ class LMDPConfig:
     """Log curves every this many steps."""
     checkpoint_every: int = not_in_run_key(1000)
     """Save the whole training state every this many steps (resumable reward learning; resumed = uninterrupted)."""
+    leaky_slope: float = option_added_later(LEAKY_SLOPE)
+    """Negative slope of every leaky ReLU (the paper names none): PyTorch's 0.01, or Chainer's 0.2 (ablation)."""
+    init: Init = option_added_later("torch")
+    """How f, r̃, Ṽ (and SOLO-IRL's generators) are initialised: PyTorch's default, or Chainer's LeCun-normal
+    weights with zero biases (ablation)."""
     amp: Literal["off", "bf16"] = option_added_later("off")
     """bf16 autocast of the forward passes (losses and sigmoid in fp32); `bench perf` compares it with fp32."""
     fused_adam: bool = option_added_later(False)
@@ -87,12 +92,18 @@ def d2_logit(
     return (f(s) + r(s) + gamma * v(s_next) - v(s)).squeeze(-1)
 
 
-def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...], masks: DropoutMasks = "torch") -> nn.Module:
+def scalar_net(n_in: int, hidden: int, dropout: tuple[float, ...], masks: DropoutMasks = "torch",
+               slope: float = LEAKY_SLOPE, init: Init = "torch") -> nn.Module:
     """f, r̃ or Ṽ: the Table 4 network with one output."""
-    return table4_mlp(n_in, 1, hidden, dropout, masks)
+    return initialise(table4_mlp(n_in, 1, hidden, dropout, masks, slope), init)
 
 
-def eval_forward(state: dict[str, torch.Tensor]) -> Callable[[torch.Tensor], torch.Tensor]:
+def lmdp_net(n_in: int, cfg: LMDPConfig) -> nn.Module:
+    """f, r̃ or Ṽ as `cfg` builds them (width, dropout, masks, leaky slope, init)."""
+    return scalar_net(n_in, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks, cfg.leaky_slope, cfg.init)
+
+
+def eval_forward(state: dict[str, torch.Tensor], slope: float = LEAKY_SLOPE) -> Callable[[torch.Tensor], torch.Tensor]:
     """A `scalar_net`'s forward in eval mode, (batch, |S|) -> (batch,), rebuilt from its state dict alone: its
     Linear layers in order with leaky ReLU between them, after the standardisation that `normalize_obs` puts in
     front (a module with `mean` and `std` buffers, as SOLO-IRL's). Dropout has no parameters and is the identity
@@ -109,7 +120,7 @@ def eval_forward(state: dict[str, torch.Tensor]) -> Callable[[torch.Tensor], tor
             for i, (w, b) in enumerate(layers):
                 x = nn.functional.linear(x, w, b)
                 if i < len(layers) - 1:
-                    x = nn.functional.leaky_relu(x)
+                    x = nn.functional.leaky_relu(x, slope)
             return x.squeeze(-1)
 
     return forward
@@ -174,8 +185,9 @@ class Checkpoint:
     steps. Restored exactly, a killed fit continues to the same networks an uninterrupted one reaches; its wall
     time counts every attempt."""
 
-    def __init__(self, path: Path | None, every: int, generators: dict[str, torch.Generator]) -> None:
-        self.path, self.every, self.generators = path, every, generators
+    def __init__(self, path: Path | None, every: int, generators: dict[str, torch.Generator],
+                 leaky_slope: float = LEAKY_SLOPE) -> None:
+        self.path, self.every, self.generators, self.leaky_slope = path, every, generators, leaky_slope
         self.state = torch.load(path, weights_only=True) if path is not None and path.exists() else None
 
     def resume(self, stage: str, modules: dict, log) -> int:
@@ -208,8 +220,9 @@ class Checkpoint:
     def networks(path: Path) -> dict[str, Callable[[torch.Tensor], torch.Tensor]]:
         """f, and from stage 2 on r̃ and Ṽ ("f", "r", "v"), of a file, as their eval-mode forwards (`eval_forward`):
         what a fit still running has learned so far (`bench status --diagnose`)."""
-        modules = torch.load(path, weights_only=True, map_location="cpu")["modules"]
-        return {name: eval_forward(modules[name]) for name in ("f", "r", "v") if name in modules}
+        state = torch.load(path, weights_only=True, map_location="cpu")
+        modules, slope = state["modules"], state.get("leaky_slope", LEAKY_SLOPE)
+        return {name: eval_forward(modules[name], slope) for name in ("f", "r", "v") if name in modules}
 
     def step(self, stage: str, done: int, totals: dict[str, int], modules: dict, log) -> None:
         if self.path is None or (done % self.every and done != totals[stage]):
@@ -220,6 +233,7 @@ class Checkpoint:
             "rng": {**{k: g.get_state() for k, g in self.generators.items()}, "torch": torch.get_rng_state()},
             "curves": {k: [list(p) for p in v] for k, v in log.curves.items()},
             "wall_s": time.monotonic() - log.started,
+            "leaky_slope": self.leaky_slope,  # what `networks` needs to rebuild the forwards
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(self.path, lambda tmp: torch.save(state, tmp))

@@ -23,9 +23,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from bench.config import option_added_later
 from methods import register
 from methods.base import Learned, RunLog, Task
-from methods.lmdp import Checkpoint, LMDPConfig, StateReward, adam, autocast, cast_once, d2_logit, scalar_net
+from methods.lmdp import Checkpoint, LMDPConfig, StateReward, adam, autocast, cast_once, d2_logit, lmdp_net
 from methods.nets import descend
 
 
@@ -38,6 +39,9 @@ class LogRegIRLConfig(LMDPConfig):
     batch_size: int = 1024
     """Expert samples per minibatch (and as many baseline samples with balanced batching)."""
     batching: Literal["balanced", "pooled"] = "balanced"
+    optimizer: Literal["adam", "adamw"] = option_added_later("adam")
+    """"adam": weight decay as an L2 term in the gradient (Chainer's WeightDecay hook, as Section 4 implies);
+    "adamw": decoupled weight decay (Loshchilov & Hutter), an ablation of what drives r̃ to a constant."""
 
 
 class _LabelledSampler:
@@ -91,6 +95,13 @@ def _log_d(log: RunLog, stage: str, step: int, loss: torch.Tensor, logit: torch.
                      f"{stage}_d_fake": d[label == 0].mean().item()})
 
 
+def _optimizer(params, cfg: LogRegIRLConfig, **options) -> torch.optim.Optimizer:
+    """Adam with Section 4's weight decay: as an L2 gradient term, or decoupled (AdamW) for the ablation."""
+    if cfg.optimizer == "adamw":
+        return torch.optim.AdamW(params, weight_decay=cfg.weight_decay, **options)
+    return adam(params, cfg, weight_decay=cfg.weight_decay, **options)
+
+
 class _CorrectedStateReward(StateReward):
     """StateReward whose f includes Eq. (11)'s sample-ratio correction."""
 
@@ -123,9 +134,9 @@ class LogRegIRL:
         steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
         totals = {"stage1": steps1, "stage2": steps2}
         ckpt = Checkpoint(task.workdir / "logreg_irl.pt" if task.workdir else None, cfg.checkpoint_every,
-                          {"data": data.gen})
-        f = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
-        opt_f = adam(f.parameters(), cfg, lr=cfg.lr_f, weight_decay=cfg.weight_decay)
+                          {"data": data.gen}, cfg.leaky_slope)
+        f = lmdp_net(n, cfg).to(dev)
+        opt_f = _optimizer(f.parameters(), cfg, lr=cfg.lr_f)
         stage1 = {"f": f, "opt_f": opt_f}
         for step in range(ckpt.resume("stage1", stage1, log), steps1):
             s, _, label = data.sample(cfg.batch_size)
@@ -139,10 +150,10 @@ class LogRegIRL:
 
         # ---- Stage 2: f frozen, D2 = σ(f + r̃ + γṼ' − Ṽ), cross-entropy L2 (Eq. 18) ----
         f.eval().requires_grad_(False)
-        r = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
-        v = scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks).to(dev)
-        opt = adam([{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}], cfg,
-                   weight_decay=cfg.weight_decay)
+        r = lmdp_net(n, cfg).to(dev)
+        v = lmdp_net(n, cfg).to(dev)
+        opt = _optimizer([{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}],
+                         cfg)
         f_d2 = cast_once(f) if cfg.amp == "bf16" else f
         stage2 = {"f": f, "r": r, "v": v, "opt": opt}
         for step in range(ckpt.resume("stage2", stage2, log), steps2):
@@ -153,6 +164,9 @@ class LogRegIRL:
             descend(opt, loss)
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 _log_d(log, "stage2", step, loss, logit, label)
+                # Where weight decay takes r̃: its weights' norm per Linear layer (all → 0 leaves r̃ its last bias)
+                log.log(step, **{f"stage2_r_weight_norm_layer{i}": w.norm().item()
+                                 for i, w in enumerate(p for name, p in r.named_parameters() if name.endswith("weight"))})
             ckpt.step("stage2", step + 1, totals, stage2, log)
         log.metrics["log_ratio_correction"] = data.log_ratio_correction
         reward = _CorrectedStateReward(f, r, v, cfg.gamma, dev, correction=data.log_ratio_correction)

@@ -53,9 +53,28 @@ class Bits16Dropout(nn.Module):
         return f"p={self.p}"
 
 
+LEAKY_SLOPE = 0.01
+"""PyTorch's default negative slope of leaky ReLU; the paper names none (Chainer, its RL library's base, uses 0.2)."""
+
+Init = Literal["torch", "lecun_normal"]
+"""How Linear layers start: "torch" = PyTorch's default (Kaiming-uniform weights, uniform biases); "lecun_normal" =
+N(0, 1/fan_in) weights and zero biases, Chainer's default for `L.Linear` (the paper's implementation stack)."""
+
+
+def initialise(net: nn.Module, init: Init) -> nn.Module:
+    """Re-initialise every Linear layer of `net` (in place) unless `init` is PyTorch's default, which the layers
+    already have: the default path draws no random numbers, so runs made before this option are unchanged."""
+    if init == "lecun_normal":
+        for m in net.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.normal_(m.weight, std=m.in_features**-0.5)
+                nn.init.zeros_(m.bias)
+    return net
+
+
 def table4_mlp(
     n_in: int, n_out: int, hidden: int, dropout: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
-    masks: DropoutMasks = "torch",
+    masks: DropoutMasks = "torch", slope: float = LEAKY_SLOPE,
 ) -> nn.Sequential:
     if len(dropout) != 4:
         raise ValueError(f"Table 4 networks have 4 layers, got {len(dropout)} dropout probabilities")
@@ -64,7 +83,7 @@ def table4_mlp(
     for i in range(4):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < 3:
-            layers.append(nn.LeakyReLU())
+            layers.append(nn.LeakyReLU(slope))
         if dropout[i] > 0:
             layers.append(nn.Dropout(dropout[i]) if masks == "torch" else Bits16Dropout(dropout[i]))
     return nn.Sequential(*layers)

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from bench.config import option_added_later
 from bench.diagnostics import distance_from
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
@@ -40,9 +41,9 @@ from methods.lmdp import (
     autocast,
     cast_once,
     d2_logit,
-    scalar_net,
+    lmdp_net,
 )
-from methods.nets import descend, without_weight_grads
+from methods.nets import LEAKY_SLOPE, Init, descend, initialise, without_weight_grads
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,20 @@ class SoloIRLConfig(LMDPConfig):
     amp: Literal["off", "bf16"] = "off"
     """As LMDPConfig.amp, but always part of SOLO-IRL's run key (it was from its first runs)."""
 
+    # Ablations (issue: settle the reproduction). Each is a reading the paper leaves open, or a piece of the method
+    # taken out; all off by default, i.e. the faithful method.
+    f_dropout_in_stage2: bool = option_added_later(False)
+    """Leave f's dropout on while it is frozen in stage 2 (Chainer keeps a link's dropout on unless told
+    otherwise; Algorithm 1 only says "disable f updates"). False: f runs in eval mode, as written."""
+    adv_weight: float = option_added_later(1.0)
+    """Weight of the adversarial term L_adv(G) (Eq. 23) in the generators' loss; 0: reconstruction only."""
+    fakes: Literal["generator", "noisy_input"] = option_added_later("generator")
+    """What the discriminators see as fakes: the generators' output (Eqs. 19–21), or the noisy input s* + ν itself
+    (no generator; the generators are then not trained)."""
+    reward_rule: Literal["direct", "refined"] = option_added_later("direct")
+    """What scores a state after training: f(s), r̃(s), Ṽ(s) as the paper writes it, or ALOCC's test-time rule
+    D(R(s)) — f(R1(s)), r̃(R2(s)), Ṽ(R2(s)), every state refined by its stage's generator first."""
+
 
 class Noise:
     """s* + ν per dimension (paper App. B.1): "Normal" adds N(0, σ²); "Label" is min(max(s + ν, 0), 1) with
@@ -94,13 +109,16 @@ class Noise:
         return out
 
 
-def encoder_decoder(n: int, hidden: int, latent: int) -> nn.Module:
+def encoder_decoder(n: int, hidden: int, latent: int, slope: float = LEAKY_SLOPE, init: Init = "torch") -> nn.Module:
     """R: a three-layer MLP encoder and a three-layer MLP decoder, leaky ReLU, no dropout (Table 4)."""
-    act = nn.LeakyReLU
-    return nn.Sequential(
+
+    def act() -> nn.Module:
+        return nn.LeakyReLU(slope)
+
+    return initialise(nn.Sequential(
         nn.Linear(n, hidden), act(), nn.Linear(hidden, hidden), act(), nn.Linear(hidden, latent), act(),
         nn.Linear(latent, hidden), act(), nn.Linear(hidden, hidden), act(), nn.Linear(hidden, n),
-    )
+    ), init)
 
 
 def lsgan_d_loss(d_true: torch.Tensor, d_fake: torch.Tensor) -> torch.Tensor:
@@ -163,11 +181,24 @@ class SoloIRL:
         steps2 = cfg.epochs_stage2 * cfg.steps_per_epoch_stage2
         totals = {"stage1": steps1, "stage2": steps2}
         ckpt = Checkpoint(task.workdir / "solo_irl.pt" if task.workdir else None, cfg.checkpoint_every,
-                          {"sampler": sampler.gen, "noise": noisy.gen})
+                          {"sampler": sampler.gen, "noise": noisy.gen}, cfg.leaky_slope)
+
+        def generator() -> nn.Module:
+            return encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent, cfg.leaky_slope, cfg.init).to(dev)
+
+        def generate(net: nn.Module, s_in: torch.Tensor) -> torch.Tensor:
+            """A generator's fakes (Eqs. 19–21), or with `fakes = "noisy_input"` the noisy input itself."""
+            return net(s_in).float() if cfg.fakes == "generator" else s_in
+
+        def generator_step(opt: torch.optim.Optimizer, d_gen: torch.Tensor, loss_rec: torch.Tensor) -> torch.Tensor:
+            loss = cfg.adv_weight * lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)/(25)
+            if cfg.fakes == "generator":  # without a generator there is nothing to train
+                descend(opt, loss)
+            return loss
 
         # ---- Stage 1: D1 = σ(f(s)) against G1 = R1 (Algorithm 1, lines 1–8) ----
-        f = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
-        r1 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
+        f = disc(lmdp_net(n, cfg)).to(dev)
+        r1 = generator()
         opt_f = adam(f.parameters(), cfg, lr=cfg.lr_f)
         opt_r1 = adam(r1.parameters(), cfg, lr=cfg.lr_gen)
         stage1 = {"f": f, "r1": r1, "opt_f": opt_f, "opt_r1": opt_r1}
@@ -175,7 +206,7 @@ class SoloIRL:
             s_true, _ = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)
             with autocast(dev, cfg.amp):
-                s_fake = r1(s_in).float()  # Eq. (19)
+                s_fake = generate(r1, s_in)  # Eq. (19)
                 fakes = torch.cat([s_fake.detach(), s_in]) if cfg.noisy_negatives else s_fake.detach()
                 d_true, d_fake = prob(f(s_true).squeeze(-1)), prob(f(fakes).squeeze(-1))
             loss_d = lsgan_d_loss(d_true, d_fake)  # Eq. (22)
@@ -183,20 +214,20 @@ class SoloIRL:
             with autocast(dev, cfg.amp), without_weight_grads(f):
                 d_gen = prob(f(s_fake).squeeze(-1))
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm)  # Eq. (24)
-            loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (24)
-            descend(opt_r1, loss_g)
+            loss_g = generator_step(opt_r1, d_gen, loss_rec)
             if step % cfg.log_every == 0 or step == steps1 - 1:
                 log.log(step, stage1_d_true=d_true.mean().item(), stage1_d_fake=d_fake.mean().item(),
                         stage1_loss_d=loss_d.item(), stage1_loss_g=loss_g.item(), stage1_rec=loss_rec.item())
             ckpt.step("stage1", step + 1, totals, stage1, log)
 
         # ---- Stage 2: f frozen; D2 = σ(f + r̃ + γṼ' − Ṽ) against G2 = (R2, R3) (lines 9–18) ----
-        f.eval().requires_grad_(False)  # line 11: disable f updates (and its dropout)
+        f.requires_grad_(False)  # line 11: disable f updates
+        f.train(cfg.f_dropout_in_stage2)  # and, as written, its dropout (the ablation leaves it on)
         f_d2 = cast_once(f) if cfg.amp == "bf16" else f
-        r = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
-        v = disc(scalar_net(n, cfg.hidden, cfg.disc_dropout, cfg.dropout_masks)).to(dev)
-        r2 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
-        r3 = encoder_decoder(n, cfg.gen_hidden, cfg.gen_latent).to(dev)
+        r = disc(lmdp_net(n, cfg)).to(dev)
+        v = disc(lmdp_net(n, cfg)).to(dev)
+        r2 = generator()
+        r3 = generator()
         opt_d2 = adam([{"params": r.parameters(), "lr": cfg.lr_r}, {"params": v.parameters(), "lr": cfg.lr_v}], cfg)
         opt_g2 = adam([*r2.parameters(), *r3.parameters()], cfg, lr=cfg.lr_gen)
         stage2 = {"f": f, "r1": r1, "r": r, "v": v, "r2": r2, "r3": r3, "opt_d2": opt_d2, "opt_g2": opt_g2}
@@ -204,7 +235,9 @@ class SoloIRL:
             s_true, s_next_true = sampler.sample(cfg.batch_size)
             s_in = noisy(s_true)  # one draw of ν2 feeds both R2 and R3
             with autocast(dev, cfg.amp):
-                s_fake, s_next_fake = r2(s_in).float(), r3(s_in).float()  # Eqs. (20), (21)
+                # Eqs. (20), (21); without generators, the noisy states themselves
+                s_fake = generate(r2, s_in)
+                s_next_fake = r3(s_in).float() if cfg.fakes == "generator" else noisy(s_next_true)
                 d_true = prob(d2_logit(f_d2, r, v, s_true, s_next_true, cfg.gamma))
                 fake, fake_next = s_fake.detach(), s_next_fake.detach()
                 if cfg.noisy_negatives:
@@ -217,8 +250,7 @@ class SoloIRL:
             loss_rec = reconstruction(s_true, s_fake, cfg.rec_norm) + reconstruction(
                 s_next_true, s_next_fake, cfg.rec_norm
             )  # Eq. (25)
-            loss_g = lsgan_g_loss(d_gen) + cfg.rec_weight * loss_rec  # Eq. (23) + (25)
-            descend(opt_g2, loss_g)
+            loss_g = generator_step(opt_g2, d_gen, loss_rec)
             if step % cfg.log_every == 0 or step == steps2 - 1:
                 log.log(step, stage2_d_true=d_true.mean().item(), stage2_d_fake=d_fake.mean().item(),
                         stage2_loss_d=loss_d.item(), stage2_loss_g=loss_g.item(), stage2_rec=loss_rec.item())
@@ -227,11 +259,14 @@ class SoloIRL:
         # Diagnostics: do the generators' fakes spread like the expert data, per dimension?
         with torch.no_grad():
             s_true, s_next_true = sampler.sample(min(cfg.batch_size, 4096))
-            fakes = r1(noisy(s_true))
+            fakes = generate(r1, noisy(s_true))
+            next_fakes = r3(noisy(s_true)) if cfg.fakes == "generator" else noisy(s_next_true)
             log.metrics["fake_std_over_expert_std_stage1"] = std_ratio(fakes, s_true)
             log.metrics["fake_spread_over_expert_spread_stage1"] = spread_ratio(fakes, s_true)
-            log.metrics["fake_std_over_expert_std_stage2_next"] = std_ratio(r3(noisy(s_true)), s_next_true)
+            log.metrics["fake_std_over_expert_std_stage2_next"] = std_ratio(next_fakes, s_next_true)
         log.metrics["noise_std"] = noisy.std.cpu().tolist()
+        if cfg.reward_rule == "refined":  # ALOCC: score R(s), not s
+            f, r, v = nn.Sequential(r1, f), nn.Sequential(r2, r), nn.Sequential(r2, v)
         return Learned(reward=StateReward(f, r, v, cfg.gamma, dev), reward_source=cfg.reward_source)
 
 

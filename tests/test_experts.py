@@ -38,3 +38,33 @@ def test_killed_expert_training_resumes(tmp_path):
     assert not (key.dir(results) / "checkpoint").exists()
     finished = PPO.load(key.dir(results) / "model.zip", device="cpu")
     assert not finished.policy.optimizer.state, "a finished expert keeps no Adam moments"
+
+
+def test_selection_scores_candidates_on_seeds_no_run_uses_and_lists_their_falls(tmp_path):
+    import numpy as np
+
+    from bench.experts import selection_card, train_expert
+    from bench.seeding import (
+        BASELINE_SEED_BASE,
+        DEMO_SEED_BASE,
+        EVAL_SEED_BASE,
+        HELD_OUT_SEED_BASE,
+        SELECTION_SEED_BASE,
+    )
+
+    spec = get_spec("CartPole-v1")
+    key = expert_key(spec, load_budget("smoke"))
+    train_expert(key, tmp_path, eval_episodes=3)
+    card = selection_card(key, tmp_path, n_episodes=6)
+    sel = card["selection"]
+    assert sel["first_seed"] == SELECTION_SEED_BASE and sel["n_episodes"] == 6
+    used = (EVAL_SEED_BASE, DEMO_SEED_BASE, BASELINE_SEED_BASE, HELD_OUT_SEED_BASE)
+    assert all(abs(SELECTION_SEED_BASE - base) >= 1_000_000 for base in used)
+    ended = [i for i, t in enumerate(sel["terminated"]) if t]
+    assert [f["seed"] for f in sel["falls"]] == [SELECTION_SEED_BASE + i for i in ended]
+    env = spec.make()
+    for fall in sel["falls"]:  # the initial state recorded is the one that seed resets to
+        np.testing.assert_allclose(env.reset(seed=fall["seed"])[0], fall["initial_obs"])
+        assert fall["length"] < 500
+    assert json.loads((key.dir(tmp_path) / "scorecard.json").read_text())["selection"] == sel
+    assert card["eval"]["n_episodes"] == 3  # the training-time card is kept beside it

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from bench.report import cost_table
 from bench.stats import aggregates, normalise, normalised, performance_profiles, reference_scores
 
-finite = st.floats(-1e4, 1e4, allow_nan=False)
+finite = st.floats(-1e4, 1e4, allow_nan=False, allow_subnormal=False)  # bench flushes denormals to zero
 
 
 @given(expert=finite, random=finite, score=finite)
@@ -40,7 +40,7 @@ def test_reference_scores_refuse_an_expert_no_better_than_random():
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.lists(st.floats(-10, 10, allow_nan=False), min_size=8, max_size=8))
+@given(st.lists(st.floats(-10, 10, allow_nan=False, allow_subnormal=False), min_size=8, max_size=8))
 def test_iqm_is_the_mean_of_the_middle_half(values):
     scores = {"m": np.array(values).reshape(4, 2)}
     agg = aggregates(scores, reps=20)

@@ -1,0 +1,121 @@
+"""The reward-only mode and the ablation options of SOLO-IRL and LogReg-IRL: each option changes what it says,
+the defaults are the faithful method, and a reward-only grid stays out of Table 1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+from toy_tasks import ChainLMDP, ring, toy_spec
+
+from bench.config import load_budget
+from bench.envs import get_spec
+from bench.report import collect, write_report
+from bench.runner import run_grid
+from methods import get_method
+from methods.base import RunLog, Task
+from methods.lmdp import LMDPConfig, lmdp_net
+
+CPU = torch.device("cpu")
+SMALL = dict(hidden=16, gen_hidden=16, gen_latent=4, epochs_stage1=2, steps_per_epoch_stage1=10, epochs_stage2=2,
+             steps_per_epoch_stage2=10, batch_size=64)
+PROBE = ring(1, 20, seed=5).obs
+
+
+def _solo(**cfg):
+    method, log = get_method("solo-irl"), RunLog()
+    learned = method.fit(Task(toy_spec(0.3), ring(3, 20, seed=0), None, CPU, None),
+                         method.config_cls(**{**SMALL, **cfg}), 0, log)
+    return learned.reward, log
+
+
+@pytest.fixture(scope="module")
+def faithful():
+    reward, _ = _solo()
+    return reward.reward(PROBE, None, PROBE), reward.state_score(PROBE)
+
+
+@pytest.mark.parametrize("option", [
+    {"leaky_slope": 0.2}, {"init": "lecun_normal"}, {"f_dropout_in_stage2": True}, {"fakes": "noisy_input"},
+    {"reward_rule": "refined"},
+])
+def test_each_solo_irl_ablation_changes_the_learned_reward(faithful, option):
+    reward, _ = _solo(**option)
+    r, f = reward.reward(PROBE, None, PROBE), reward.state_score(PROBE)
+    assert np.isfinite(r).all() and np.isfinite(f).all()
+    assert not np.allclose(r, faithful[0], rtol=1e-4, atol=0), "the option changed nothing"
+    if "f_dropout_in_stage2" in option:  # stage 2 only: f is stage 1's
+        np.testing.assert_allclose(f, faithful[1], rtol=1e-6)
+
+
+def test_reconstruction_only_drops_the_adversarial_term():
+    _, log = _solo(adv_weight=0.0)
+    for stage in ("stage1", "stage2"):
+        loss_g, rec = (np.array([v for _, v in log.curves[f"{stage}_{k}"]]) for k in ("loss_g", "rec"))
+        np.testing.assert_allclose(loss_g, rec, rtol=1e-6)  # L_G = L_rec: nothing of Eq. (23) is left
+    _, faithful = _solo()
+    assert not np.allclose([v for _, v in faithful.curves["stage1_loss_g"]],
+                           [v for _, v in faithful.curves["stage1_rec"]])
+
+
+def test_defaults_are_the_faithful_method():
+    cfg = get_method("solo-irl").config_cls()
+    assert (cfg.leaky_slope, cfg.init, cfg.f_dropout_in_stage2, cfg.adv_weight, cfg.fakes, cfg.reward_rule) == (
+        0.01, "torch", False, 1.0, "generator", "direct")
+    assert get_method("logreg-irl").config_cls().optimizer == "adam"
+
+
+def test_chainer_style_networks():
+    net = lmdp_net(5, LMDPConfig(hidden=256, disc_dropout=(0, 0, 0, 0), leaky_slope=0.2, init="lecun_normal"))
+    assert {m.negative_slope for m in net if isinstance(m, nn.LeakyReLU)} == {0.2}
+    linear = [m for m in net if isinstance(m, nn.Linear)]
+    assert all(torch.count_nonzero(m.bias) == 0 for m in linear)
+    assert linear[1].weight.std().item() == pytest.approx(256**-0.5, rel=0.05)  # N(0, 1/fan_in)
+
+
+def test_without_a_generator_the_fakes_are_the_noisy_inputs():
+    _, log = _solo(fakes="noisy_input")
+    rec = [v for _, v in log.curves["stage1_rec"]]
+    # E‖ν‖ for 2-d N(0, 0.3²) noise is 0.3·√(π/2) ≈ 0.376, at every step: nothing learns to denoise
+    assert np.mean(rec) == pytest.approx(0.3 * np.sqrt(np.pi / 2), rel=0.15) and np.std(rec) < 0.1
+
+
+def test_refined_rule_scores_states_through_the_generators():
+    reward, _ = _solo(reward_rule="refined")
+    assert isinstance(reward.f, nn.Sequential) and isinstance(reward.r, nn.Sequential)
+
+
+def test_logreg_adamw_and_weight_norm_curves():
+    mdp = ChainLMDP()
+    expert, base = mdp.sample(mdp.u_star, 20, 30, seed=0), mdp.sample(mdp.p_bar, 20, 30, seed=1)
+    method = get_method("logreg-irl")
+    small = {k: v for k, v in SMALL.items() if not k.startswith("gen_")}
+    out = {}
+    for opt in ("adam", "adamw"):
+        log = RunLog()
+        learned = method.fit(Task(get_spec("CartPole-v1"), expert, base, CPU, None),
+                             method.config_cls(**small, optimizer=opt), 0, log)
+        out[opt] = learned.reward.reward(np.eye(mdp.k, dtype=np.float32), None, None)
+        norms = [k for k in log.curves if k.startswith("stage2_r_weight_norm_layer")]
+        assert len(norms) == 4 and all(v > 0 for _, v in log.curves[norms[0]])
+    assert not np.allclose(out["adam"], out["adamw"])
+
+
+def test_reward_only_grid_stays_out_of_table_1(tmp_path):
+    budget = load_budget("smoke")
+    records = run_grid(["solo-irl", "constant", "bc"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")
+    assert [r["method"] for r in records] == ["solo-irl"]  # the controls and a policy method learn no reward
+    rec = records[0]
+    assert rec["stages"] == "reward" and "eval" not in rec and rec["cost"].get("rl") is None
+    assert 0.0 <= rec["diagnostics"]["auc_f_expert_vs_random"] <= 1.0
+    assert not list((tmp_path / "runs").glob("expert/*/*/*/record.json"))  # no reference rows either
+    got = collect(tmp_path)
+    assert got.records == [] and len(got.reward_only) == 1 and not got.problems
+    write_report(tmp_path, tmp_path / "REPORT.md", budgets=("smoke",))
+    text = (tmp_path / "REPORT.md").read_text()
+    assert "## Reward-only runs" in text and "| solo-irl | CartPole-v1 | smoke | paper | 0 |" in text
+    assert "### Table 1" not in text
+    # a reward-only run is its own run: the full run of the same config has another key
+    full = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path)
+    assert {r["method"] for r in full} == {"expert", "random", "solo-irl"} and "eval" in full[-1]
