@@ -7,6 +7,7 @@ import functools
 import logging
 import os
 import sys
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -173,10 +174,13 @@ def run(
     if not dry_run:
         _writable(results)
     if dry_run:
-        table = Table("job", "stages", "work")
-        for row in estimate(method_names, env_ids, seed_list, b):
-            table.add_row(row["job"], row["stage"], row["work"])
+        table = Table("job", "stages", "work", "status")
+        rows = estimate(method_names, env_ids, seed_list, b, results, stages)
+        for row in rows:
+            table.add_row(row["job"], row["stage"], row["work"], row["status"])
         console.print(table)
+        counts = Counter(row["status"] for row in rows)
+        console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
         return
 
     def line(rec: dict) -> str:

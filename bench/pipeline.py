@@ -26,7 +26,7 @@ from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.envs import EnvSpec, get_spec
 from bench.errors import BenchError
 from bench.evaluate import evaluate
-from bench.experts import ensure_expert, expert_key
+from bench.experts import ensure_expert, expert_key, load_expert
 from bench.policies import Policy, RandomPolicy
 from bench.rl import AsTrained, train_on_reward
 from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
@@ -196,15 +196,45 @@ def _finished(out: Path) -> dict | None:
 
 def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> dict:
     """The Expert and Random rows of every table, evaluated like any method."""
-    spec = inputs.spec
-    n_eval = _eval_episodes(spec, inputs.budget)
-    cfg = {"eval_episodes": n_eval, "expert": inputs.expert_name if row == "expert" else None,
-           **_protocol_key(inputs.budget)}
-    out = run_dir(results, row, job_env, inputs.budget.name, seed, config_hash(cfg))
+    cfg, out = reference_dir(row, job_env, seed, inputs, results)
     with locked(out / ".lock"):
         if (done := _finished(out)) is not None:
             return done
         return _reference(row, job_env, seed, inputs, cfg, out)
+
+
+def reference_dir(row: str, env_id: str, seed: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
+    """An Expert or Random row's key data and run directory."""
+    cfg = {"eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
+           "expert": inputs.expert_name if row == "expert" else None, **_protocol_key(inputs.budget)}
+    return cfg, run_dir(results, row, env_id, inputs.budget.name, seed, config_hash(cfg))
+
+
+def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
+    """The shared inputs of an env where they already exist (expert trained, demonstrations collected), else
+    None: what `--dry-run` needs to name each job's run directory, without training or collecting anything."""
+    budget = budget.for_env(env_id)
+    spec = get_spec(env_id).under(budget.protocol)
+    key = expert_key(spec, budget)
+    path = demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
+                               key.seed)
+    if not (key.dir(results) / "model.zip").exists() or not path.exists():
+        return None
+    return Inputs(spec, budget, load_expert(key, results), key.name, demos_mod.load(path, spec),
+                  str(path.relative_to(results)))
+
+
+def job_status(job: Job, inputs: Inputs | None, results: Path, stages: Stages = "all") -> str:
+    """"finished", "partial" (a killed attempt left checkpoints: a rerun continues them) or "to run"."""
+    if inputs is None:
+        return "to run"
+    if job.method in REFERENCE_ROWS:
+        out = reference_dir(job.method, job.env_id, job.seed, inputs, results)[1]
+    else:
+        out = job_dir(job, inputs, results, stages=stages)[2]
+    if (out / RECORD).exists():
+        return "finished"
+    return "partial" if (out / "work").exists() else "to run"
 
 
 def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out: Path) -> dict:
@@ -275,6 +305,19 @@ def run_job(
     method = get_method(job.method)
     if stages == "reward" and not learns_reward(job.method):
         raise BenchError(f"--stages reward diagnoses a learned reward; '{job.method}' learns none")
+    cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
+    if (done := _finished(out)) is not None:
+        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
+        return done
+    with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
+        if (done := _finished(out)) is not None:
+            return done
+        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage, stages)
+
+
+def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):
+    """A method job's config, run key data and run directory (where its record is, or will be)."""
+    method = get_method(job.method)
     budget = inputs.budget
     cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
     key_data = {
@@ -289,14 +332,7 @@ def run_job(
         **_protocol_key(budget),
         **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
     }
-    out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
-    if (done := _finished(out)) is not None:
-        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
-        return done
-    with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
-        if (done := _finished(out)) is not None:
-            return done
-        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage, stages)
+    return cfg, key_data, run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
 
 
 def _run(

@@ -163,19 +163,34 @@ def run_grid(
     return sorted(records, key=lambda r: order.get((r["method"], r["env"], r["seed"]), len(order)))
 
 
-def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget) -> list[dict]:
-    """What `--dry-run` prints: per job, the work of each stage in env steps / training steps."""
+def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
+             stages: Stages = "all") -> list[dict]:
+    """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
+    whether it is finished, partial (a rerun continues its checkpoints) or to run."""
     from bench.envs import get_spec
     from bench.experts import expert_key
+    from bench.pipeline import job_status, peek
     from methods import get_method
 
+    if stages == "reward":
+        methods = [m for m in methods if learns_reward(m)]
     rows = []
     for env_id in envs:
         spec, b = get_spec(env_id), budget.for_env(env_id)
         key = expert_key(spec, b)
+        inputs = peek(env_id, budget, results) if results is not None else None
+        trained = results is not None and (key.dir(results) / "model.zip").exists()
         rows.append({"job": f"expert {env_id}", "stage": "expert training (shared)",
-                     "work": f"{key.timesteps:,} env steps ({key.algo.algo})"})
+                     "work": f"{key.timesteps:,} env steps ({key.algo.algo})",
+                     "status": "finished" if trained else
+                     "partial" if results is not None and (key.dir(results) / "checkpoint").exists() else "to run"})
         for seed in seeds:
+            if stages == "all":
+                for row in REFERENCE_ROWS:
+                    rows.append({"job": f"{row} {env_id} seed {seed}", "stage": "eval",
+                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes",
+                                 "status": job_status(Job(row, env_id, seed), inputs, results)
+                                 if results is not None else "–"})
             for m in methods:
                 method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
@@ -186,5 +201,7 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 rl = (f"{b.rl_timesteps or spec.rl.timesteps:,} env steps ({spec.rl.algo})"
                       if method.returns == "reward" else "–")
                 rows.append({"job": f"{m} {env_id} seed {seed}", "stage": "learn / RL / eval",
-                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes"})
+                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes",
+                             "status": job_status(Job(m, env_id, seed), inputs, results, stages)
+                             if results is not None else "–"})
     return rows

@@ -188,3 +188,25 @@ def test_perf_prints_every_variant_against_the_peak(method):
 def test_perf_refuses_a_method_it_does_not_measure():
     out = runner.invoke(app, ["perf", "--method", "bc"])
     assert out.exit_code != 0 and "perf measures" in out.output
+
+
+def test_dry_run_says_which_jobs_are_finished_partial_or_to_run(tmp_path):
+    results = tmp_path / "results"
+    args = ["run", "--methods", "bc,constant", "--envs", "CartPole-v1", "--budget", "smoke", "--results", str(results)]
+    fresh = runner.invoke(app, [*args, "--dry-run"])
+    assert fresh.exit_code == 0 and "5 to run" in fresh.stdout and not results.exists()  # nothing written
+    assert runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                               "--results", str(results)]).exit_code == 0
+    before = _snapshot(results)
+    res = runner.invoke(app, [*args, "--dry-run"])
+    assert res.exit_code == 0 and _snapshot(results) == before
+    lines = {line.split("│")[1].strip(): line.split("│")[4].strip() for line in res.stdout.splitlines()
+             if line.count("│") == 5 and "seed" in line}
+    assert lines == {"expert CartPole-v1 seed 0": "finished", "random CartPole-v1 seed 0": "finished",
+                     "bc CartPole-v1 seed 0": "finished", "constant CartPole-v1 seed 0": "to run"}
+    # A killed run: its record gone, its checkpoints left in work/.
+    bc_run = next((results / "runs" / "bc" / "CartPole-v1" / "smoke").iterdir())
+    (bc_run / "record.json").unlink()
+    (bc_run / "work").mkdir()
+    res = runner.invoke(app, [*args, "--dry-run"])
+    assert "1 partial" in res.stdout
