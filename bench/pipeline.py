@@ -44,14 +44,12 @@ from bench.store import (
     write_npz,
 )
 from methods import get_method
-from methods.base import RunLog, Task
+from methods.base import RunLog, Task, report_info
 from methods.nets import pick_device
 
 log = logging.getLogger(__name__)
 
 REFERENCE_ROWS = ("expert", "random")
-UNLEARNED_REWARDS = ("constant", "env-reward")
-"""Methods that return a reward they did not learn (the controls): nothing for a reward-only run to diagnose."""
 
 
 @dataclass(frozen=True)
@@ -285,8 +283,9 @@ def _no_stage(name: str, total: int | None, done: int) -> None:
 
 
 def learns_reward(name: str) -> bool:
-    """Whether a method returns a reward it learned (not a policy, not a control's given reward)."""
-    return get_method(name).returns == "reward" and name not in UNLEARNED_REWARDS
+    """Whether a method returns a reward it learned (not a policy, not a control's given reward), as it declares
+    (`ReportInfo`)."""
+    return report_info(type(get_method(name))).learns_reward
 
 
 Stages = Literal["all", "reward"]

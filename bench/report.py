@@ -22,16 +22,38 @@ from bench.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.experts import all_score_cards
 from bench.store import RECORD, atomic_write, versions
 
-# Our method names → the paper's Table 1 row names.
-PAPER_ROW = {"expert": "Expert", "random": "Random", "logreg-irl": "LogReg-IRL", "solo-irl": "SOLO-IRL",
-             "bc": "Behavioral cloning", "red": "RED"}
-ROW_ORDER = ("expert", "random", "solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl", "bc", "red", "gail",
-             "airl", "airl-transfer", "constant", "env-reward")
-LMDP_METHODS = ("solo-irl", "solo-irl-neg", "solo-irl-norm", "logreg-irl")
-"""The paper's two methods and their variants: they have f, and all but LogReg-IRL have generators."""
-REWARD_METHODS = (*LMDP_METHODS, "red", "airl-transfer", "constant")
-CONTROLS = ("constant", "env-reward")
-"""Rewards given, not learned: the survival control and the RL ceiling."""
+REFERENCE_ROWS = {"expert": "Expert", "random": "Random"}
+"""The two rows of every table that are not methods, with their paper Table 1 names."""
+
+
+def _info(name: str):
+    """The report's facts about a method, as the method declares them (`methods.base.ReportInfo`); None for the
+    reference rows and for a method no longer installed."""
+    from methods import available
+    from methods.base import report_info
+
+    cls = available().get(name)
+    return report_info(cls) if cls is not None else None
+
+
+def _with(predicate) -> list[str]:
+    """The installed methods whose ReportInfo satisfies `predicate`, in report order."""
+    from methods import available
+
+    return _ordered(m for m in available() if predicate(_info(m)))
+
+
+def paper_row(name: str) -> str | None:
+    if name in REFERENCE_ROWS:
+        return REFERENCE_ROWS[name]
+    info = _info(name)
+    return info.paper_row if info else None
+
+
+def _control(kind: str) -> str | None:
+    """The method that is the survival or the ceiling control, if one is installed."""
+    found = _with(lambda i: i.control == kind)
+    return found[0] if found else None
 
 
 @dataclass
@@ -104,8 +126,14 @@ def one_record_per_run(records: list[dict]) -> tuple[list[dict], list[tuple[dict
 
 
 def _ordered(names) -> list[str]:
-    names = set(names)
-    return [m for m in ROW_ORDER if m in names] + sorted(names - set(ROW_ORDER))
+    """Reference rows first, then methods by their declared order, then by name."""
+    def key(name: str) -> tuple[int, str]:
+        if name in REFERENCE_ROWS:
+            return list(REFERENCE_ROWS).index(name) - 10, name
+        info = _info(name)
+        return (info.order if info else 1000), name
+
+    return sorted(set(names), key=key)
 
 
 def _envs(recs: list[dict]) -> list[str]:
@@ -138,12 +166,13 @@ def table1(records: list[dict], budget: str) -> str:
     for m in _ordered(k[0] for k in by):
         cells = []
         for e in envs:
-            paper = SPECS[e].paper_scores.get(PAPER_ROW.get(m, "")) if e in SPECS else None
+            paper = SPECS[e].paper_scores.get(paper_row(m) or "") if e in SPECS else None
             cells += [_cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     fixed = any(r.get("protocol") == "fixed" for r in recs)
-    survival = [f"{e}: {_cell(by[('constant', e)])}" for e in envs
-                if (fixed or get_spec(e).terminates_early) and by[("constant", e)]]
+    survival_control, ceiling_control = _control("survival"), _control("ceiling")
+    survival = [f"{e}: {_cell(by[(survival_control, e)])}" for e in envs
+                if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
     if survival and fixed:
         lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
                       "episode ends early: a reward that does not rank states earns about what a random policy "
@@ -152,7 +181,7 @@ def table1(records: list[dict], budget: str) -> str:
     elif survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
-    ceiling = [f"{e}: {_cell(by[('env-reward', e)])}" for e in envs if by[("env-reward", e)]]
+    ceiling = [f"{e}: {_cell(by[(ceiling_control, e)])}" for e in envs if by[(ceiling_control, e)]]
     if ceiling:
         lines += ["", "RL-budget ceiling (env-reward: the same RL and steps on the env's true reward) — about the most "
                       "any learned reward can earn at this budget: " + "; ".join(ceiling) + "."]
@@ -227,7 +256,8 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
         seeds = scores[m].shape[0]
         mean, iqm = (_with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
         lines.append(f"| {m} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
-    rank = stats.auc_score_rank_correlation([r for r in recs if r["method"] not in CONTROLS])
+    rank = stats.auc_score_rank_correlation([r for r in recs if r["method"] in REFERENCE_ROWS  # they normalise
+                                             or ((i := _info(r["method"])) is not None and i.learns_reward)])
     if rank is not None:
         lines += ["", f"Does this protocol rank rewards? Spearman's ρ over runs between a learned reward's AUC "
                       f"(held-out expert vs random states) and the run's normalised score: **ρ = {rank[0]:.2f}** "
@@ -301,8 +331,8 @@ def reward_quality(records: list[dict], budget: str) -> str:
              "γ-return random | γ-return policy | policy terminated (mean length) | Pearson | Spearman | "
              "ρ distance |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in sorted(recs, key=lambda r: (ROW_ORDER.index(r["method"]) if r["method"] in ROW_ORDER else 99,
-                                         r["env"], r["seed"])):
+    rank = {m: i for i, m in enumerate(_ordered(r["method"] for r in recs))}
+    for r in sorted(recs, key=lambda r: (rank[r["method"]], r["env"], r["seed"])):
         d = r["diagnostics"]
         lines.append(
             f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
@@ -326,7 +356,8 @@ def constant_reward(record: dict) -> bool:
     """A learned reward with no spread over the diagnostic states (the controls excepted: `constant` is one by
     design, `env-reward` is CartPole's +1): a network that collapsed to its output bias."""
     std = record.get("diagnostics", {}).get("reward_std_expert_and_random")
-    return record["method"] not in ("constant", "env-reward") and std is not None and std <= 1e-9
+    info = _info(record["method"])
+    return (info is None or info.control is None) and std is not None and std <= 1e-9
 
 
 FIGDIR = "{FIGDIR}"
@@ -346,7 +377,7 @@ def _lift_rows(recs: list[dict], env: str) -> list[dict]:
     """Per reward method (and f where logged) and state dimension: the lift of `lift_by_dimension` in units of
     the score's std over held-out expert and random transitions, averaged over the seeds that logged it."""
     rows = []
-    for m in REWARD_METHODS:
+    for m in _with(lambda i: i.diagnosed):
         diags = [r.get("diagnostics", {}) for r in recs if r["method"] == m and r["env"] == env]
         for key, std_key, label in (("reward_lift_by_dim", "reward_std_expert_and_random", m),
                                     ("f_lift_by_dim", "f_std_expert_and_random", f"{m}: f")):
@@ -367,12 +398,13 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     recs = _main_runs([r for r in records if _section(r) == budget])
     out: list[str] = []
     for env in _envs(recs):
-        spec = get_spec(env)
-        irl = [r for r in (_first(recs, m, env) for m in LMDP_METHODS) if r]
-        for r in (r for r in irl if r["method"] != "logreg-irl"):  # the methods with generators
+        spec = get_spec(env).under(recs[0].get("protocol", "paper"))  # one section: one protocol
+        irl = [r for r in (_first(recs, m, env) for m in _with(lambda i: i.kind == "lmdp")) if r]
+        for r in (r for r in irl if _info(r["method"]).generators):  # Figs. 6-7: the methods with generators
             if (r["_dir"] / "curves.json").exists():
                 curves = json.loads((r["_dir"] / "curves.json").read_text())
-                suffix = "" if r["method"] == "solo-irl" else f"-{r['method']}"
+                # the paper's method keeps the file name its figures always had
+                suffix = "" if _info(r["method"]).paper_row else f"-{r['method']}"
                 p = plots.training_dynamics(curves, f"{r['method']} {env} seed {r['seed']}",
                                             figures / f"dynamics-{budget}-{env}{suffix}.png")
                 out.append(_img(p, figures, f"Figs 6-7 {env} {r['method']}"))
@@ -400,7 +432,7 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
                                       figures / f"lifts-{budget}-{env}.png")
             out.append(_img(p, figures, f"Dimension lifts {env}"))
         rl = {}
-        for m in REWARD_METHODS:
+        for m in _with(lambda i: i.diagnosed):
             r = _first(recs, m, env)
             if r and (r["_dir"] / "curves.json").exists():
                 rl[m] = json.loads((r["_dir"] / "curves.json").read_text()).get("rl_true_return", [])
@@ -425,8 +457,9 @@ def spec_noise_std(env: str) -> float | None:
     return stds.pop() if len(stds) == 1 and all(isinstance(d, NormalNoise) for d in dims) else None
 
 
-SWEEP_REFERENCES = ("expert", "random", "constant", "env-reward")
-"""Horizontal lines of Fig. 8: the env's two ends, the survival-bias control and the RL-budget ceiling."""
+def sweep_references() -> list[str]:
+    """Horizontal lines of Fig. 8: the env's two ends, the survival-bias control and the RL-budget ceiling."""
+    return [*REFERENCE_ROWS, *(c for c in (_control("survival"), _control("ceiling")) if c)]
 
 
 def _mean_of(diags: list[dict], key: str) -> float | None:
@@ -469,7 +502,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
             rows.append({"noise std": x, "score": scores.mean(), "err": scores.std() if over_seeds else episode_std,
                          "source": src, "runs": rs, "scores": scores, "episode std": episode_std})
         same = [r for r in grid if r["env"] == env and _section(r) == budget]
-        refs = {m: float(np.mean(v)) for m in SWEEP_REFERENCES
+        refs = {m: float(np.mean(v)) for m in sweep_references()
                 if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
         p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), refs, bars,
                               f"{method} on {env} ({budget}): score vs {param}",
@@ -593,6 +626,15 @@ def reward_only_section(records: list[dict]) -> list[str]:
     return lines
 
 
+def ambiguities() -> list[str]:
+    """What each method says the paper leaves open (`ReportInfo.ambiguities`), as the method declares it."""
+    out = []
+    for m in _with(lambda i: bool(i.ambiguities)):
+        out += [f"{m}: what the paper leaves open, as the method declares it:", "",
+                f"> {_info(m).ambiguities}", ""]
+    return out
+
+
 def dirty_runs(records: list[dict], results: Path) -> list[str]:
     """Runs an attempt of which ran code with uncommitted changes: their commit does not name all of their code."""
     dirty = sorted(str(r["_dir"].relative_to(results)) for r in records if r.get("git_dirty"))
@@ -634,8 +676,6 @@ PROTOCOL_TEXT = {
 
 
 def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDGETS) -> tuple[str, list[str]]:
-    import methods.solo_irl as solo
-
     got = collect(results)
     got.records = [r for r in got.records if r["budget"] in budgets]
     sections = [(b, p) for b in budgets for p in ("fixed", "paper")
@@ -700,8 +740,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
               *(deviations(got.records) or ["- none"]), "",
               *dirty_runs(got.records, results),
-              "SOLO-IRL ambiguities the paper leaves open, each a named config field (methods/solo_irl.py):", "",
-              "> Ambiguities " + solo.__doc__.split("Ambiguities")[1].strip().replace("\n", " "), "",
+              *ambiguities(),
               "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3) at the budget's "
               "step count; experts use settings that reach expert level on this stack (score cards name them).", ""]
     if got.problems:

@@ -25,7 +25,7 @@ import torch
 from bench.agents import make_env
 from bench.policies import SB3Policy
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,7 @@ class GAILMethod(_Adversarial):
     name = "gail"
     algorithm = "gail"
     description = "GAIL (imitation library): adversarial imitation, generator policy evaluated"
+    report = ReportInfo("policy", order=60)
 
 
 @register
@@ -122,6 +123,7 @@ class AIRLMethod(_Adversarial):
     name = "airl"
     algorithm = "airl"
     description = "AIRL (imitation library): adversarial IRL, generator policy evaluated"
+    report = ReportInfo("policy", order=61)
 
 
 @register
@@ -130,6 +132,7 @@ class AIRLTransfer(_Adversarial):
     algorithm = "airl"
     returns = "reward"
     description = "AIRL's learned reward g(s, a), re-optimised by a fresh PPO/TD3 agent (reward transfer)"
+    report = ReportInfo("reward", order=62)
 
     def fit(self, task: Task, cfg: AdversarialConfig, seed: int, log: RunLog) -> Learned:
         trainer = train_adversarial(self.algorithm, task, cfg, seed, log)

@@ -10,7 +10,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -84,6 +84,44 @@ class RunLog:
         return {"curves": dict(self.curves), "metrics": self.metrics, "env_steps": self.env_steps, "wall_s": self.wall_s}
 
 
+@dataclass(frozen=True)
+class ReportInfo:
+    """What the report needs to know about a method, declared by the method itself: a method added through the
+    `bench.methods` entry point gets every table, figure and section a built-in of the same kind gets."""
+
+    kind: Literal["lmdp", "reward", "policy", "control"]
+    """"lmdp": learns f, r̃, Ṽ (Eqs. 12–17; reward maps, dimension lifts, AUC of f); "reward": learns a reward RL
+    then trains on; "policy": returns a policy; "control": a reward it did not learn (see `control`)."""
+    order: int = 100
+    """Row position in the report's tables (lower first; ties by name)."""
+    paper_row: str | None = None
+    """The paper's Table 1 row this method reproduces (`EnvSpec.paper_scores` key), if any."""
+    generators: bool = False
+    """It trains generators against its discriminators: the report draws its training dynamics (Figs. 6–7)."""
+    control: Literal["survival", "ceiling"] | None = None
+    """For controls: "survival" (a constant +1, what termination alone pays), "ceiling" (the env's true reward:
+    the most any learned reward can earn at the budget's RL)."""
+    ambiguities: str = ""
+    """What the paper leaves open and how the method resolves it, for the report's deviations section."""
+
+    @property
+    def learns_reward(self) -> bool:
+        return self.kind in ("lmdp", "reward")
+
+    @property
+    def diagnosed(self) -> bool:
+        """Its reward is diagnosed (AUC, γ-returns, lifts, RL curves): a learned one, or the survival control's."""
+        return self.learns_reward or self.control == "survival"
+
+
+def report_info(method: type) -> ReportInfo:
+    """A method's `report` declaration, or what its `returns` implies for a method that declares none."""
+    info = getattr(method, "report", None)
+    if isinstance(info, ReportInfo):
+        return info
+    return ReportInfo("reward" if method.returns == "reward" else "policy")
+
+
 class Method(Protocol):
     """A registered method. `config_cls` is a frozen dataclass whose defaults are the paper's settings."""
 
@@ -93,5 +131,7 @@ class Method(Protocol):
     """"policy" (evaluated directly) or "reward" (the harness runs RL on it)."""
     config_cls: ClassVar[type]
     description: ClassVar[str]
+    report: ClassVar[ReportInfo]
+    """Optional: what the report needs to know (`report_info` derives one from `returns` where it is missing)."""
 
     def fit(self, task: Task, cfg: Any, seed: int, log: RunLog) -> Learned: ...

@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.nets import PAPER_DROPOUT, descend, table4_mlp
 
 
@@ -53,6 +53,7 @@ class BehaviouralCloning:
     returns = "policy"
     config_cls = BCConfig
     description = "Behavioural cloning (paper App. B.3): supervised (s, a) regression / classification"
+    report = ReportInfo("policy", order=40, paper_row="Behavioral cloning")
 
     def fit(self, task: Task, cfg: BCConfig, seed: int, log: RunLog) -> Learned:
         space = task.spec.spaces[1]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class Constant:
     returns = "reward"
     config_cls = ConstantConfig
     description = "Control: constant reward (+1) with the same RL, measures the survival bias of early termination"
+    report = ReportInfo("control", order=90, control="survival")
 
     def fit(self, task: Task, cfg: ConstantConfig, seed: int, log: RunLog) -> Learned:
         return Learned(reward=ConstantReward(cfg.value))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,7 @@ class EnvRewardControl:
     returns = "reward"
     config_cls = EnvRewardConfig
     description = "Control: the same RL on the env's true reward, the ceiling of any learned reward at this budget"
+    report = ReportInfo("control", order=91, control="ceiling")
 
     def fit(self, task: Task, cfg: EnvRewardConfig, seed: int, log: RunLog) -> Learned:
         return Learned(reward=EnvReward(), reward_source="env")

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 
 from bench.config import option_added_later
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.lmdp import Checkpoint, LMDPConfig, StateReward, adam, autocast, cast_once, d2_logit, lmdp_net
 from methods.nets import descend
 
@@ -120,6 +120,7 @@ class LogRegIRL:
     returns = "reward"
     config_cls = LogRegIRLConfig
     description = "LogReg-IRL (Uchibe 2018, paper Sec. 2.3): logistic density-ratio IRL vs random-policy baseline"
+    report = ReportInfo("lmdp", order=30, paper_row="LogReg-IRL")
 
     def fit(self, task: Task, cfg: LogRegIRLConfig, seed: int, log: RunLog) -> Learned:
         if task.baseline is None:

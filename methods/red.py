@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.nets import descend
 
 AUTHORS_SIGMA = {"Hopper-v5": 250_000.0, "Walker2d-v5": 250_000.0}
@@ -96,6 +96,7 @@ class RED:
     returns = "reward"
     config_cls = REDConfig
     description = "Random Expert Distillation (Wang et al. 2019): support-estimation reward on (s, a), then RL"
+    report = ReportInfo("reward", order=50, paper_row="RED")
 
     def fit(self, task: Task, cfg: REDConfig, seed: int, log: RunLog) -> Learned:
         dev = task.device

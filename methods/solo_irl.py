@@ -10,12 +10,7 @@ Stage 2 (lines 9–18), f frozen:
     D2 minimises L_adv(D) (Eq. 22); R2, R3 minimise L_adv(G) + L_rec(G2) (Eqs. 23, 25).
 Returns r̃ (and Ṽ, f). Needs expert states only: no actions, no baseline, no env.
 
-Ambiguities the paper leaves open, each resolved by a named config field (listed in the report):
-`d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample),
-`rec_weight` (1), dropout as drop probability after each layer, `gen_hidden`/`gen_latent` (encoder and decoder
-are three-layer MLPs of unstated width), one noise draw shared by R2 and R3, D step before G step, f in eval
-mode once frozen, `normalize_obs` (off: raw observations), and the leaky-ReLU slope (PyTorch's default 0.01 here;
-the paper names none; Chainer, which the paper's RL library was built on, defaults to 0.2).
+Ambiguities the paper leaves open: `AMBIGUITIES` below (the report lists them).
 """
 
 from __future__ import annotations
@@ -31,7 +26,7 @@ from bench.config import option_added_later
 from bench.diagnostics import distance_from
 from bench.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
-from methods.base import Learned, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.lmdp import (
     Checkpoint,
     ExpertSampler,
@@ -147,6 +142,18 @@ class _Standardise(nn.Module):
         return (x - self.mean) / self.std
 
 
+AMBIGUITIES = (
+    "Ambiguities the paper leaves open, each resolved by a named config field (listed in the report): "
+    "`d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample), "
+    "`rec_weight` (1), dropout as drop probability after each layer, `gen_hidden`/`gen_latent` (encoder and decoder "
+    "are three-layer MLPs of unstated width), one noise draw shared by R2 and R3, D step before G step, f in eval "
+    "mode once frozen (`f_dropout_in_stage2`), `normalize_obs` (off: raw observations), the leaky-ReLU slope "
+    "(`leaky_slope`: PyTorch's default 0.01 here; the paper names none; Chainer, which the paper's RL library was "
+    "built on, defaults to 0.2) and the initialisation (`init`: PyTorch's default; Chainer's is LeCun-normal with "
+    "zero biases)."
+)
+
+
 @register
 class SoloIRL:
     name = "solo-irl"
@@ -154,6 +161,7 @@ class SoloIRL:
     returns = "reward"
     config_cls = SoloIRLConfig
     description = "SOLO-IRL (Algorithm 1): LMDP IRL with adversarial one-class classification, expert states only"
+    report = ReportInfo("lmdp", order=10, paper_row="SOLO-IRL", generators=True, ambiguities=AMBIGUITIES)
 
     def fit(self, task: Task, cfg: SoloIRLConfig, seed: int, log: RunLog) -> Learned:
         dev = task.device
@@ -307,6 +315,7 @@ class SoloIRLNoisyNegatives(SoloIRL):
     config_from = "solo-irl"
     """Budgets' solo-irl settings apply too (widths, steps), then any solo-irl-neg ones."""
     description = "Variant (not the paper): SOLO-IRL + noisy negatives, RL on the D2 logit"
+    report = ReportInfo("lmdp", order=11, generators=True)
 
 
 @dataclass(frozen=True)
@@ -332,3 +341,4 @@ class SoloIRLNormalised(SoloIRL):
     config_from = "solo-irl"
     """Budgets' solo-irl settings apply too (widths, steps), then any solo-irl-norm ones."""
     description = "Variant (not the paper): SOLO-IRL with standardised states in its discriminators"
+    report = ReportInfo("lmdp", order=12, generators=True)

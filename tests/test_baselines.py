@@ -15,9 +15,8 @@ from bench.config import build_config, load_budget
 from bench.diagnostics import auc
 from bench.envs import get_spec
 from bench.evaluate import evaluate
-from bench.report import REWARD_METHODS
 from methods import get_method
-from methods.base import RunLog, Task
+from methods.base import RunLog, Task, report_info
 
 CART = get_spec("CartPole-v1")
 
@@ -112,7 +111,7 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
     assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}
     for r in records:
         assert np.isfinite(r["eval"]["mean"])
-        if r["method"] in REWARD_METHODS:
+        if r["method"] in available() and report_info(available()[r["method"]]).diagnosed:
             assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
             assert "auc_reward_expert_vs_random" in r["diagnostics"]
             if r["method"] == "constant":
