@@ -5,6 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 BUDGET ?= quick
 SEEDS  ?= 0
+PROTOCOL ?= paper
 export BENCH_THREADS ?= 0
 
 .PHONY: setup bench test test-fast mutants smoke report lint clean
@@ -22,7 +23,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 bench: setup
-	$(BIN)/bench run --methods all --envs all --budget $(BUDGET) --seeds $(SEEDS)
+	$(BIN)/bench run --methods all --envs all --budget $(BUDGET) --seeds $(SEEDS) --protocol $(PROTOCOL)
 	$(BIN)/bench report
 
 test: setup
@@ -46,13 +47,14 @@ mutants: setup
 	$(BIN)/mutmut results
 
 smoke: setup
-	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke
+	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke --protocol $(PROTOCOL)
 
 report: setup
 	$(BIN)/bench report
 
 lint: setup
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

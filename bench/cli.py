@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.logging import RichHandler
 from rich.table import Table
 
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -62,7 +62,7 @@ def guarded(fn: F) -> F:
 
 
 def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: str | None = None):
-    from bench.config import deep_merge, load_budget, parse_set, read_toml
+    from bench.core.config import deep_merge, load_budget, parse_set, read_toml
 
     overrides: dict[str, Any] = read_toml(config) if config else {}
     overrides = deep_merge(overrides, parse_set(sets or []))
@@ -106,8 +106,8 @@ def _setup(
         int, typer.Option(envvar="BENCH_THREADS", help="Torch CPU threads (0: all cores). Use 1 beside other jobs.")
     ] = 0,
 ) -> None:
-    from bench.cpu import configure
-    from bench.store import attempt
+    from bench.core.cpu import configure
+    from bench.core.store import attempt
 
     configure(threads)
     attempt()  # the commit and dirty flag of the code this process imported, read now
@@ -160,8 +160,8 @@ def run(
         TimeRemainingColumn,
     )
 
-    from bench.envs import resolve_envs
-    from bench.runner import estimate, run_grid
+    from bench.core.envs import resolve_envs
+    from bench.run.runner import estimate, run_grid
     from methods import resolve_methods
 
     b = _budget(budget, config, set_, protocol)
@@ -239,7 +239,7 @@ def sweep(
     set_: SetOpt = None,
 ) -> None:
     """Run one method on one env over values of one config field (Fig. 8: noise.std), through the runner."""
-    from bench.pipeline import Job, prepare, run_job
+    from bench.run.pipeline import Job, prepare, run_job
     from methods import get_method, resolve_methods
 
     resolve_methods(method)
@@ -273,9 +273,9 @@ def demos_cmd(
 ) -> None:
     """Collect (or validate) demonstrations: expert trajectories, the random-policy baseline and the held-out
     expert episodes that the reward diagnostics (and `bench status --diagnose`) score on."""
-    from bench import demos as demos_mod
-    from bench.envs import get_spec
-    from bench.pipeline import baseline, held_out_expert, prepare
+    from bench.core import demos as demos_mod
+    from bench.core.envs import get_spec
+    from bench.run.pipeline import baseline, held_out_expert, prepare
 
     b = _budget(budget, None, None, protocol)
     spec = get_spec(env).under(b.protocol)
@@ -300,8 +300,8 @@ def experts_train(
     set_: SetOpt = None,
 ) -> None:
     """Train an expert; a killed run resumes from its last checkpoint when rerun."""
-    from bench.envs import get_spec
-    from bench.experts import expert_key, train_expert
+    from bench.core.envs import get_spec
+    from bench.stages.experts import expert_key, train_expert
 
     spec = get_spec(env)
     b = _budget(budget, config, set_).for_env(env)
@@ -320,8 +320,8 @@ def experts_eval(
     results: Results = Path("results"),
 ) -> None:
     """Re-score a trained expert on the true reward and update its score card."""
-    from bench.envs import get_spec
-    from bench.experts import expert_key, load_expert, score_card
+    from bench.core.envs import get_spec
+    from bench.stages.experts import expert_key, load_expert, score_card
 
     spec = get_spec(env)
     key = expert_key(spec, _budget(budget, None, None).for_env(env), seed)
@@ -340,8 +340,8 @@ def experts_select(
 ) -> None:
     """Score candidate experts on the selection episodes (seeds no run uses) and name the best; the budget's
     `expert_seed` then picks it."""
-    from bench.envs import get_spec
-    from bench.experts import expert_key, load_expert, selection_card
+    from bench.core.envs import get_spec
+    from bench.stages.experts import expert_key, load_expert, selection_card
 
     spec = get_spec(env)
     b = _budget(budget, None, None).for_env(env)
@@ -364,7 +364,7 @@ def experts_select(
 @guarded
 def experts_show(results: Results = Path("results")) -> None:
     """Score cards of every trained expert."""
-    from bench.experts import all_score_cards
+    from bench.stages.experts import all_score_cards
 
     cards = all_score_cards(results)
     if not cards:
@@ -382,8 +382,8 @@ def report(
     = "quick,paper",
 ) -> None:
     """Write REPORT.md from the finished runs under results/ (never trains anything)."""
-    from bench.config import budget_names
-    from bench.report import write_report
+    from bench.core.config import budget_names
+    from bench.report.build import write_report
 
     chosen = tuple(b.strip() for b in budgets.split(",") if b.strip())
     unknown = [b for b in chosen if b not in budget_names()]
@@ -435,7 +435,7 @@ def status(
     )] = False,
 ) -> None:
     """Unfinished work under results/ (experts, reward learning, RL), read from its checkpoints."""
-    from bench.status import unfinished
+    from bench.run.status import unfinished
 
     rows = unfinished(results)
     if not rows:
@@ -457,7 +457,7 @@ def status(
 
 
 def _interim_aucs(results: Path, u) -> list[str]:
-    from bench.status import diagnose
+    from bench.run.status import diagnose
 
     if u.kind != "reward learning" or u.problem:
         return ["–", "–"]

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from bench.demos import Demonstrations
-from bench.envs import get_spec
+from bench.core.demos import Demonstrations
+from bench.core.envs import get_spec
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.nets import pick_device

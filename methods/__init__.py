@@ -7,7 +7,7 @@ import importlib
 from importlib.metadata import entry_points
 from typing import Any
 
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 BUILTIN_MODULES = (
     "methods.bc",

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from bench.agents import make_env
-from bench.policies import SB3Policy
+from bench.core.agents import make_env
+from bench.core.policies import SB3Policy
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 

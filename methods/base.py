@@ -15,9 +15,9 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from bench.demos import Demonstrations
-from bench.envs import EnvSpec
-from bench.policies import Policy
+from bench.core.demos import Demonstrations
+from bench.core.envs import EnvSpec
+from bench.core.policies import Policy
 
 NEEDS: dict[str, str] = {
     "expert_states": "expert states (s, s')",
@@ -43,7 +43,7 @@ class Learned:
     policy: Policy | None = None
     reward: RewardModel | None = None
     reward_source: str = "r"
-    """Which quantity of the reward model RL trains on (see `bench.rl.learned_reward`)."""
+    """Which quantity of the reward model RL trains on (see `bench.stages.rl.learned_reward`)."""
 
     def __post_init__(self) -> None:
         if (self.policy is None) == (self.reward is None):

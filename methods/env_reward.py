@@ -21,7 +21,7 @@ class EnvRewardConfig:
 
 
 class EnvReward:
-    """Marks "keep the env's reward": RL leaves the rewards as the env gives them (bench.rl.train_on_reward)."""
+    """Marks "keep the env's reward": RL leaves the rewards as the env gives them (bench.stages.rl.train_on_reward)."""
 
     def reward(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError("the env's reward is not a function of (s, a, s') here; RL keeps it as given")

@@ -18,8 +18,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.config import not_in_run_key, option_added_later
-from bench.store import atomic_write
+from bench.core.config import not_in_run_key, option_added_later
+from bench.core.store import atomic_write
 from methods.nets import LEAKY_SLOPE, PAPER_DROPOUT, DropoutMasks, Init, initialise, table4_mlp
 
 

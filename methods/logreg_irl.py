@@ -23,7 +23,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bench.config import option_added_later
+from bench.core.config import option_added_later
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.lmdp import Checkpoint, LMDPConfig, StateReward, adam, autocast, cast_once, d2_logit, lmdp_net

@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.config import option_added_later
-from bench.diagnostics import distance_from
-from bench.envs import LabelNoise, NoiseSpec, NormalNoise
+from bench.core.config import option_added_later
+from bench.core.demos import distance_from
+from bench.core.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.lmdp import (

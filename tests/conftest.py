@@ -26,7 +26,7 @@ def cartpole_pd() -> CartPolePD:
 
 @pytest.fixture(scope="session")
 def cartpole_demos():
-    from bench import demos
-    from bench.envs import get_spec
+    from bench.core import demos
+    from bench.core.envs import get_spec
 
     return demos.collect_expert(CartPolePD(), get_spec("CartPole-v1"), n_episodes=4, seed=0)

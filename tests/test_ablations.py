@@ -9,10 +9,10 @@ import torch
 from torch import nn
 from toy_tasks import ChainLMDP, ring, toy_spec
 
-from bench.config import load_budget
-from bench.envs import get_spec
-from bench.report import collect, write_report
-from bench.runner import run_grid
+from bench.core.config import load_budget
+from bench.core.envs import get_spec
+from bench.report.build import collect, write_report
+from bench.run.runner import run_grid
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.lmdp import LMDPConfig, lmdp_net

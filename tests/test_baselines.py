@@ -10,11 +10,11 @@ import torch
 from conftest import CartPolePD
 from packaging.version import Version
 
-from bench import demos
-from bench.config import build_config, load_budget
-from bench.diagnostics import auc
-from bench.envs import get_spec
-from bench.evaluate import evaluate
+from bench.core import demos
+from bench.core.config import build_config, load_budget
+from bench.core.envs import get_spec
+from bench.stages.diagnostics import auc
+from bench.stages.evaluate import evaluate
 from methods import get_method
 from methods.base import RunLog, Task, report_info
 
@@ -65,8 +65,8 @@ def test_red_target_network_stays_fixed(tmp_path, cartpole_demos):
 def test_constant_control_learns_to_survive():
     """+1 per step and CartPole's early termination: surviving is the whole task, no demonstrations needed. A
     short PPO run on it keeps the pole up several times longer than a random policy does."""
-    from bench.policies import RandomPolicy
-    from bench.rl import train_on_reward
+    from bench.core.policies import RandomPolicy
+    from bench.stages.rl import train_on_reward
 
     learned = get_method("constant").fit(None, get_method("constant").config_cls(), 0, RunLog())
     run = train_on_reward(CART, learned.reward, timesteps=20_000, seed=0)
@@ -78,7 +78,7 @@ def test_constant_control_learns_to_survive():
 
 def test_env_reward_control_trains_on_the_env_reward():
     """The RL-budget ceiling: RL keeps the env's reward (EnvReward.reward would raise if it were asked)."""
-    from bench.rl import AsTrained, train_on_reward
+    from bench.stages.rl import AsTrained, train_on_reward
 
     learned = get_method("env-reward").fit(None, get_method("env-reward").config_cls(), 0, RunLog())
     with pytest.raises(NotImplementedError):
@@ -102,7 +102,7 @@ def test_adversarial_methods_train_on_this_stack(tmp_path, cartpole_demos, name)
 
 
 def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env(tmp_path):
-    from bench.runner import run_grid
+    from bench.run.runner import run_grid
     from methods import available
 
     names = list(available())

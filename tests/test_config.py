@@ -2,7 +2,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from bench.config import (
+from bench.core.config import (
     budget_names,
     build_config,
     load_budget,
@@ -11,7 +11,7 @@ from bench.config import (
     parse_set,
     run_key_config,
 )
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 
 def test_budgets_exist_and_differ():

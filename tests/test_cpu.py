@@ -13,7 +13,7 @@ _FAULTS_PER_STEP = """
 import resource, sys, torch
 torch.set_num_threads(1)
 if sys.argv[1] == "keep":
-    from bench.cpu import keep_freed_memory
+    from bench.core.cpu import keep_freed_memory
     assert keep_freed_memory()
 from methods.nets import PAPER_DROPOUT, descend, table4_mlp
 f = table4_mlp(4, 1, 1024, PAPER_DROPOUT)
@@ -53,7 +53,7 @@ def test_paper_size_steps_reuse_freed_activations():
 _DENORMAL_AFTER_CONFIGURE = """
 import sys, torch
 if sys.argv[1] == "configure":
-    from bench.cpu import configure
+    from bench.core.cpu import configure
     configure(1)
 tiny = torch.finfo(torch.float32).tiny
 w = torch.full((64, 64), tiny / 4)  # denormal weights, as weight decay leaves them

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from bench import demos
-from bench.envs import get_spec
-from bench.errors import BenchError
+from bench.core import demos
+from bench.core.envs import get_spec
+from bench.core.errors import BenchError
 
 CART = get_spec("CartPole-v1")
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from bench.envs import BENCHMARK_ENVS, LabelNoise, NormalNoise, get_spec, resolve_envs
-from bench.errors import BenchError
+from bench.core.envs import BENCHMARK_ENVS, LabelNoise, NormalNoise, get_spec, resolve_envs
+from bench.core.errors import BenchError
 
 
 @pytest.mark.parametrize("env_id", BENCHMARK_ENVS)

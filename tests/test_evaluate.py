@@ -1,9 +1,9 @@
 import numpy as np
 
-from bench.envs import get_spec
-from bench.evaluate import evaluate
-from bench.policies import RandomPolicy
-from bench.seeding import DEMO_SEED_BASE, EVAL_SEED_BASE, episode_seeds
+from bench.core.envs import get_spec
+from bench.core.policies import RandomPolicy
+from bench.core.seeding import DEMO_SEED_BASE, EVAL_SEED_BASE, episode_seeds
+from bench.stages.evaluate import evaluate
 
 CART = get_spec("CartPole-v1")
 

@@ -9,9 +9,9 @@ import time
 
 from stable_baselines3 import PPO
 
-from bench.config import load_budget
-from bench.envs import get_spec
-from bench.experts import expert_key
+from bench.core.config import load_budget
+from bench.core.envs import get_spec
+from bench.stages.experts import expert_key
 
 
 def test_killed_expert_training_resumes(tmp_path):
@@ -43,14 +43,14 @@ def test_killed_expert_training_resumes(tmp_path):
 def test_selection_scores_candidates_on_seeds_no_run_uses_and_lists_their_falls(tmp_path):
     import numpy as np
 
-    from bench.experts import selection_card, train_expert
-    from bench.seeding import (
+    from bench.core.seeding import (
         BASELINE_SEED_BASE,
         DEMO_SEED_BASE,
         EVAL_SEED_BASE,
         HELD_OUT_SEED_BASE,
         SELECTION_SEED_BASE,
     )
+    from bench.stages.experts import selection_card, train_expert
 
     spec = get_spec("CartPole-v1")
     key = expert_key(spec, load_budget("smoke"))

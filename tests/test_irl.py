@@ -10,9 +10,9 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
-from bench.diagnostics import auc, discounted_returns, lift_by_dimension, reward_diagnostics
-from bench.envs import get_spec
-from bench.rl import LearnedRewardVecEnv
+from bench.core.envs import get_spec
+from bench.stages.diagnostics import auc, discounted_returns, lift_by_dimension, reward_diagnostics
+from bench.stages.rl import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.lmdp import adam

@@ -82,7 +82,7 @@ def test_state_reward_sources_on_known_networks():
     assert reward.reward(s, None, s_next) == pytest.approx([3.0])  # r̃(s_t) alone: the paper's RL reward
     assert reward.shaped(s, None, s_next) == pytest.approx([3.0 + 0.9 * 14.25 - 5.25])
     assert reward.state_score(s) == pytest.approx([1.5])
-    from bench.rl import learned_reward
+    from bench.stages.rl import learned_reward
 
     assert learned_reward(reward, "logit", s, None, s_next) == pytest.approx([12.075])  # solo-irl-neg's reward
     assert learned_reward(reward, "shaped", s, None, s_next) == pytest.approx([10.575])

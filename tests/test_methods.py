@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from bench.envs import get_spec
-from bench.evaluate import evaluate
+from bench.core.envs import get_spec
+from bench.stages.evaluate import evaluate
 from methods import available, get_method, register
 from methods.base import NEEDS, RunLog, Task
 from methods.nets import table4_mlp
@@ -56,7 +56,7 @@ def test_bc_clones_a_perfect_cartpole_controller(tmp_path, cartpole_demos):
 
 def test_bc_continuous_regresses_and_clips(tmp_path):
     """A linear Pendulum 'expert' a = clip(-2θ̇ ...) is learned; outputs stay inside the action bounds."""
-    from bench.demos import Demonstrations
+    from bench.core.demos import Demonstrations
 
     rng = np.random.default_rng(0)
     n = 2048

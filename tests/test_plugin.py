@@ -10,10 +10,10 @@ import textwrap
 import pytest
 
 import methods
-from bench import plots
-from bench.config import load_budget
-from bench.report import write_report
-from bench.runner import run_grid
+from bench.core.config import load_budget
+from bench.report import plots
+from bench.report.build import write_report
+from bench.run.runner import run_grid
 
 PLUGIN = textwrap.dedent('''
     from methods.base import ReportInfo
@@ -41,8 +41,9 @@ def plugin(tmp_path, monkeypatch):
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugsolo\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text("[bench.methods]\nplug-solo = plugsolo:PlugSolo\n")
     monkeypatch.syspath_prepend(str(site))
-    monkeypatch.setattr(methods, "_REGISTRY", {})
-    monkeypatch.setattr(methods, "_loaded", False)
+    methods.available()  # the built-ins, registered once per process
+    monkeypatch.setattr(methods, "_REGISTRY", dict(methods._REGISTRY))  # the plugin joins a copy
+    monkeypatch.setattr(methods, "_loaded", False)  # so that the entry points are read again
     yield
     sys.modules.pop("plugsolo", None)
 

@@ -2,7 +2,14 @@ import json
 
 import pytest
 
-from bench.report import beyond_survival, build, collect, reward_quality, terminated_fraction, write_report
+from bench.report.build import (
+    beyond_survival,
+    build,
+    collect,
+    reward_quality,
+    terminated_fraction,
+    write_report,
+)
 
 
 def _text(root, budgets=("quick", "paper")):
@@ -51,9 +58,9 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
 
 
 def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path):
-    from bench.config import load_budget
-    from bench.pipeline import Job, prepare, run_job
-    from bench.runner import run_grid
+    from bench.core.config import load_budget
+    from bench.run.pipeline import Job, prepare, run_job
+    from bench.run.runner import run_grid
 
     budget = load_budget("smoke")
     records = run_grid(["solo-irl", "logreg-irl", "constant"], ["CartPole-v1"], [0], budget, tmp_path)
@@ -110,7 +117,7 @@ def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path
 
 
 def test_rank_correlation_of_auc_and_score():
-    from bench.stats import auc_score_rank_correlation
+    from bench.report.stats import auc_score_rank_correlation
 
     def run(m, seed, mean, auc=None):
         return {"method": m, "env": "A", "seed": seed, "eval": {"mean": mean},
@@ -126,7 +133,7 @@ def test_rank_correlation_of_auc_and_score():
 
 
 def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
-    from bench.stats import normalised
+    from bench.report.stats import normalised
 
     recs = [{"method": m, "env": e, "seed": s, "eval": {"mean": v}} for m, e, s, v in [
         ("expert", "A", 0, 100.0), ("random", "A", 0, 0.0), ("expert", "B", 0, 10.0), ("random", "B", 0, -10.0),
@@ -200,14 +207,14 @@ def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_referenc
 
 
 def test_spec_noise_std_is_the_single_normal_sigma_or_none():
-    from bench.report import spec_noise_std
+    from bench.report.build import spec_noise_std
 
     assert abs(spec_noise_std("Walker2d-v5") - 0.1**0.5) < 1e-12  # the paper's N(0, 0.1) read as a variance
     assert spec_noise_std("BipedalWalker-v3") is None  # Table 5: per-dimension σ and label noise
 
 
 def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
-    from bench.report import deviations
+    from bench.report.build import deviations
 
     def rec(noise_std, sweep):
         r = {"method": "solo-irl", "env": "Walker2d-v5", "seed": 0, "budget": "quick",

@@ -9,10 +9,10 @@ import pytest
 import torch
 from stable_baselines3 import TD3
 
-from bench import resumable
-from bench.agents import make_env
-from bench.envs import AlgoSpec, get_spec
-from bench.rl import train_on_reward
+from bench.core.agents import make_env
+from bench.core.envs import AlgoSpec, get_spec
+from bench.stages import resumable
+from bench.stages.rl import train_on_reward
 
 
 class _Survive:

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.config import load_budget
-from bench.pipeline import held_out_expert, prepare
-from bench.runner import expand
-from bench.store import REWARD_FILE
+from bench.core.config import load_budget
+from bench.core.store import REWARD_FILE
+from bench.run.pipeline import held_out_expert, prepare
+from bench.run.runner import expand
 from methods.lmdp import StateReward
 
 GRID = ["run", "--methods", "bc,constant,solo-irl", "--envs", "CartPole-v1", "--budget", "smoke"]
@@ -117,8 +117,8 @@ def test_ray_executor_matches_process_executor(tmp_path):
 
 def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     """A killed run's attempts survive in its work/ beside the checkpoints; the record keeps them all."""
-    from bench.pipeline import ATTEMPTS, Job, run_job
-    from bench.store import git_commit, git_dirty
+    from bench.core.store import git_commit, git_dirty
+    from bench.run.pipeline import ATTEMPTS, Job, run_job
 
     budget = load_budget("smoke")
     inputs = prepare("CartPole-v1", budget, tmp_path)

@@ -12,15 +12,15 @@ from test_rl import _kill_after, _KilledAt, _Survive
 from toy_tasks import ChainLMDP, ring, toy_spec
 from typer.testing import CliRunner
 
-from bench import demos as demos_mod
-from bench import resumable
 from bench.cli import app
-from bench.config import load_budget
-from bench.diagnostics import auc
-from bench.envs import AlgoSpec, get_spec
-from bench.pipeline import diagnostic_files
-from bench.rl import train_on_reward
-from bench.status import diagnose, unfinished
+from bench.core import demos as demos_mod
+from bench.core.config import load_budget
+from bench.core.envs import AlgoSpec, get_spec
+from bench.run.pipeline import diagnostic_files
+from bench.run.status import diagnose, unfinished
+from bench.stages import resumable
+from bench.stages.diagnostics import auc
+from bench.stages.rl import train_on_reward
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.lmdp import eval_forward, scalar_net

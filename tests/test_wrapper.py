@@ -11,7 +11,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from bench.rl import LearnedRewardVecEnv
+from bench.stages.rl import LearnedRewardVecEnv
 
 
 class Counter(gym.Env):

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 from scipy.special import logsumexp
 
-from bench.demos import Demonstrations
-from bench.envs import NoiseSpec, NormalNoise, get_spec
+from bench.core.demos import Demonstrations
+from bench.core.envs import NoiseSpec, NormalNoise, get_spec
 
 
 def _demos(obs: np.ndarray, next_obs: np.ndarray, lengths: np.ndarray) -> Demonstrations:

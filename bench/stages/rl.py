@@ -20,10 +20,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from bench.agents import make_env
-from bench.envs import AlgoSpec, EnvSpec
-from bench.policies import SB3Policy
-from bench.resumable import checkpoint_every, learn_resumably, resume_or_build
+from bench.core.agents import make_env
+from bench.core.envs import AlgoSpec, EnvSpec
+from bench.core.policies import SB3Policy
+from bench.stages.resumable import checkpoint_every, learn_resumably, resume_or_build
 from methods.base import RewardModel
 
 log = logging.getLogger(__name__)

@@ -18,7 +18,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from bench.envs import AlgoSpec, EnvSpec
+from bench.core.envs import AlgoSpec, EnvSpec
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"PPO": PPO, "TD3": TD3, "SAC": SAC}
 

@@ -3,7 +3,7 @@
 Two phases. First the shared work, one task per env (expert training, demonstrations), so that no two jobs
 train the same expert. Then every job (the Expert and Random rows included), each a plain function call
 (`execute`) that rebuilds its inputs from the results dir: any executor runs it the same way and gets the same
-numbers. Jobs already finished are skipped by `bench.pipeline`; a rerun after a kill redoes only partial ones.
+numbers. Jobs already finished are skipped by `bench.run.pipeline`; a rerun after a kill redoes only partial ones.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal
 
-from bench.config import Budget
-from bench.cpu import configure
-from bench.errors import BenchError
-from bench.pipeline import (
+from bench.core.config import Budget
+from bench.core.cpu import configure
+from bench.core.errors import BenchError
+from bench.run.pipeline import (
     REFERENCE_ROWS,
     Job,
     StageHook,
@@ -167,9 +167,9 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
              stages: Stages = "all") -> list[dict]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
     whether it is finished, partial (a rerun continues its checkpoints) or to run."""
-    from bench.envs import get_spec
-    from bench.experts import expert_key
-    from bench.pipeline import job_status, peek
+    from bench.core.envs import get_spec
+    from bench.run.pipeline import job_status, peek
+    from bench.stages.experts import expert_key
     from methods import get_method
 
     if stages == "reward":

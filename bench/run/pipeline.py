@@ -19,18 +19,14 @@ from typing import Literal
 
 import numpy as np
 
-from bench import demos as demos_mod
-from bench.config import Budget, build_config, config_dict, run_key_config
-from bench.demos import Demonstrations
-from bench.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
-from bench.envs import EnvSpec, get_spec
-from bench.errors import BenchError
-from bench.evaluate import evaluate
-from bench.experts import ensure_expert, expert_key, load_expert
-from bench.policies import Policy, RandomPolicy
-from bench.rl import AsTrained, train_on_reward
-from bench.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
-from bench.store import (
+from bench.core import demos as demos_mod
+from bench.core.config import Budget, build_config, config_dict, run_key_config
+from bench.core.demos import Demonstrations
+from bench.core.envs import EnvSpec, get_spec
+from bench.core.errors import BenchError
+from bench.core.policies import Policy, RandomPolicy
+from bench.core.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
+from bench.core.store import (
     RECORD,
     REWARD_FILE,
     attempt,
@@ -43,6 +39,10 @@ from bench.store import (
     write_json,
     write_npz,
 )
+from bench.stages.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
+from bench.stages.evaluate import evaluate
+from bench.stages.experts import ensure_expert, expert_key, load_expert
+from bench.stages.rl import AsTrained, train_on_reward
 from methods import get_method
 from methods.base import RunLog, Task, report_info
 from methods.nets import pick_device
@@ -307,6 +307,8 @@ def run_job(
     cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
     if (done := _finished(out)) is not None:
         log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
+        # A kill between writing the record and removing the checkpoints leaves them: a finished run never resumes.
+        shutil.rmtree(out / "work", ignore_errors=True)
         return done
     with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
         if (done := _finished(out)) is not None:

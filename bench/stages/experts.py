@@ -16,15 +16,15 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from bench.agents import load_agent, make_env
-from bench.config import Budget
-from bench.envs import AlgoSpec, EnvSpec
-from bench.errors import BenchError
-from bench.evaluate import evaluate
-from bench.policies import SB3Policy
-from bench.resumable import checkpoint_every, learn_resumably, resume_or_build
-from bench.seeding import SELECTION_SEED_BASE, seed_everything
-from bench.store import atomic_write, config_hash, locked, read_json, versions, write_json
+from bench.core.agents import load_agent, make_env
+from bench.core.config import Budget
+from bench.core.envs import AlgoSpec, EnvSpec
+from bench.core.errors import BenchError
+from bench.core.policies import SB3Policy
+from bench.core.seeding import SELECTION_SEED_BASE, seed_everything
+from bench.core.store import atomic_write, config_hash, locked, read_json, versions, write_json
+from bench.stages.evaluate import evaluate
+from bench.stages.resumable import checkpoint_every, learn_resumably, resume_or_build
 
 log = logging.getLogger(__name__)
 

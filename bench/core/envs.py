@@ -15,7 +15,7 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 BENCHMARK_ENVS = ("CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5")
 

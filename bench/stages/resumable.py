@@ -26,9 +26,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from bench.agents import build_agent, load_agent
-from bench.envs import AlgoSpec
-from bench.store import atomic_write, read_json, write_json
+from bench.core.agents import build_agent, load_agent
+from bench.core.envs import AlgoSpec
+from bench.core.store import atomic_write, read_json, write_json
 
 REFILLED_KEY = "replay_buffer_refilled_at"
 CHECKPOINTS_PER_RUN = 20

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 
-from bench.store import atomic_write  # noqa: E402
+from bench.core.store import atomic_write  # noqa: E402
 
 sns.set_theme(style="whitegrid", context="paper")
 

@@ -11,9 +11,9 @@ import numpy as np
 from scipy import stats
 from sklearn.metrics import roc_auc_score
 
-from bench.demos import Demonstrations
-from bench.envs import EnvSpec
-from bench.policies import Policy
+from bench.core.demos import Demonstrations, distance_from
+from bench.core.envs import EnvSpec
+from bench.core.policies import Policy
 
 
 def auc(expert_scores: np.ndarray, other_scores: np.ndarray) -> float:
@@ -56,14 +56,6 @@ def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, states: 
     grid[:, i], grid[:, j] = gx.ravel(), gy.ravel()
     values = model.reward(grid, expert.act(grid), grid).reshape(n, n)
     return {"x": xs, "y": ys, "reward": values, "start": start, "dims": np.array([i, j])}
-
-
-def distance_from(reference: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    """RMS distance of each state from the reference states' mean, per dimension in units of their std
-    (dimensions the reference never varies are left out)."""
-    mean, std = reference.mean(0), reference.std(0)
-    keep = std > 1e-6
-    return np.sqrt((((obs[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1))
 
 
 def lift_by_dimension(score, held_out: Demonstrations, random: Demonstrations, seed: int = 0) -> list[float]:

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spec as gym_spec
 
-from bench.envs import BENCHMARK_ENVS, SPECS, get_spec
-from bench.experts import all_score_cards
-from bench.store import RECORD, atomic_write, versions
+from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
+from bench.core.store import RECORD, atomic_write, versions
+from bench.stages.experts import all_score_cards
 
 REFERENCE_ROWS = {"expert": "Expert", "random": "Random"}
 """The two rows of every table that are not methods, with their paper Table 1 names."""
@@ -232,7 +232,7 @@ def _with_ci(point_low_high: np.ndarray, seeds: int) -> str:
 
 
 def normalised_section(records: list[dict], budget: str, figures: Path) -> list[str]:
-    from bench import plots, stats
+    from bench.report import plots, stats
 
     recs = _main_runs([r for r in records if _section(r) == budget])
     scores, covered = stats.normalised(recs)
@@ -392,8 +392,8 @@ def _lift_rows(recs: list[dict], env: str) -> list[dict]:
 def figures_section(records: list[dict], budget: str, results: Path, figures: Path) -> list[str]:
     import pandas as pd
 
-    from bench import plots
-    from bench.demos import load as load_demos
+    from bench.core.demos import load as load_demos
+    from bench.report import plots
 
     recs = _main_runs([r for r in records if _section(r) == budget])
     out: list[str] = []
@@ -446,8 +446,8 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
 def spec_noise_std(env: str) -> float | None:
     """The one Normal σ of an env's SOLO-IRL noise spec (paper App. B.1), or None where dims differ (BipedalWalker's
     Table 5): where a grid run of the swept method sits on Fig. 8's x axis."""
-    from bench.envs import NormalNoise
-    from bench.errors import BenchError
+    from bench.core.envs import NormalNoise
+    from bench.core.errors import BenchError
 
     try:
         dims = get_spec(env).noise.dims
@@ -474,7 +474,7 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
     diagnostics, mean over seeds)."""
     import pandas as pd
 
-    from bench import plots
+    from bench.report import plots
 
     sweeps = defaultdict(list)
     for r in records:
@@ -646,7 +646,7 @@ def dirty_runs(records: list[dict], results: Path) -> list[str]:
 
 def budget_deviations(budgets: list[str]) -> list[str]:
     """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...)."""
-    from bench.config import load_budget
+    from bench.core.config import load_budget
 
     paper = load_budget("paper")
     out = []

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bench.envs import EnvSpec
-from bench.policies import Policy
+from bench.core.envs import EnvSpec
+from bench.core.policies import Policy
 
 
 @dataclass

@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench import demos, resumable
-from bench.config import load_budget
-from bench.diagnostics import auc
-from bench.envs import get_spec
-from bench.pipeline import diagnostic_files
+from bench.core import demos
+from bench.core.config import load_budget
+from bench.core.envs import get_spec
+from bench.run.pipeline import diagnostic_files
+from bench.stages import resumable
+from bench.stages.diagnostics import auc
 from methods.lmdp import Checkpoint
 
 

@@ -1,6 +1,6 @@
 """Budgets and method configs: frozen dataclasses built from TOML data, unknown keys rejected.
 
-A budget (`bench/budgets.toml`) names how much compute each stage gets; a user file (`--config FILE.toml`) or
+A budget (`bench/core/budgets.toml`) names how much compute each stage gets; a user file (`--config FILE.toml`) or
 `--set key=value` overrides any field. Method configs are frozen dataclasses whose defaults are the paper's
 settings; a budget overrides them under `methods.<name>`.
 """
@@ -17,7 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from bench.errors import BenchError
+from bench.core.errors import BenchError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -38,7 +38,7 @@ class Budget:
     """Expert training steps; None: the env spec's (expert level)."""
     expert_seed: int = 0
     protocol: Literal["paper", "fixed"] = "paper"
-    """How episodes end (`bench.envs.PROTOCOLS`): `paper` as the paper ran the envs, `fixed` at the full horizon
+    """How episodes end (`bench.core.envs.PROTOCOLS`): `paper` as the paper ran the envs, `fixed` at the full horizon
     with no termination. `bench run --protocol` sets it."""
     demo_episodes: int = 50
     """Expert demonstration episodes given to every method."""
@@ -125,7 +125,7 @@ def budget_names() -> list[str]:
 
 
 def _budget_table() -> dict[str, Any]:
-    text = resources.files("bench").joinpath("budgets.toml").read_text()
+    text = resources.files("bench.core").joinpath("budgets.toml").read_text()
     return tomllib.loads(text)
 
 

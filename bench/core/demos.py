@@ -17,12 +17,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from bench.envs import EnvSpec
-from bench.errors import BenchError
-from bench.policies import Policy, RandomPolicy
-from bench.rollout import rollout
-from bench.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
-from bench.store import locked, write_npz
+from bench.core.envs import EnvSpec
+from bench.core.errors import BenchError
+from bench.core.policies import Policy, RandomPolicy
+from bench.core.rollout import rollout
+from bench.core.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
+from bench.core.store import locked, write_npz
 
 ARRAYS = ("obs", "next_obs", "acts", "rewards", "terminated", "truncated")
 
@@ -230,6 +230,14 @@ def _check_bounds(arr: np.ndarray, space: gym.Space, where: str, spec: EnvSpec) 
         t, dim = (int(i[0]) for i in np.nonzero(outside))
         raise BenchError(f"{where} dimension {dim} is {flat[t, dim]:.4g} at transition {t}, outside {spec.env_id}'s "
                          f"observation bounds [{low[dim]:.4g}, {high[dim]:.4g}] ({spec.protocol} protocol)")
+
+
+def distance_from(reference: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """RMS distance of each state from the reference states' mean, per dimension in units of their std
+    (dimensions the reference never varies are left out)."""
+    mean, std = reference.mean(0), reference.std(0)
+    keep = std > 1e-6
+    return np.sqrt((((obs[:, keep] - mean[keep]) / std[keep]) ** 2).mean(1))
 
 
 def summary(d: Demonstrations) -> dict:

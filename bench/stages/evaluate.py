@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.diagnostics import discounted_return
-from bench.envs import EnvSpec
-from bench.policies import Policy
-from bench.rollout import rollout
-from bench.seeding import EVAL_SEED_BASE, episode_seeds
+from bench.core.envs import EnvSpec
+from bench.core.policies import Policy
+from bench.core.rollout import rollout
+from bench.core.seeding import EVAL_SEED_BASE, episode_seeds
+from bench.stages.diagnostics import discounted_return
 
 
 @dataclass(frozen=True)

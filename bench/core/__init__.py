@@ -1,0 +1,1 @@
+"""core layer (see bench/__init__.py)."""

@@ -1,0 +1,1 @@
+"""report layer (see bench/__init__.py)."""

@@ -1,0 +1,1 @@
+"""run layer (see bench/__init__.py)."""

@@ -1,0 +1,1 @@
+"""stages layer (see bench/__init__.py)."""
