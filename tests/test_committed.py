@@ -1,0 +1,78 @@
+"""The committed results: every record loads, and every record's directory name recomputes to the run key the
+code gives it today, so a fresh clone reruns nothing it has (records a later one supersedes excepted)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bench.core.config import load_budget
+from bench.core.envs import get_spec
+from bench.report.build import collect
+from bench.run.pipeline import Inputs, Job, job_dir, reference_dir
+from bench.stages.experts import expert_key
+
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+class _Transitions:
+    """Stands in for a demonstrations file the repository does not keep (paper-budget demos are git-ignored):
+    a run key needs only their count, which the record states."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+
+def _budget(record: dict):
+    """The record's budget and protocol, with the method config it ran (a run may have set fields with --set)."""
+    overrides = {"protocol": record["protocol"]}
+    method_cfg = record.get("config", {}).get("method")
+    if isinstance(method_cfg, dict) and record["method"] not in ("expert", "random"):
+        swept = (record.get("sweep") or {}).get("param")  # the sweep sets that one itself
+        overrides["methods"] = {record["method"]: {k: v for k, v in method_cfg.items() if k != swept}}
+    return load_budget(record["budget"], overrides)
+
+
+def _inputs(record: dict) -> Inputs:
+    budget = _budget(record).for_env(record["env"])
+    spec = get_spec(record["env"]).under(budget.protocol)
+    expert = expert_key(spec, budget).name
+    demos = record["demos"]
+    return Inputs(spec, budget, None, expert, _Transitions(demos["transitions"]), demos["source"])
+
+
+def _all():
+    got = collect(RESULTS)
+    return got, [*got.records, *got.reward_only]
+
+
+def test_every_committed_record_loads():
+    got, records = _all()
+    assert not got.problems, got.problems
+    assert len(records) > 100
+
+
+def test_every_committed_record_recomputes_to_its_own_run_key():
+    _, records = _all()
+    drifted = []
+    for r in records:
+        inputs = _inputs(r)
+        if r["method"] in ("expert", "random"):
+            out = reference_dir(r["method"], r["env"], r["seed"], inputs, RESULTS)[1]
+        else:
+            out = job_dir(Job(r["method"], r["env"], r["seed"]), inputs, RESULTS, r.get("sweep"),
+                          r.get("stages", "all"))[2]
+        if out != r["_dir"]:
+            drifted.append(f"{r['_dir'].relative_to(RESULTS)} now keys to {out.name}")
+    assert not drifted, "\n".join(drifted)
+
+
+@pytest.mark.parametrize("field", ["expert", "demos"])
+def test_records_name_the_expert_and_demonstrations_they_used(field):
+    _, records = _all()
+    for r in records:
+        assert r[field], (r["_dir"], field)
