@@ -175,9 +175,9 @@ def table1(records: list[dict], budget: str) -> str:
                 if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
     if survival and fixed:
         lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
-                      "episode ends early: a reward that does not rank states earns about what a random policy "
-                      "does, so this row near Random is the protocol's acceptance test: " + "; ".join(survival)
-                      + "."]
+                      "episode ends early: a reward that ranks no state above another gives RL nothing to learn, so "
+                      "this row at or below Random (normalised ≤ 0.15) is the protocol's acceptance test: "
+                      + "; ".join(survival) + "."]
     elif survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
