@@ -156,8 +156,26 @@ def test_status_diagnose_names_the_command_that_collects_the_states_it_needs(tmp
     message = diagnose(results, row)
     assert isinstance(message, str)
     command = message.split("`")[1]
-    assert command == "bench demos CartPole-v1 --budget smoke"
+    assert command == "bench demos CartPole-v1 --budget smoke --protocol paper"
     out = CliRunner().invoke(app, [*command.split()[1:], "--results", str(results)])
     assert out.exit_code == 0, out.output
     scores = diagnose(results, row)
     assert set(scores) == {"f", "r"} and all(0.0 <= v <= 1.0 for v in scores.values())
+
+
+def test_status_diagnose_reads_a_fixed_protocol_run_against_that_protocols_states(tmp_path):
+    """The run path has no protocol; the run's logged attempts do, and diagnose then wants the fixed-env files."""
+    import json
+
+    from bench.run.pipeline import ATTEMPTS
+
+    results = tmp_path / "results"
+    run = _solo_killed_in_stage2(results)
+    (run / "work" / ATTEMPTS).write_text(json.dumps([{"git_commit": None, "git_dirty": None,
+                                                      "started_at": "2026-12-15T00:00:00+00:00",
+                                                      "protocol": "fixed"}]))
+    (row,) = unfinished(results)
+    message = diagnose(results, row)
+    fixed_held_out, _ = diagnostic_files("CartPole-v1", load_budget("smoke", {"protocol": "fixed"}), results)
+    assert message.startswith(f"no {fixed_held_out.relative_to(results)} yet") and "-fixed-" in message
+    assert message.endswith("`bench demos CartPole-v1 --budget smoke --protocol fixed` collects it")

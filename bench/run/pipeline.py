@@ -157,11 +157,12 @@ ATTEMPTS = "attempts.json"
 """In a run's work/: every attempt at the run (commit, dirty tree, start time), kept across kills."""
 
 
-def _start_attempt(out: Path) -> list[dict]:
+def _start_attempt(out: Path, protocol: str) -> list[dict]:
     """Log this attempt beside the run's checkpoints and return every attempt so far, this one last. A
-    paper-budget run from a tree with uncommitted changes is allowed but loudly marked (here and in REPORT.md)."""
+    paper-budget run from a tree with uncommitted changes is allowed but loudly marked (here and in REPORT.md).
+    Each attempt names the run's protocol too: the run's path does not, and `bench status --diagnose` needs it."""
     path = out / "work" / ATTEMPTS
-    attempts = [*(read_json(path) if path.exists() else []), attempt()]
+    attempts = [*(read_json(path) if path.exists() else []), {**attempt(), "protocol": protocol}]
     write_json(path, attempts)
     if attempts[-1]["git_dirty"]:
         log.warning("%s: the code has uncommitted changes; the record will say so (git_dirty)", out)
@@ -344,7 +345,7 @@ def _run(
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
-    attempts = _start_attempt(out)
+    attempts = _start_attempt(out, budget.protocol)
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,

@@ -19,7 +19,8 @@ import torch
 from bench.core import demos
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
-from bench.run.pipeline import diagnostic_files
+from bench.core.store import read_json
+from bench.run.pipeline import ATTEMPTS, diagnostic_files
 from bench.stages import resumable
 from bench.stages.diagnostics import auc
 from methods.lmdp import Checkpoint
@@ -72,10 +73,14 @@ def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
     random-policy states of its env and budget, as `reward_diagnostics` scores a finished run (f without
     LogReg-IRL's Eq. 11 constant, which no AUC sees); or why it cannot be scored."""
     _, _, env_id, budget, _ = Path(u.where).parts  # runs/METHOD/ENV/BUDGET/seed…
-    spec = get_spec(env_id)
-    paths = diagnostic_files(env_id, load_budget(budget), results)
+    attempts = results / u.where / "work" / ATTEMPTS
+    # The protocol is in the run's attempts (runs started before that was logged ran under `paper`).
+    protocol = read_json(attempts)[-1].get("protocol", "paper") if attempts.exists() else "paper"
+    spec = get_spec(env_id).under(protocol)
+    paths = diagnostic_files(env_id, load_budget(budget, {"protocol": protocol}), results)
     if missing := [p for p in paths if not p.exists()]:
-        return f"no {missing[0].relative_to(results)} yet: `bench demos {env_id} --budget {budget}` collects it"
+        return (f"no {missing[0].relative_to(results)} yet: `bench demos {env_id} --budget {budget} "
+                f"--protocol {protocol}` collects it")
     held_out, random = (torch.as_tensor(demos.load(p, spec).obs, dtype=torch.float32) for p in paths)
     nets = Checkpoint.networks(u.file)
     return {name: auc(np.asarray(nets[name](held_out)), np.asarray(nets[name](random)))
