@@ -379,15 +379,8 @@ def _run(
             write_npz(out / "reward_map.npz", grid)
             baseline_source = str(baseline_path(inputs, results).relative_to(results))
         if stages == "reward":
-            write_json(out / "curves.json", run_log.curves, indent=None)
-            record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)
-            record.update(stages="reward", needs=sorted(method.needs), diagnostics={**run_log.metrics, **diagnostics},
-                          baseline_source=baseline_source, **({"sweep": sweep} if sweep is not None else {}),
-                          cost={"reward_or_policy_learning": {"env_steps": run_log.env_steps,
-                                                              "wall_s": run_log.wall_s}})
-            write_json(out / RECORD, record)  # last, as for a whole run
-            shutil.rmtree(out / "work", ignore_errors=True)
-            return record
+            return _finish(out, _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts),
+                           method, run_log, diagnostics, baseline_source, sweep, stages="reward")
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
                              algo=algo, on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
                              checkpoint=out / "work" / "rl")
@@ -404,21 +397,31 @@ def _run(
     eval_wall = time.monotonic() - t0
     if result.learned_returns is not None:  # beside discounted_return_expert/_random: the reward's own verdict
         diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
+    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)  # the full config
+    return _finish(out, record, method, run_log, diagnostics, baseline_source, sweep, evaluation=result.to_dict(),
+                   rl=rl_cost, eval_wall_s=eval_wall)
+
+
+def _finish(out: Path, record: dict, method, run_log: RunLog, diagnostics: dict, baseline_source: str | None,
+            sweep: dict | None, stages: Stages = "all", evaluation: dict | None = None, rl: dict | None = None,
+            eval_wall_s: float = 0.0) -> dict:
+    """Write a run's curves and its record (last: the run counts as finished only now), then drop its
+    checkpoints. A reward-only run has no evaluation and no RL."""
     # Compact: a paper-budget run logs ~10^5 points per curve, and indented JSON of them passes 8 MB.
     write_json(out / "curves.json", run_log.curves, indent=None)
-    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)  # the full config
+    cost = {"reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s}}
+    if stages == "all":
+        cost.update(rl=rl, eval={"wall_s": eval_wall_s})
+        record["eval"] = evaluation
+    else:
+        record["stages"] = stages
     record.update(
         needs=sorted(method.needs),
-        eval=result.to_dict(),
         diagnostics={**run_log.metrics, **diagnostics},
         baseline_source=baseline_source,
         **({"sweep": sweep} if sweep is not None else {}),
-        cost={
-            "reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s},
-            "rl": rl_cost,
-            "eval": {"wall_s": eval_wall},
-        },
+        cost=cost,
     )
-    write_json(out / RECORD, record)  # last: the run counts as finished only now
+    write_json(out / RECORD, record)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes
     return record
