@@ -50,6 +50,17 @@ class GridSpec:
     stages: Stages = "all"
 
 
+def methods_for(methods: list[str], stages: Stages) -> list[str]:
+    """The methods a grid runs: all of them, or for a reward-only grid those that learn a reward (the only ones
+    it can diagnose); an error where none is left."""
+    if stages == "all":
+        return methods
+    kept = [m for m in methods if learns_reward(m)]
+    if not kept:
+        raise BenchError("--stages reward: none of these methods learns a reward")
+    return kept
+
+
 def expand(methods: list[str], envs: list[str], seeds: list[int], references: bool = True) -> list[Job]:
     """Env-major, then seed, then the reference rows (unless left out) and methods in the order given."""
     rows = (*REFERENCE_ROWS, *methods) if references else tuple(methods)
@@ -146,10 +157,7 @@ def run_grid(
         on_phase("experts and demonstrations", len(envs))
     for env_id in run(prepare_env, envs, grid, workers, ray_address):
         log.info("prepared %s", env_id)
-    if stages == "reward":  # what a reward-only grid can diagnose: the methods that learn a reward
-        methods = [m for m in methods if learns_reward(m)]
-        if not methods:
-            raise BenchError("--stages reward: none of these methods learns a reward")
+    methods = methods_for(methods, stages)
     jobs = expand(methods, envs, seeds, references=stages == "all")
     if on_phase:
         on_phase("runs", len(jobs))
@@ -172,8 +180,7 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
     from bench.stages.experts import expert_key
     from methods import get_method
 
-    if stages == "reward":
-        methods = [m for m in methods if learns_reward(m)]
+    methods = methods_for(methods, stages)
     rows = []
     for env_id in envs:
         spec, b = get_spec(env_id), budget.for_env(env_id)
