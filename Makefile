@@ -8,7 +8,7 @@ SEEDS  ?= 0
 PROTOCOL ?= paper
 export BENCH_THREADS ?= 0
 
-.PHONY: setup bench test test-fast mutants smoke report lint clean
+.PHONY: setup bench test test-fast mutants ablations smoke report lint clean
 
 setup: $(STAMP)
 
@@ -45,6 +45,31 @@ mutants: setup
 	  t = 0; for (s in n) if (s != "not checked") t += n[s]; \
 	  if (t) printf "killed %d of %d checked (%.1f%%; no tests and timeouts count as survivors)\n", n["killed"], t, 100 * n["killed"] / t}'
 	$(BIN)/mutmut results
+
+# The reward-only ablations of the reproduction (REPORT.md, "Does SOLO-IRL reproduce?"): one variant per line,
+# a method and the options it sets away from the faithful config. Each `bench run --stages reward` skips what is
+# finished, so a rerun continues. `make ablations ABLATION_SEEDS=1,2 ABLATIONS='"solo-irl"'` adds seeds.
+ABLATION_ENVS  ?= all
+ABLATION_SEEDS ?= 0
+SOLO := methods.solo-irl
+ABLATIONS ?= \
+  "solo-irl --set $(SOLO).fakes=noisy_input" \
+  "solo-irl --set $(SOLO).leaky_slope=0.2 --set $(SOLO).init=lecun_normal --set $(SOLO).f_dropout_in_stage2=true" \
+  "solo-irl --set $(SOLO).adv_weight=0" \
+  "solo-irl --set $(SOLO).reward_rule=refined" \
+  "solo-irl --set $(SOLO).noise_std=0.001" \
+  "solo-irl --set $(SOLO).noise_std=0.0316" \
+  "solo-irl --set $(SOLO).noise_std=0.1" \
+  "solo-irl --set $(SOLO).noise_std=0.3" \
+  "logreg-irl --set methods.logreg-irl.weight_decay=0" \
+  "logreg-irl --set methods.logreg-irl.optimizer=adamw" \
+  "solo-irl" \
+  "logreg-irl"
+ablations: setup
+	@for variant in $(ABLATIONS); do \
+	  $(BIN)/bench run --stages reward --budget quick --envs $(ABLATION_ENVS) --seeds $(ABLATION_SEEDS) \
+	    --methods $$variant || exit $$?; \
+	done
 
 smoke: setup
 	$(BIN)/bench run --methods all --envs all --budget smoke --results results/smoke --protocol $(PROTOCOL)
