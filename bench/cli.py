@@ -10,7 +10,7 @@ import sys
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -18,6 +18,9 @@ from rich.logging import RichHandler
 from rich.table import Table
 
 from bench.core.errors import BenchError
+
+if TYPE_CHECKING:
+    from bench.run.record import RunRecord
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -183,15 +186,12 @@ def run(
         console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
         return
 
-    def line(rec: dict) -> str:
-        if rec.get("stages") == "reward":
-            d = rec["diagnostics"]
-            return (f"{rec['method']:>13} {rec['env']:<18} seed {rec['seed']}: reward only, AUC r̃ "
-                    f"{d.get('auc_reward_expert_vs_random', float('nan')):.3f}, AUC f "
-                    f"{d.get('auc_f_expert_vs_random', float('nan')):.3f}")
-        ev = rec["eval"]
-        return (f"{rec['method']:>13} {rec['env']:<18} seed {rec['seed']}: "
-                f"{ev['mean']:9.2f} ± {ev['std']:7.2f} over {ev['n_episodes']} episodes")
+    def line(rec: RunRecord) -> str:
+        head = f"{rec.method:>13} {rec.env:<18} seed {rec.seed}: "
+        if rec.eval is None:
+            d = rec.diagnostics
+            return head + f"reward only, AUC r̃ {_num(d.auc_reward_expert_vs_random)}, AUC f {_num(d.auc_f_expert_vs_random)}"
+        return head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
 
     grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
     if quiet():
@@ -208,7 +208,7 @@ def run(
                 progress.update(t, completed=progress.tasks[t].total)
             tasks[name] = progress.add_task(name, total=total)
 
-        def record(rec: dict) -> None:
+        def record(rec: RunRecord) -> None:
             progress.console.print(line(rec))
             progress.advance(tasks["runs"])
 
@@ -220,6 +220,10 @@ def run(
 
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
                  on_stage=on_stage, stages=stages, **grid_args)
+
+
+def _num(x: float | None) -> str:
+    return "–" if x is None else f"{x:.3f}"
 
 
 PARAM_ALIASES = {"noise.std": "noise_std"}
@@ -259,7 +263,7 @@ def sweep(
     for value in values:
         for seed in seed_list:
             rec = run_job(Job(method, env, seed), inputs, results, sweep={"param": field, "value": value})
-            console.print(f"{method} {env} {field}={value:g} seed {seed}: {rec['eval']['mean']:.2f}")
+            console.print(f"{method} {env} {field}={value:g} seed {seed}: {rec.score:.2f}")
 
 
 @app.command("demos")

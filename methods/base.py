@@ -10,7 +10,7 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
+from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 import torch
@@ -36,18 +36,45 @@ class RewardModel(Protocol):
     def reward(self, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray) -> np.ndarray: ...
 
 
+@runtime_checkable
+class ShapedRewardModel(RewardModel, Protocol):
+    """An LMDP reward (SOLO-IRL, LogReg-IRL): besides r̃, the shaped reward r̃(s) + γṼ(s') − Ṽ(s) and the
+    state score f(s), the two other quantities RL can train on."""
+
+    def shaped(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray: ...
+
+    def state_score(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+RewardSource = Literal["r", "shaped", "logit", "env"]
+"""What RL trains on (`bench.stages.rl.learned_reward`): "r" the model's `reward`, r̃(s_t) for the LMDP
+methods (the paper's reward); "shaped" r̃(s) + γṼ(s') − Ṽ(s) and "logit" f(s) + r̃(s) + γṼ(s') − Ṽ(s), the log
+density ratio of Eq. (16), which need a `ShapedRewardModel`; "env" the env's own reward (the env-reward control)."""
+
+NEEDS_SHAPED: frozenset[str] = frozenset({"shaped", "logit"})
+
+
 @dataclass(frozen=True)
 class Learned:
-    """What `fit` returns: exactly one of a policy (evaluated directly) or a reward (RL is run on it)."""
+    """What `fit` returns: exactly one of a policy (evaluated directly) or a reward (RL is run on it), and for a
+    reward, which quantity of it RL trains on; checked here, when `fit` returns, not once RL has started."""
 
     policy: Policy | None = None
     reward: RewardModel | None = None
-    reward_source: str = "r"
-    """Which quantity of the reward model RL trains on (see `bench.stages.rl.learned_reward`)."""
+    reward_source: RewardSource = "r"
 
     def __post_init__(self) -> None:
         if (self.policy is None) == (self.reward is None):
             raise ValueError("Learned needs exactly one of policy or reward")
+        if self.reward_source not in get_args(RewardSource):
+            raise ValueError(f"reward_source '{self.reward_source}' is not one of {', '.join(get_args(RewardSource))}")
+        if self.policy is not None and self.reward_source != "r":
+            raise ValueError(f"a policy has no reward to train on (reward_source '{self.reward_source}')")
+        if self.reward is not None and not isinstance(self.reward, RewardModel):
+            raise ValueError(f"{type(self.reward).__name__} is no reward model: it has no reward(obs, acts, next_obs)")
+        if self.reward_source in NEEDS_SHAPED and not isinstance(self.reward, ShapedRewardModel):
+            raise ValueError(f"reward_source '{self.reward_source}' needs a reward with shaped() and state_score(); "
+                             f"{type(self.reward).__name__} has not")
 
 
 @dataclass(frozen=True)
@@ -103,6 +130,14 @@ class ReportInfo:
     the most any learned reward can earn at the budget's RL)."""
     ambiguities: str = ""
     """What the paper leaves open and how the method resolves it, for the report's deviations section."""
+    proposed: bool = False
+    """The paper's own method: REPORT.md's reproduction section ("Does it reproduce?") is about it."""
+    reproduction: str = ""
+    """The method's account of whether and why its reward comes out as the paper says (prose; the section's
+    numbers come from the records)."""
+    dispersion_metric: str | None = None
+    """The metric (`RunLog.metrics`, one value per state dimension) of its generators' fake std ÷ expert std,
+    which the reproduction section reads where f's lift is largest."""
 
     @property
     def learns_reward(self) -> bool:

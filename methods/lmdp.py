@@ -12,7 +12,7 @@ from collections.abc import Callable
 from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import torch
@@ -27,6 +27,9 @@ from methods.nets import LEAKY_SLOPE, PAPER_DROPOUT, DropoutMasks, Init, initial
 class LMDPConfig:
     """What SOLO-IRL and LogReg-IRL share: f, r̃, Ṽ and their two training stages (Table 4)."""
 
+    speed_options: ClassVar[tuple[str, ...]] = ("dropout_masks", "amp", "fused_adam")
+    """Fields that change how fast, not what, it computes (within seed-to-seed noise, `bench perf` checks):
+    reported as deviations, but a run that sets them is still the faithful method."""
     hidden: int = 1024
     """Width of f, r̃, Ṽ (Table 4: (|S|,1024), (1024,1024), (1024,1024), (1024,1))."""
     disc_dropout: tuple[float, ...] = PAPER_DROPOUT
@@ -167,16 +170,25 @@ class StateReward:
     def value(self, obs: np.ndarray) -> np.ndarray:
         return self._net(self.v, obs)
 
-    def save(self, path: Path) -> None:
+    def save(self, path: Path, half: bool = False) -> None:
         """The whole reward (f, r̃, Ṽ as modules, γ, and any subclass's fields) in one file, so that a finished
-        run's reward can be diagnosed again without retraining it (paper-budget reward learning takes hours)."""
-        atomic_write(path, lambda tmp: torch.save(self, tmp))
+        run's reward can be diagnosed again without retraining it (paper-budget reward learning takes hours).
+        `half`: every floating-point tensor in float16, half the size (the copy a repository keeps); `load`
+        returns it in float32, equal to the full reward to float16's precision."""
+        reward = self
+        if half:
+            reward = deepcopy(self)
+            for net in (reward.f, reward.r, reward.v):
+                net.half()
+        atomic_write(path, lambda tmp: torch.save(reward, tmp))
 
     @staticmethod
     def load(path: Path, device: torch.device | None = None) -> StateReward:
         """A reward `save` wrote (a pickle of this package's classes: load only files this harness wrote)."""
         reward = torch.load(path, weights_only=False, map_location=device or "cpu")
         reward.device = device or torch.device("cpu")
+        for net in (reward.f, reward.r, reward.v):
+            net.float()  # a half-precision copy computes in float32, as the full reward does
         return reward
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench.core.config import option_added_later
+from bench.core.config import none_written_as, option_added_later
 from bench.core.demos import distance_from
 from bench.core.envs import LabelNoise, NoiseSpec, NormalNoise
 from methods import register
@@ -51,8 +51,9 @@ class SoloIRLConfig(LMDPConfig):
     """Encoder output / decoder input width (not in the paper)."""
     lr_gen: float = 1e-4
     """Learning rate of R1, R2, R3 (Table 4)."""
-    noise_std: float = -1.0
-    """Override the std of every Normal noise dim (Fig. 8 sweep); negative: the env's spec (paper B.1)."""
+    noise_std: float | None = none_written_as(-1.0)
+    """Override the std of every Normal noise dim (Fig. 8 sweep); None: the env's spec (paper B.1). Written as
+    -1.0, its placeholder before it was optional, so that the recorded runs keep their keys."""
     rec_weight: float = 1.0
     """Weight of L_rec against L_adv(G): the paper adds them (1)."""
     rec_norm: Literal["l2", "squared"] = "l2"
@@ -81,15 +82,19 @@ class SoloIRLConfig(LMDPConfig):
     """What scores a state after training: f(s), r̃(s), Ṽ(s) as the paper writes it, or ALOCC's test-time rule
     D(R(s)) — f(R1(s)), r̃(R2(s)), Ṽ(R2(s)), every state refined by its stage's generator first."""
 
+    def __post_init__(self) -> None:
+        if self.noise_std is not None and not self.noise_std >= 0:
+            raise ValueError(f"noise_std must be ≥ 0, got {self.noise_std} (leave it out for the env's spec)")
+
 
 class Noise:
     """s* + ν per dimension (paper App. B.1): "Normal" adds N(0, σ²); "Label" is min(max(s + ν, 0), 1) with
-    ν ∈ {-1, 0, 1} drawn with the given probabilities. `std_override` >= 0 replaces every Normal σ (Fig. 8)."""
+    ν ∈ {-1, 0, 1} drawn with the given probabilities. `std_override` replaces every Normal σ (Fig. 8)."""
 
-    def __init__(self, spec: NoiseSpec, n: int, std_override: float, device: torch.device, seed: int) -> None:
+    def __init__(self, spec: NoiseSpec, n: int, std_override: float | None, device: torch.device, seed: int) -> None:
         kinds = [spec.for_dim(i) for i in range(n)]
         self.std = torch.tensor(
-            [(std_override if std_override >= 0 else k.std) if isinstance(k, NormalNoise) else 0.0 for k in kinds],
+            [(k.std if std_override is None else std_override) if isinstance(k, NormalNoise) else 0.0 for k in kinds],
             device=device,
         )
         self.label_dims = [i for i, k in enumerate(kinds) if isinstance(k, LabelNoise)]
@@ -142,6 +147,20 @@ class _Standardise(nn.Module):
         return (x - self.mean) / self.std
 
 
+WHY_INVERTED = (
+    "Why an inverted reward is what the method itself predicts. With D on probabilities the optimal D1 is "
+    "p*/(p* + p̄₁), so f → log p*/p̄₁, where p̄₁ is the generator's distribution; at the paper's own equilibrium "
+    "(fakes ≈ data, D ≈ 0.5, its Fig. 6) f ≈ 0 on the data, and stage 2 then fits r̃(s) + γṼ(s′) − Ṽ(s) ≈ 0 there. "
+    "For a deterministic expert (s′ = F(s)), Ṽ(s) = Σ_k γ^k r̃(F^k s) satisfies this for any r̃: r̃ is not "
+    "identified, even on the data, and nothing constrains it off the data. LogReg-IRL escapes this only through a "
+    "broad baseline p̄. What signal there is comes from the generators' imperfections, and a denoiser's output "
+    "is less dispersed than its target: for a contracted p̄₁, log p*/p̄₁ grows outward, so even the Bayes-optimal "
+    "f ranks states far from the data higher, and leaky-ReLU networks carry that trend out to random-policy "
+    "states. Two predictions follow, which the records test: the fakes' std ÷ the expert's is below 1 in the "
+    "dimensions where f's score moves most, and fakes that are as dispersed as the noise itself (`fakes = "
+    "noisy_input`, s* + ν, no generator) un-invert f."
+)
+
 AMBIGUITIES = (
     "Ambiguities the paper leaves open, each resolved by a named config field (listed in the report): "
     "`d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample), "
@@ -161,7 +180,9 @@ class SoloIRL:
     returns = "reward"
     config_cls = SoloIRLConfig
     description = "SOLO-IRL (Algorithm 1): LMDP IRL with adversarial one-class classification, expert states only"
-    report = ReportInfo("lmdp", order=10, paper_row="SOLO-IRL", generators=True, ambiguities=AMBIGUITIES)
+    report = ReportInfo("lmdp", order=10, paper_row="SOLO-IRL", generators=True, ambiguities=AMBIGUITIES,
+                        proposed=True, reproduction=WHY_INVERTED,
+                        dispersion_metric="fake_std_over_expert_std_stage1")
 
     def fit(self, task: Task, cfg: SoloIRLConfig, seed: int, log: RunLog) -> Learned:
         dev = task.device

@@ -105,10 +105,10 @@ def test_logreg_adamw_and_weight_norm_curves():
 def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     budget = load_budget("smoke")
     records = run_grid(["solo-irl", "constant", "bc"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")
-    assert [r["method"] for r in records] == ["solo-irl"]  # the controls and a policy method learn no reward
+    assert [r.method for r in records] == ["solo-irl"]  # the controls and a policy method learn no reward
     rec = records[0]
-    assert rec["stages"] == "reward" and "eval" not in rec and rec["cost"].get("rl") is None
-    assert 0.0 <= rec["diagnostics"]["auc_f_expert_vs_random"] <= 1.0
+    assert rec.stages == "reward" and rec.eval is None and rec.cost.rl is None
+    assert 0.0 <= rec.diagnostics.auc_f_expert_vs_random <= 1.0
     assert not list((tmp_path / "runs").glob("expert/*/*/*/record.json"))  # no reference rows either
     got = collect(tmp_path)
     assert got.records == [] and len(got.reward_only) == 1 and not got.problems
@@ -118,4 +118,4 @@ def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     assert "### Table 1" not in text
     # a reward-only run is its own run: the full run of the same config has another key
     full = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path)
-    assert {r["method"] for r in full} == {"expert", "random", "solo-irl"} and "eval" in full[-1]
+    assert {r.method for r in full} == {"expert", "random", "solo-irl"} and full[-1].eval is not None

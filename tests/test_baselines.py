@@ -107,18 +107,19 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
 
     names = list(available())
     records = run_grid(names, ["CartPole-v1", "Pendulum-v1"], [0], load_budget("smoke"), tmp_path)
-    done = {(r["method"], r["env"]) for r in records}
+    done = {(r.method, r.env) for r in records}
     assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}
     for r in records:
-        assert np.isfinite(r["eval"]["mean"])
-        if r["method"] in available() and report_info(available()[r["method"]]).diagnosed:
-            assert r["cost"]["rl"]["env_steps"] >= 1000  # RL ran on the learned reward
-            assert "auc_reward_expert_vs_random" in r["diagnostics"]
-            if r["method"] == "constant":
-                assert "spearman_reward_distance" not in r["diagnostics"]  # no ranking to correlate
+        assert np.isfinite(r.score)
+        d = r.diagnostics
+        if r.method in available() and report_info(available()[r.method]).diagnosed:
+            assert r.cost.rl.env_steps >= 1000  # RL ran on the learned reward
+            assert d.auc_reward_expert_vs_random is not None
+            if r.method == "constant":
+                assert d.spearman_reward_distance is None  # no ranking to correlate
             else:
-                assert -1 <= r["diagnostics"]["spearman_reward_distance"] <= 1
-        if r["method"] == "env-reward":
-            assert r["cost"]["rl"]["env_steps"] >= 1000 and "auc_reward_expert_vs_random" not in r["diagnostics"]
-        if r["method"] in ("gail", "airl", "airl-transfer"):
-            assert r["cost"]["reward_or_policy_learning"]["env_steps"] > 0
+                assert -1 <= d.spearman_reward_distance <= 1
+        if r.method == "env-reward":
+            assert r.cost.rl.env_steps >= 1000 and d.auc_reward_expert_vs_random is None
+        if r.method in ("gail", "airl", "airl-transfer"):
+            assert r.cost.reward_or_policy_learning.env_steps > 0

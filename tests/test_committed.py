@@ -11,6 +11,7 @@ from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.report.build import collect
 from bench.run.pipeline import Inputs, Job, job_dir, reference_dir
+from bench.run.record import RunRecord
 from bench.stages.experts import expert_key
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
@@ -27,22 +28,21 @@ class _Transitions:
         return self.n
 
 
-def _budget(record: dict):
+def _budget(record: RunRecord):
     """The record's budget and protocol, with the method config it ran (a run may have set fields with --set)."""
-    overrides = {"protocol": record["protocol"]}
-    method_cfg = record.get("config", {}).get("method")
-    if isinstance(method_cfg, dict) and record["method"] not in ("expert", "random"):
-        swept = (record.get("sweep") or {}).get("param")  # the sweep sets that one itself
-        overrides["methods"] = {record["method"]: {k: v for k, v in method_cfg.items() if k != swept}}
-    return load_budget(record["budget"], overrides)
+    overrides = {"protocol": record.protocol}
+    method_cfg = record.config.get("method")
+    if isinstance(method_cfg, dict) and record.method not in ("expert", "random"):
+        swept = record.sweep_point[0]  # the sweep sets that one itself
+        overrides["methods"] = {record.method: {k: v for k, v in method_cfg.items() if k != swept}}
+    return load_budget(record.budget, overrides)
 
 
-def _inputs(record: dict) -> Inputs:
-    budget = _budget(record).for_env(record["env"])
-    spec = get_spec(record["env"]).under(budget.protocol)
+def _inputs(record: RunRecord) -> Inputs:
+    budget = _budget(record).for_env(record.env)
+    spec = get_spec(record.env).under(budget.protocol)
     expert = expert_key(spec, budget).name
-    demos = record["demos"]
-    return Inputs(spec, budget, None, expert, _Transitions(demos["transitions"]), demos["source"])
+    return Inputs(spec, budget, None, expert, _Transitions(record.demos.transitions), record.demos.source)
 
 
 def _all():
@@ -61,13 +61,13 @@ def test_every_committed_record_recomputes_to_its_own_run_key():
     drifted = []
     for r in records:
         inputs = _inputs(r)
-        if r["method"] in ("expert", "random"):
-            out = reference_dir(r["method"], r["env"], r["seed"], inputs, RESULTS)[1]
+        if r.method in ("expert", "random"):
+            out = reference_dir(r.method, r.env, r.seed, inputs, RESULTS)[1]
         else:
-            out = job_dir(Job(r["method"], r["env"], r["seed"]), inputs, RESULTS, r.get("sweep"),
-                          r.get("stages", "all"))[2]
-        if out != r["_dir"]:
-            drifted.append(f"{r['_dir'].relative_to(RESULTS)} now keys to {out.name}")
+            sweep = r.sweep.model_dump() if r.sweep else None
+            out = job_dir(Job(r.method, r.env, r.seed), inputs, RESULTS, sweep, r.stages)[2]
+        if out != r.dir:
+            drifted.append(f"{r.dir.relative_to(RESULTS)} now keys to {out.name}")
     assert not drifted, "\n".join(drifted)
 
 
@@ -75,4 +75,4 @@ def test_every_committed_record_recomputes_to_its_own_run_key():
 def test_records_name_the_expert_and_demonstrations_they_used(field):
     _, records = _all()
     for r in records:
-        assert r[field], (r["_dir"], field)
+        assert getattr(r, field), (r.dir, field)

@@ -59,3 +59,19 @@ def test_run_key_leaves_out_bookkeeping_and_unchanged_new_options():
     assert run_key_config(_KeyedCfg()) == {"width": 4}
     assert run_key_config(_KeyedCfg(checkpoint_every=5)) == {"width": 4}
     assert run_key_config(_KeyedCfg(fast=True)) == {"width": 4, "fast": True}
+
+
+def test_an_optional_field_keeps_the_placeholder_old_runs_were_keyed_with():
+    """SOLO-IRL's noise_std: None ("the env's spec") is written as -1.0, as before it was optional, so committed
+    run keys and records stay; -1.0 reads back as None; a negative σ is a clear error, not the env's spec."""
+    from bench.core.config import config_dict, load_budget, run_key_config
+    from bench.core.errors import BenchError
+    from bench.run.pipeline import method_config
+
+    quick = load_budget("quick")
+    cfg = method_config("solo-irl", quick)
+    assert cfg.noise_std is None and config_dict(cfg)["noise_std"] == -1.0 == run_key_config(cfg)["noise_std"]
+    assert method_config("solo-irl", quick, {"noise_std": -1.0}).noise_std is None
+    assert config_dict(method_config("solo-irl", quick, {"noise_std": 0.1}))["noise_std"] == 0.1
+    with pytest.raises(BenchError, match="noise_std must be ≥ 0"):
+        method_config("solo-irl", quick, {"noise_std": -0.5})

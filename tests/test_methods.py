@@ -70,3 +70,49 @@ def test_bc_continuous_regresses_and_clips(tmp_path):
     pred = learned.policy.act(obs)
     assert np.mean((pred - acts) ** 2) < 0.01
     assert np.all(np.abs(learned.policy.act(obs * 100)) <= 2.0)
+
+
+class _OnlyR:
+    def reward(self, obs, acts, next_obs):
+        return np.zeros(len(obs))
+
+
+class _Shaped(_OnlyR):
+    def shaped(self, obs, acts, next_obs):
+        return np.ones(len(obs))
+
+    def state_score(self, obs):
+        return np.ones(len(obs))
+
+
+def test_what_rl_trains_on_is_checked_when_fit_returns_not_when_rl_starts():
+    from methods.base import Learned
+
+    assert Learned(reward=_OnlyR()).reward_source == "r"
+    assert Learned(reward=_Shaped(), reward_source="logit").reward_source == "logit"
+    with pytest.raises(ValueError, match="needs a reward with shaped"):
+        Learned(reward=_OnlyR(), reward_source="shaped")  # a method that picks "shaped" without shaped()
+    with pytest.raises(ValueError, match="is not one of"):
+        Learned(reward=_Shaped(), reward_source="shapd")
+    with pytest.raises(ValueError, match="no reward model"):
+        Learned(reward=object())
+    with pytest.raises(ValueError, match="a policy has no reward"):
+        Learned(policy=object(), reward_source="logit")
+
+
+def test_a_reward_kept_in_half_precision_loads_as_the_same_reward_at_half_the_size(tmp_path):
+    from methods.lmdp import StateReward
+
+    torch.manual_seed(0)
+    f, r, v = (table4_mlp(4, 1, 64) for _ in range(3))
+    reward = StateReward(f, r, v, 0.99, torch.device("cpu"))
+    reward.save(tmp_path / "full.pt")
+    reward.save(tmp_path / "half.pt", half=True)
+    assert (tmp_path / "half.pt").stat().st_size < 0.7 * (tmp_path / "full.pt").stat().st_size
+    assert reward.f[0].weight.dtype == torch.float32  # saving a copy leaves the reward itself as it was
+    obs = np.random.default_rng(0).normal(size=(256, 4)).astype(np.float32)
+    full, half = StateReward.load(tmp_path / "full.pt"), StateReward.load(tmp_path / "half.pt")
+    for quantity in ("reward", "shaped"):
+        a, b = (getattr(x, quantity)(obs, None, obs[::-1].copy()) for x in (full, half))
+        np.testing.assert_allclose(b, a, atol=2e-3 * np.abs(a).max())
+        assert not np.array_equal(a, b)  # it is the rounded copy, not the same file

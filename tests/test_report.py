@@ -1,6 +1,8 @@
 import json
 
 import pytest
+from fakes import record as typed
+from fakes import write_record
 
 from bench.report.build import (
     beyond_survival,
@@ -17,13 +19,10 @@ def _text(root, budgets=("quick", "paper")):
 
 
 def _record(root, method, env, seed, mean, budget="quick", protocol=None, **extra):
-    path = root / "runs" / method / env / budget / f"seed{seed}-{protocol or 'x'}" / "record.json"
-    path.parent.mkdir(parents=True)
-    rec = {"method": method, "env": env, "seed": seed, "budget": budget,
-           "eval": {"mean": mean, "std": 0.0, "n_episodes": 10}, **extra}
     if protocol is not None:  # records made before the protocol was an axis have no such field
-        rec["protocol"] = protocol
-    path.write_text(json.dumps(rec))
+        extra["protocol"] = protocol
+    write_record(root / "runs" / method / env / budget / f"seed{seed}-{protocol or 'x'}", method, env, seed, mean,
+                 budget, **extra)
 
 
 def test_table_shows_numbers_dashes_and_paper(tmp_path):
@@ -70,12 +69,12 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     out = tmp_path / "REPORT.md"
     assert write_report(tmp_path, out, budgets=("smoke",)) == []
     text = out.read_text()
-    solo = next(r for r in records if r["method"] == "solo-irl")
+    solo = next(r for r in records if r.method == "solo-irl")
     row = next(line for line in text.splitlines() if line.startswith("| solo-irl |"))
-    assert f"| {solo['eval']['mean']:.2f} (n=1×3) |" in row and "449.11" in row
+    assert f"| {solo.score:.2f} (n=1×3) |" in row and "449.11" in row
     section = text.split("### Normalised scores")[1].split("###")[0]
     normalised = [line for line in section.splitlines() if line.startswith("| solo")]
-    refs = {r["method"]: r["eval"]["mean"] for r in collect(tmp_path).records if r["method"] in ("expert", "random")}
+    refs = {r.method: r.score for r in collect(tmp_path).records if r.method in ("expert", "random")}
     if refs["expert"] > refs["random"]:
         assert normalised and "[–]" in normalised[0]  # one seed: no bootstrap interval
         assert (tmp_path / "figures" / "profile-smoke.png").exists()
@@ -120,14 +119,12 @@ def test_rank_correlation_of_auc_and_score():
     from bench.report.stats import auc_score_rank_correlation
 
     def run(m, seed, mean, auc=None):
-        return {"method": m, "env": "A", "seed": seed, "eval": {"mean": mean},
-                "diagnostics": {} if auc is None else {"auc_reward_expert_vs_random": auc}}
+        return typed(m, "A", seed, mean, diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc})
 
     refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
     agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
     assert auc_score_rank_correlation(refs + agreeing) == (pytest.approx(1.0), 4)
-    flipped = [run(r["method"], r["seed"], 100.0 - r["eval"]["mean"], r["diagnostics"]["auc_reward_expert_vs_random"])
-               for r in agreeing]
+    flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
     assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
     assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
 
@@ -135,7 +132,7 @@ def test_rank_correlation_of_auc_and_score():
 def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
     from bench.report.stats import normalised
 
-    recs = [{"method": m, "env": e, "seed": s, "eval": {"mean": v}} for m, e, s, v in [
+    recs = [typed(m, e, s, v) for m, e, s, v in [
         ("expert", "A", 0, 100.0), ("random", "A", 0, 0.0), ("expert", "B", 0, 10.0), ("random", "B", 0, -10.0),
         ("x", "A", 0, 50.0), ("x", "A", 1, 100.0), ("x", "A", 2, 0.0), ("x", "B", 0, 0.0),  # B: seed 0 only
         ("y", "A", 0, 25.0), ("y", "A", 1, 75.0),
@@ -166,23 +163,19 @@ def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_t
 
 
 def test_terminated_fraction_reads_the_flag_or_falls_back_on_the_time_limit():
-    old = {"env": "CartPole-v1", "eval": {"lengths": [500, 421, 24]}}  # recorded before `terminated` was
+    old = typed("x", "CartPole-v1", eval={"n_episodes": 3, "lengths": [500, 421, 24]})  # before `terminated` was
     assert terminated_fraction(old) == 2 / 3
-    new = {"env": "Hopper-v5", "eval": {"lengths": [1000, 1000], "terminated": [True, False]}}  # fell on the last step
+    new = typed("x", "Hopper-v5", eval={"n_episodes": 2, "lengths": [1000, 1000], "terminated": [True, False]})
     assert terminated_fraction(new) == 0.5
 
 
 def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_reference_lines(tmp_path):
     def record(method, seed, mean, sweep=None, auc=None):
         key = f"seed{seed}-{'x' if sweep is None else str(sweep).replace('.', 'p')}"
-        path = tmp_path / "runs" / method / "Walker2d-v5" / "quick" / key / "record.json"
-        path.parent.mkdir(parents=True)
-        rec = {"method": method, "env": "Walker2d-v5", "seed": seed, "budget": "quick",
-               "eval": {"mean": mean, "std": 5.0 * (seed + 1), "n_episodes": 10, "lengths": [1000] * 9 + [10]},
-               "diagnostics": {} if auc is None else {"auc_reward_expert_vs_random": auc}}
-        if sweep is not None:
-            rec["sweep"] = {"param": "noise_std", "value": sweep}
-        path.write_text(json.dumps(rec))
+        write_record(tmp_path / "runs" / method / "Walker2d-v5" / "quick" / key, method, "Walker2d-v5", seed,
+                     eval={"mean": mean, "std": 5.0 * (seed + 1), "lengths": [1000] * 9 + [10]},
+                     diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc},
+                     sweep=None if sweep is None else {"param": "noise_std", "value": sweep})
 
     record("solo-irl", 0, 100.0, sweep=0.01, auc=0.2)
     record("solo-irl", 1, 300.0, sweep=0.01, auc=0.4)
@@ -217,9 +210,8 @@ def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
     from bench.report.build import deviations
 
     def rec(noise_std, sweep):
-        r = {"method": "solo-irl", "env": "Walker2d-v5", "seed": 0, "budget": "quick",
-             "config": {"method": {"hidden": 256, "noise_std": noise_std}}}
-        return {**r, "sweep": {"param": "noise_std", "value": noise_std}} if sweep else r
+        return typed("solo-irl", "Walker2d-v5", config={"method": {"hidden": 256, "noise_std": noise_std}},
+                     sweep={"param": "noise_std", "value": noise_std} if sweep else None)
 
     grid_only = [line for line in deviations([rec(-1.0, False)]) if "/ solo-irl" in line]
     assert grid_only == ["- `quick` / solo-irl: `hidden` = 256 (paper/default 1024)"]
@@ -231,9 +223,8 @@ def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
 
 def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     def record(method, seed, reward_std):
-        return {"method": method, "env": "CartPole-v1", "seed": seed, "budget": "paper",
-                "eval": {"mean": 500.0, "lengths": [500], "terminated": [False]},
-                "diagnostics": {"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std}}
+        return typed(method, "CartPole-v1", seed, 500.0, "paper", eval={"n_episodes": 1, "terminated": [False]},
+                     diagnostics={"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std})
 
     text = reward_quality([record("logreg-irl", 0, 0.0), record("logreg-irl", 1, 0.3), record("constant", 0, 0.0)],
                           "paper")
@@ -244,18 +235,16 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
 
 
 def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path):
-    stands_still = {"method": "solo-irl", "env": "Hopper-v5", "seed": 0, "budget": "quick",
-                    "eval": {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0],
-                             "lengths": [1000, 1000], "terminated": [False, False]}}
-    falls = {**stands_still, "eval": {"mean": 60.0, "std": 0.0, "n_episodes": 1, "returns": [60.0], "lengths": [11],
-                                      "terminated": [True]}}
+    still = {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0], "lengths": [1000, 1000],
+             "terminated": [False, False]}
+    stands_still = typed("solo-irl", "Hopper-v5", eval=still)
+    fall = {"mean": 60.0, "n_episodes": 1, "returns": [60.0], "lengths": [11], "terminated": [True]}
+    falls = typed("solo-irl", "Hopper-v5", eval=fall)
     assert beyond_survival(stands_still) == pytest.approx(3.0)  # 1000 steps paid: ~all of the score is survival
     assert beyond_survival(falls) == pytest.approx(50.0)  # the falling step earns no bonus
-    assert beyond_survival({**falls, "env": "CartPole-v1"}) is None  # no bonus inside CartPole's reward
-    assert beyond_survival({**falls, "eval": {"mean": 60.0}}) is None  # records without per-episode returns
-    path = tmp_path / "runs" / "solo-irl" / "Hopper-v5" / "quick" / "seed0-x" / "record.json"
-    path.parent.mkdir(parents=True)
-    path.write_text(json.dumps(stands_still))
+    assert beyond_survival(typed("solo-irl", "CartPole-v1", eval=fall)) is None  # no bonus in CartPole's reward
+    write_record(tmp_path / "runs" / "solo-irl" / "Hopper-v5" / "quick" / "seed0-x", "solo-irl", "Hopper-v5",
+                 eval=still)
     assert "| solo-irl | 3.00 (n=1×2) | 1000 |" in _text(tmp_path)
 
 
@@ -263,7 +252,7 @@ def test_two_records_of_one_run_count_once_the_later_one(tmp_path):
     _record(tmp_path, "bc", "CartPole-v1", 0, 480.0)  # made before `finished_at` was logged: the older
     _record(tmp_path, "bc", "CartPole-v1", 0, 300.0, protocol="paper", finished_at="2026-12-15T20:00:00+00:00")
     got = collect(tmp_path)
-    assert [r["eval"]["mean"] for r in got.records] == [300.0]
+    assert [r.score for r in got.records] == [300.0]
     assert not got.problems
     assert len(got.superseded) == 1 and "seed0-x" in got.superseded[0] and "superseded by" in got.superseded[0]
     bc = next(line for line in _text(tmp_path).splitlines() if line.startswith("| bc |"))
@@ -288,3 +277,38 @@ def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):
     _record(tmp_path, "solo-irl", "CartPole-v1", 0, 9.34, budget="paper", config={"method": cfg})
     line = next(line for line in _text(tmp_path).splitlines() if line.startswith("- `paper` / solo-irl:"))
     assert "`amp` = bf16" in line and "`dropout_masks` = bits16" in line and "hidden" not in line
+
+
+def test_a_record_with_a_field_nobody_reads_or_one_missing_is_named_not_read(tmp_path):
+    """The typed record: a renamed field fails where the record is read, not as a silent "–" in a report cell."""
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, evaluation={"mean": 1.0})  # a field the record does not have
+    write_record(tmp_path / "runs" / "bc" / "CartPole-v1" / "quick" / "seed1-y", "bc", seed=1, demos=None)
+    got = collect(tmp_path)
+    assert not got.records and len(got.problems) == 2
+    assert "evaluation" in " ".join(got.problems) and "demos" in " ".join(got.problems)
+
+
+def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(tmp_path):
+    runs = tmp_path / "runs"
+    diag = {"auc_reward_expert_vs_random": 0.1, "auc_f_expert_vs_random": 0.05, "f_lift_by_dim": [0.1, 2.0, 0.0, 0.5],
+            "f_std_expert_and_random": 1.0, "fake_std_over_expert_std_stage1": [1.0, 0.8, 1.0, 1.0]}
+    for seed in (0, 1):
+        write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / f"seed{seed}-a", "solo-irl", seed=seed,
+                     mean=400.0, diagnostics=diag)
+    write_record(runs / "constant" / "CartPole-v1" / "quick" / "seed0-a", "constant", mean=500.0)
+    write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / "seed0-b", "solo-irl", stages="reward",
+                 config={"method": {"fakes": "noisy_input"}},
+                 diagnostics={"auc_reward_expert_vs_random": 0.7, "auc_f_expert_vs_random": 0.99})
+    text = _text(tmp_path)
+    section = text.split("## Does solo-irl reproduce?")[1].split("\n## ")[0]
+    quality = next(line for line in section.splitlines() if line.startswith("| quick | paper |"))
+    assert "r̃ 0.10, f 0.05; score 400.00 (n=2)" in quality  # reward quality, then the score
+    assert "dim 1: +2.00 → 0.80" in section and "1 of 1 rows" in section  # f decides where the fakes contract
+    rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| solo-irl |")}
+    assert "0.05 / 0.10 (0, 1)" in rows["faithful"] and "0.99 / 0.70 (0)" in rows["fakes=noisy_input"]
+    cart = next(line for line in section.splitlines() if line.startswith("| CartPole-v1 | 449.11 |"))
+    assert "| 500.00 |" in cart and "`quick` 500.00 (n=1)" in cart and "consistent with survival alone" in cart
+    hopper = next(line for line in section.splitlines() if line.startswith("| Hopper-v5 | 1084.46 |"))
+    assert "needs more than survival: 84.46" in hopper
+    assert "needs real signal" in next(line for line in section.splitlines() if line.startswith("| BipedalWalker"))
+    assert "fakes=noisy_input" in text.split("## Reward-only runs")[1]  # the per-run table stays

@@ -123,8 +123,8 @@ def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     budget = load_budget("smoke")
     inputs = prepare("CartPole-v1", budget, tmp_path)
     first = run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path)
-    assert len(first["attempts"]) == 1 and first["git_commit"] == git_commit()
-    assert first["git_dirty"] == git_dirty() and first["finished_at"] >= first["attempts"][0]["started_at"]
+    assert len(first.attempts) == 1 and first.git_commit == git_commit()
+    assert first.git_dirty == git_dirty() and first.finished_at >= first.attempts[0].started_at
     # The same job again, as a rerun after a kill: an earlier attempt (another commit) waits in work/.
     run = next((tmp_path / "runs" / "constant").glob("*/*/*"))
     (run / "record.json").unlink()
@@ -132,6 +132,6 @@ def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     (run / "work").mkdir()
     (run / "work" / ATTEMPTS).write_text(json.dumps([earlier]))
     again = run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path)
-    assert again["attempts"][0] == earlier and len(again["attempts"]) == 2
-    assert again["git_dirty"] is True  # any dirty attempt marks the run
-    assert again["git_commit"] == git_commit()  # the attempt that finished it
+    assert again.attempts[0].model_dump(exclude_none=True) == earlier and len(again.attempts) == 2
+    assert again.git_dirty is True  # any dirty attempt marks the run
+    assert again.git_commit == git_commit()  # the attempt that finished it

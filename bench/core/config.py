@@ -145,8 +145,14 @@ def build_config(cls: type[C], values: Mapping[str, Any], where: str) -> C:
     unknown = sorted(set(values) - names)
     if unknown:
         raise BenchError(f"{where}: unknown field(s) {', '.join(unknown)} (valid: {', '.join(sorted(names))})")
+    placeholders = {f.name: f.metadata["none_written_as"] for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+                    if "none_written_as" in f.metadata}
+    values = {k: None if k in placeholders and v == placeholders[k] else v for k, v in values.items()}
     kwargs = {k: _coerce(v, hints[k], f"{where}: field '{k}'") for k, v in values.items()}
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as e:  # a config's own check of its values (__post_init__)
+        raise BenchError(f"{where}: {e}") from None
 
 
 def _coerce(value: Any, hint: Any, where: str) -> Any:
@@ -201,8 +207,19 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
 
 
 def config_dict(cfg: Any) -> dict[str, Any]:
-    """A config dataclass as JSON-ready data (tuples become lists)."""
-    return dataclasses.asdict(cfg)
+    """A config dataclass as JSON-ready data (tuples become lists; see `none_written_as`)."""
+    out = dataclasses.asdict(cfg)
+    for f in dataclasses.fields(cfg):
+        if "none_written_as" in f.metadata and out[f.name] is None:
+            out[f.name] = f.metadata["none_written_as"]
+    return out
+
+
+def none_written_as(placeholder: Any) -> Any:
+    """An optional field, None by default ("not set": e.g. the env's own value), that runs recorded before it was
+    optional wrote as `placeholder`: `config_dict` writes None as the placeholder, so their run keys and records
+    stay as they were, and `build_config` reads the placeholder back as None."""
+    return field(default=None, metadata={"none_written_as": placeholder})
 
 
 def not_in_run_key(default: Any) -> Any:

@@ -195,11 +195,22 @@ class EnvSpec:
     """The per-step bonus for staying upright inside the env's true reward (gymnasium's `healthy_reward`; not paid
     on the step that ends an episode), or None where there is none; CartPole's whole reward is survival, which the
     `constant` row measures."""
+    survival_is_the_reward: bool = False
+    """The true reward is +1 for every step alive and nothing else (CartPole): survival is the task."""
 
     fixed_horizon: FixedHorizon | None = None
     """How this env is built under the `fixed` protocol; None: the default for its kind (`AbsorbAfterDone`)."""
     protocol: Protocol = "paper"
     """The protocol this spec builds its env under (`under` picks it; experts always train under `paper`)."""
+
+    @property
+    def survival_return(self) -> float | None:
+        """The most the true reward pays for staying alive alone over the time limit, standing still (the healthy
+        bonus, or CartPole's whole reward); None where survival alone earns nothing (BipedalWalker)."""
+        horizon = gym.spec(self.env_id).max_episode_steps
+        if self.survival_is_the_reward:
+            return float(horizon)
+        return None if self.healthy_reward is None else self.healthy_reward * horizon
 
     def under(self, protocol: Protocol) -> EnvSpec:
         """This env under another protocol: every env it makes (RL, demonstrations, evaluation) follows it."""
@@ -288,6 +299,7 @@ SPECS: dict[str, EnvSpec] = {
         paper_scores=_paper(499.96, 22.50, 498.42, 449.11, 500.00, None),
         map_dims=(2, 3),
         map_labels=("pole angle θ", "pole angular velocity θ̇"),
+        survival_is_the_reward=True,
         fixed_horizon=SealsEnv("seals/CartPole-v0"),
     ),
     "BipedalWalker-v3": EnvSpec(

@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spec as gym_spec
 
+from bench.core.config import config_dict
 from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.core.store import RECORD, atomic_write, versions
+from bench.run.record import Diagnostics, RunRecord
 from bench.stages.experts import all_score_cards
 
 REFERENCE_ROWS = {"expert": "Expert", "random": "Random"}
@@ -58,11 +60,11 @@ def _control(kind: str) -> str | None:
 
 @dataclass
 class Collected:
-    records: list[dict] = field(default_factory=list)
+    records: list[RunRecord] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     superseded: list[str] = field(default_factory=list)
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
-    reward_only: list[dict] = field(default_factory=list)
+    reward_only: list[RunRecord] = field(default_factory=list)
     """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
 
 
@@ -72,8 +74,8 @@ def section_of(budget: str, protocol: str) -> str:
     return budget if protocol == "paper" else f"{budget}-{protocol}"
 
 
-def _section(record: dict) -> str:
-    return section_of(record["budget"], record.get("protocol", "paper"))
+def _section(record: RunRecord) -> str:
+    return section_of(record.budget, record.protocol)
 
 
 def collect(results: Path) -> Collected:
@@ -82,41 +84,35 @@ def collect(results: Path) -> Collected:
     out = Collected()
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         try:
-            rec = json.loads(path.read_text())
-            rec["method"], rec["env"], rec["budget"], rec["seed"]  # noqa: B018
-            rec["_dir"] = path.parent
-            rec.setdefault("protocol", "paper")
-            if rec.get("stages") == "reward":  # no RL, no score: an ablation of the reward, never in Table 1
-                rec["diagnostics"]["auc_f_expert_vs_random"]  # noqa: B018
-                out.reward_only.append(rec)
-                continue
-            rec["eval"]["mean"], rec["eval"]["n_episodes"]  # noqa: B018
-            out.records.append(rec)
-        except (OSError, ValueError, KeyError, TypeError) as e:
+            rec = RunRecord.load(path.parent)
+        except (OSError, ValueError) as e:  # pydantic's ValidationError is a ValueError
             out.problems.append(f"{path.relative_to(results)}: unreadable record ({type(e).__name__}: {e})")
+            continue
+        if rec.reward_only:  # no RL, no score: an ablation of the reward, never in Table 1
+            out.reward_only.append(rec)
+        else:
+            out.records.append(rec)
     out.records, superseded = one_record_per_run(out.records)
-    out.superseded = [f"{old['_dir'].relative_to(results)}: superseded by {new['_dir'].relative_to(results)} (same "
+    out.superseded = [f"{old.dir.relative_to(results)}: superseded by {new.dir.relative_to(results)} (same "
                      "method, env, budget, protocol and seed; the later finished record counts)"
                      for old, new in superseded]
     return out
 
 
-def run_identity(record: dict) -> tuple:
+def run_identity(record: RunRecord) -> tuple:
     """What Table 1 counts once: one method on one env with one seed, under one budget and protocol (a sweep
     point is its own run)."""
-    sweep = record.get("sweep") or {}
-    return (record["method"], record["env"], record["budget"], record.get("protocol", "paper"), record["seed"],
-            sweep.get("param"), sweep.get("value"))
+    return (record.method, record.env, record.budget, record.protocol, record.seed, *record.sweep_point)
 
 
-def one_record_per_run(records: list[dict]) -> tuple[list[dict], list[tuple[dict, dict]]]:
+def one_record_per_run(records: list[RunRecord]) -> tuple[list[RunRecord], list[tuple[RunRecord, RunRecord]]]:
     """The one rule for two finished records of one run (e.g. after a key field changed, the run was redone
     under its new key): the later finished one counts (`finished_at`; records made before it was logged count
     as older, then by directory name), everywhere the report reads records. Returns the records that count and
     (superseded, kept) pairs, which the report names."""
-    latest: dict[tuple, dict] = {}
+    latest: dict[tuple, RunRecord] = {}
     superseded = []
-    for rec in sorted(records, key=lambda r: (r.get("finished_at") or "", str(r["_dir"]))):
+    for rec in sorted(records, key=lambda r: (r.finished_at or "", str(r.dir))):
         key = run_identity(rec)
         if key in latest:
             superseded.append((latest[key], rec))
@@ -136,32 +132,36 @@ def _ordered(names) -> list[str]:
     return sorted(set(names), key=key)
 
 
-def _envs(recs: list[dict]) -> list[str]:
-    present = {r["env"] for r in recs}
+def _envs(recs: list[RunRecord]) -> list[str]:
+    return _env_order({r.env for r in recs})
+
+
+def _env_order(present: set[str]) -> list[str]:
+    """The benchmark's envs in their fixed order, then any other env by name."""
     return [e for e in BENCHMARK_ENVS if e in present] + sorted(present - set(BENCHMARK_ENVS))
 
 
-def _cell(recs: list[dict], score=lambda r: r["eval"]["mean"]) -> str:
+def _cell(recs: list[RunRecord], score=lambda r: r.eval.mean) -> str:
     if not recs:
         return "–"
     means = np.array([score(r) for r in recs])
-    eps = "/".join(str(e) for e in sorted({r["eval"]["n_episodes"] for r in recs}))
+    eps = "/".join(str(e) for e in sorted({r.eval.n_episodes for r in recs}))
     if len(recs) == 1:  # a spread over one seed is undefined, not zero
         return f"{means[0]:.2f} (n=1×{eps})"
     return f"{means.mean():.2f} ± {means.std():.2f} (n={len(recs)}×{eps})"
 
 
-def _main_runs(recs: list[dict]) -> list[dict]:
+def _main_runs(recs: list[RunRecord]) -> list[RunRecord]:
     """Runs of the grid proper (sweep runs are reported in Fig. 8 only)."""
-    return [r for r in recs if "sweep" not in r]
+    return [r for r in recs if r.sweep is None]
 
 
-def table1(records: list[dict], budget: str) -> str:
+def table1(records: list[RunRecord], budget: str) -> str:
     recs = _main_runs([r for r in records if _section(r) == budget])
     envs = _envs(recs)
     by = defaultdict(list)
     for r in recs:
-        by[(r["method"], r["env"])].append(r)
+        by[(r.method, r.env)].append(r)
     lines = ["| method | " + " | ".join(f"{e} | paper" for e in envs) + " |", "|---|" + "---|---|" * len(envs)]
     for m in _ordered(k[0] for k in by):
         cells = []
@@ -169,7 +169,7 @@ def table1(records: list[dict], budget: str) -> str:
             paper = SPECS[e].paper_scores.get(paper_row(m) or "") if e in SPECS else None
             cells += [_cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    fixed = any(r.get("protocol") == "fixed" for r in recs)
+    fixed = any(r.protocol == "fixed" for r in recs)
     survival_control, ceiling_control = _control("survival"), _control("ceiling")
     survival = [f"{e}: {_cell(by[(survival_control, e)])}" for e in envs
                 if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
@@ -194,15 +194,15 @@ def table1(records: list[dict], budget: str) -> str:
     return "\n".join(lines)
 
 
-def beyond_survival(record: dict) -> float | None:
+def beyond_survival(record: RunRecord) -> float | None:
     """Mean over evaluation episodes of return − healthy_reward × steps paid the bonus (every step but the one that
     ended the episode); None where the env has no such bonus or the record has no per-episode returns."""
-    bonus = _healthy_reward(record["env"])
-    ev = record["eval"]
-    if bonus is None or "returns" not in ev or record.get("protocol", "paper") != "paper":
+    bonus = _healthy_reward(record.env)
+    ev = record.eval
+    if bonus is None or record.protocol != "paper":
         return None  # under `fixed` the bonus is paid only on the healthy steps, which the record does not count
-    paid = np.array(ev["lengths"]) - _terminated(record)
-    return float(np.mean(np.array(ev["returns"]) - bonus * paid))
+    paid = np.array(ev.lengths) - _terminated(record)
+    return float(np.mean(np.array(ev.returns) - bonus * paid))
 
 
 def _healthy_reward(env: str) -> float | None:
@@ -231,13 +231,13 @@ def _with_ci(point_low_high: np.ndarray, seeds: int) -> str:
     return f"{point:.2f} [{low:.2f}, {high:.2f}]" if seeds > 1 else f"{point:.2f} [–]"
 
 
-def normalised_section(records: list[dict], budget: str, figures: Path) -> list[str]:
+def normalised_section(records: list[RunRecord], budget: str, figures: Path) -> list[str]:
     from bench.report import plots, stats
 
     recs = _main_runs([r for r in records if _section(r) == budget])
     scores, covered = stats.normalised(recs)
     _, unusable = stats.reference_scores(recs)
-    left_out = [f"{e} – ({why})" for e, why in unusable.items() if any(r["env"] == e for r in recs)]
+    left_out = [f"{e} – ({why})" for e, why in unusable.items() if any(r.env == e for r in recs)]
     if not scores:
         return [f"Normalised scores: – for {'; '.join(left_out)}."] if left_out else []
     with warnings.catch_warnings():
@@ -256,8 +256,8 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
         seeds = scores[m].shape[0]
         mean, iqm = (_with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
         lines.append(f"| {m} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
-    rank = stats.auc_score_rank_correlation([r for r in recs if r["method"] in REFERENCE_ROWS  # they normalise
-                                             or ((i := _info(r["method"])) is not None and i.learns_reward)])
+    rank = stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS  # they normalise
+                                             or ((i := _info(r.method)) is not None and i.learns_reward)])
     if rank is not None:
         lines += ["", f"Does this protocol rank rewards? Spearman's ρ over runs between a learned reward's AUC "
                       f"(held-out expert vs random states) and the run's normalised score: **ρ = {rank[0]:.2f}** "
@@ -269,25 +269,24 @@ def normalised_section(records: list[dict], budget: str, figures: Path) -> list[
     return [*lines, "", _img(path, figures, "Performance profile")]
 
 
-def cost_table(records: list[dict], budget: str) -> str:
-    recs = _main_runs([r for r in records if _section(r) == budget and "cost" in r and r["method"] not in
-                       ("expert", "random")])
+def cost_table(records: list[RunRecord], budget: str) -> str:
+    recs = _main_runs([r for r in records if _section(r) == budget and r.cost.reward_or_policy_learning is not None])
     by = defaultdict(list)
     for r in recs:
-        by[(r["method"], r["env"])].append(r["cost"])
+        by[(r.method, r.env)].append(r.cost)
     lines = ["| method | env | env steps learning reward/policy | wall s learning | env steps RL | wall s RL |",
              "|---|---|---|---|---|---|"]
     if not by:
         return ""
     for m in _ordered(k[0] for k in by):
-        for e in _envs([{"env": k[1]} for k in by if k[0] == m]):
+        for e in _env_order({k[1] for k in by if k[0] == m}):
             costs = by[(m, e)]
-            learn = [c["reward_or_policy_learning"] for c in costs]
-            rl = [c.get("rl", {}) for c in costs]
+            learn = [c.reward_or_policy_learning for c in costs]
+            rl = [c.rl for c in costs]
             lines.append(
-                f"| {m} | {e} | {np.mean([c['env_steps'] for c in learn]):,.0f} | "
-                f"{np.mean([c['wall_s'] for c in learn]):.0f} | {np.mean([c.get('env_steps', 0) for c in rl]):,.0f}"
-                f" | {np.mean([c.get('wall_s', 0.0) for c in rl]):.0f} |"
+                f"| {m} | {e} | {np.mean([c.env_steps for c in learn]):,.0f} | "
+                f"{np.mean([c.wall_s for c in learn]):.0f} | {np.mean([c.env_steps if c else 0 for c in rl]):,.0f}"
+                f" | {np.mean([c.wall_s if c else 0.0 for c in rl]):.0f} |"
             )
     return "\n".join(lines)
 
@@ -296,54 +295,53 @@ def _fmt(x) -> str:
     return f"{x:.2f}" if isinstance(x, int | float) else "–"
 
 
-def terminated_fraction(record: dict) -> float:
+def terminated_fraction(record: RunRecord) -> float:
     """Share of the evaluation episodes the env ended (fell, left the track) rather than its time limit."""
     return float(np.mean(_terminated(record)))
 
 
-def _terminated(record: dict) -> np.ndarray:
+def _terminated(record: RunRecord) -> np.ndarray:
     """Per evaluation episode: did the env end it (rather than its time limit)? Read from the record's flags, or for
     runs recorded before they were logged, from lengths short of the time limit."""
-    ev = record["eval"]
-    if "terminated" in ev:
-        return np.array(ev["terminated"], dtype=bool)
-    return np.array(ev["lengths"]) < gym_spec(record["env"]).max_episode_steps
+    ev = record.eval
+    if ev.terminated is not None:
+        return np.array(ev.terminated, dtype=bool)
+    return np.array(ev.lengths) < gym_spec(record.env).max_episode_steps
 
 
-def policy_ended(recs: list[dict]) -> str:
+def policy_ended(recs: list[RunRecord]) -> str:
     """"terminated share (mean episode length)" of the runs' evaluation episodes, means over the runs: on an env
     that ends episodes early the length says how much of a score is survival."""
     share = np.mean([terminated_fraction(r) for r in recs])
     return f"{share:.0%} ({_mean_length(recs):.0f})"
 
 
-def _mean_length(recs: list[dict]) -> float:
+def _mean_length(recs: list[RunRecord]) -> float:
     """Mean evaluation-episode length, a mean over the runs of each run's mean."""
-    return float(np.mean([np.mean(r["eval"]["lengths"]) for r in recs]))
+    return float(np.mean([np.mean(r.eval.lengths) for r in recs]))
 
 
-def reward_quality(records: list[dict], budget: str) -> str:
-    recs = [r for r in _main_runs(records) if _section(r) == budget and r.get("diagnostics", {}).get(
-        "auc_reward_expert_vs_random") is not None]
+def reward_quality(records: list[RunRecord], budget: str) -> str:
+    recs = [r for r in _main_runs(records) if _section(r) == budget and r.diagnostics.auc_reward_expert_vs_random is not None]
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
              "γ-return random | γ-return policy | policy terminated (mean length) | Pearson | Spearman | "
              "ρ distance |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    rank = {m: i for i, m in enumerate(_ordered(r["method"] for r in recs))}
-    for r in sorted(recs, key=lambda r: (rank[r["method"]], r["env"], r["seed"])):
-        d = r["diagnostics"]
+    rank = {m: i for i, m in enumerate(_ordered(r.method for r in recs))}
+    for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
+        d = r.diagnostics
         lines.append(
-            f"| {r['method']} | {r['env']} | {r['seed']} | {_fmt(d.get('auc_reward_expert_vs_random'))} | "
-            f"{_fmt(d.get('auc_f_expert_vs_random'))} | {_fmt(d.get('mean_reward_expert'))} | "
-            f"{_fmt(d.get('mean_reward_random'))} | {_fmt(d.get('discounted_return_expert'))} | "
-            f"{_fmt(d.get('discounted_return_random'))} | {_fmt(d.get('discounted_return_policy'))} | "
+            f"| {r.method} | {r.env} | {r.seed} | {_fmt(d.auc_reward_expert_vs_random)} | "
+            f"{_fmt(d.auc_f_expert_vs_random)} | {_fmt(d.mean_reward_expert)} | "
+            f"{_fmt(d.mean_reward_random)} | {_fmt(d.discounted_return_expert)} | "
+            f"{_fmt(d.discounted_return_random)} | {_fmt(d.discounted_return_policy)} | "
             f"{policy_ended([r])} | "
-            f"{_fmt(d.get('pearson_true_reward'))} | "
-            f"{_fmt(d.get('spearman_true_reward'))} | {_fmt(d.get('spearman_reward_distance'))} |"
+            f"{_fmt(d.pearson_true_reward)} | "
+            f"{_fmt(d.spearman_true_reward)} | {_fmt(d.spearman_reward_distance)} |"
         )
-    flat = [f"{r['method']} on {r['env']} seed {r['seed']}" for r in recs if constant_reward(r)]
+    flat = [f"{r.method} on {r.env} seed {r.seed}" for r in recs if constant_reward(r)]
     if flat:
         lines += ["", "Learned rewards that came out constant (the same value on every expert and random state): "
                   f"{', '.join(flat)}. A constant reward ranks nothing: where it is positive, RL on it earns what the "
@@ -352,11 +350,11 @@ def reward_quality(records: list[dict], budget: str) -> str:
     return "\n".join(lines)
 
 
-def constant_reward(record: dict) -> bool:
+def constant_reward(record: RunRecord) -> bool:
     """A learned reward with no spread over the diagnostic states (the controls excepted: `constant` is one by
     design, `env-reward` is CartPole's +1): a network that collapsed to its output bias."""
-    std = record.get("diagnostics", {}).get("reward_std_expert_and_random")
-    info = _info(record["method"])
+    std = record.diagnostics.reward_std_expert_and_random
+    info = _info(record.method)
     return (info is None or info.control is None) and std is not None and std <= 1e-9
 
 
@@ -368,20 +366,21 @@ def _img(path: Path, figures: Path, alt: str) -> str:
     return f"![{alt}]({FIGDIR}/{path.name})"
 
 
-def _first(recs: list[dict], method: str, env: str) -> dict | None:
-    found = sorted((r for r in recs if r["method"] == method and r["env"] == env), key=lambda r: r["seed"])
+def _first(recs: list[RunRecord], method: str, env: str) -> RunRecord | None:
+    found = sorted((r for r in recs if r.method == method and r.env == env), key=lambda r: r.seed)
     return found[0] if found else None
 
 
-def _lift_rows(recs: list[dict], env: str) -> list[dict]:
+def _lift_rows(recs: list[RunRecord], env: str) -> list[dict]:
     """Per reward method (and f where logged) and state dimension: the lift of `lift_by_dimension` in units of
     the score's std over held-out expert and random transitions, averaged over the seeds that logged it."""
     rows = []
     for m in _with(lambda i: i.diagnosed):
-        diags = [r.get("diagnostics", {}) for r in recs if r["method"] == m and r["env"] == env]
-        for key, std_key, label in (("reward_lift_by_dim", "reward_std_expert_and_random", m),
-                                    ("f_lift_by_dim", "f_std_expert_and_random", f"{m}: f")):
-            per_seed = [np.asarray(d[key]) / d[std_key] for d in diags if key in d and d.get(std_key, 0) > 0]
+        diags = [r.diagnostics for r in recs if r.method == m and r.env == env]
+        for lifts_and_std, label in ((lambda d: (d.reward_lift_by_dim, d.reward_std_expert_and_random), m),
+                                     (lambda d: (d.f_lift_by_dim, d.f_std_expert_and_random), f"{m}: f")):
+            per_seed = [np.asarray(lift) / std for lift, std in map(lifts_and_std, diags)
+                        if lift is not None and std is not None and std > 0]
             if per_seed:
                 mean = np.mean(per_seed, axis=0)
                 rows += [{"score": f"{label} (n={len(per_seed)})", "dim": i, "lift": float(v)}
@@ -389,7 +388,7 @@ def _lift_rows(recs: list[dict], env: str) -> list[dict]:
     return rows
 
 
-def figures_section(records: list[dict], budget: str, results: Path, figures: Path) -> list[str]:
+def figures_section(records: list[RunRecord], budget: str, results: Path, figures: Path) -> list[str]:
     import pandas as pd
 
     from bench.core.demos import load as load_demos
@@ -398,30 +397,30 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
     recs = _main_runs([r for r in records if _section(r) == budget])
     out: list[str] = []
     for env in _envs(recs):
-        spec = get_spec(env).under(recs[0].get("protocol", "paper"))  # one section: one protocol
+        spec = get_spec(env).under(recs[0].protocol)  # one section: one protocol
         irl = [r for r in (_first(recs, m, env) for m in _with(lambda i: i.kind == "lmdp")) if r]
-        for r in (r for r in irl if _info(r["method"]).generators):  # Figs. 6-7: the methods with generators
-            if (r["_dir"] / "curves.json").exists():
-                curves = json.loads((r["_dir"] / "curves.json").read_text())
+        for r in (r for r in irl if _info(r.method).generators):  # Figs. 6-7: the methods with generators
+            if (r.dir / "curves.json").exists():
+                curves = json.loads((r.dir / "curves.json").read_text())
                 # the paper's method keeps the file name its figures always had
-                suffix = "" if _info(r["method"]).paper_row else f"-{r['method']}"
-                p = plots.training_dynamics(curves, f"{r['method']} {env} seed {r['seed']}",
+                suffix = "" if _info(r.method).paper_row else f"-{r.method}"
+                p = plots.training_dynamics(curves, f"{r.method} {env} seed {r.seed}",
                                             figures / f"dynamics-{budget}-{env}{suffix}.png")
-                out.append(_img(p, figures, f"Figs 6-7 {env} {r['method']}"))
-        base_src = next((r.get("baseline_source") for r in irl if r.get("baseline_source")), None)
+                out.append(_img(p, figures, f"Figs 6-7 {env} {r.method}"))
+        base_src = next((r.baseline_source for r in irl if r.baseline_source), None)
         if irl and base_src and (results / base_src).exists():
             i, j = spec.map_dims
-            expert = load_demos(results / irl[0]["demos"]["source"], spec).obs[:, [i, j]]
+            expert = load_demos(results / irl[0].demos.source, spec).obs[:, [i, j]]
             base = load_demos(results / base_src, spec).obs[:, [i, j]]
             p = plots.state_distribution(expert, base, spec.map_labels, f"{env}: expert vs baseline states",
                                          figures / f"states-{budget}-{env}.png")
             out.append(_img(p, figures, f"Fig 3 {env}"))
         maps = {}
         for r in irl:
-            path = r["_dir"] / "reward_map.npz"
+            path = r.dir / "reward_map.npz"
             if path.exists():
                 with np.load(path, allow_pickle=False) as z:
-                    maps[r["method"]] = {k: z[k] for k in z.files}
+                    maps[r.method] = {k: z[k] for k in z.files}
         if maps:
             p = plots.reward_maps(maps, spec.map_labels, f"{env}: learned reward at a start state",
                                   figures / f"reward-maps-{budget}-{env}.png")
@@ -434,8 +433,8 @@ def figures_section(records: list[dict], budget: str, results: Path, figures: Pa
         rl = {}
         for m in _with(lambda i: i.diagnosed):
             r = _first(recs, m, env)
-            if r and (r["_dir"] / "curves.json").exists():
-                rl[m] = json.loads((r["_dir"] / "curves.json").read_text()).get("rl_true_return", [])
+            if r and (r.dir / "curves.json").exists():
+                rl[m] = json.loads((r.dir / "curves.json").read_text()).get("rl_true_return", [])
         if any(rl.values()):
             p = plots.rl_curves(rl, f"{env}: RL on each learned reward (true return)",
                                 figures / f"rl-curves-{budget}-{env}.png")
@@ -462,12 +461,12 @@ def sweep_references() -> list[str]:
     return [*REFERENCE_ROWS, *(c for c in (_control("survival"), _control("ceiling")) if c)]
 
 
-def _mean_of(diags: list[dict], key: str) -> float | None:
-    values = [d[key] for d in diags if isinstance(d.get(key), int | float)]
+def _mean_of(values: list[float | None]) -> float | None:
+    values = [v for v in values if v is not None]
     return float(np.mean(values)) if values else None
 
 
-def sweep_section(records: list[dict], figures: Path) -> list[str]:
+def sweep_section(records: list[RunRecord], figures: Path) -> list[str]:
     """Fig. 8: score against the swept value, one point per value (bars: std over seeds, or over episodes where a
     point has one seed), with the grid's own run of the method at the env spec's noise as the "paper setting"
     point, reference lines from the same env and budget, and the numbers behind the plot (score and the reward
@@ -478,16 +477,16 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
 
     sweeps = defaultdict(list)
     for r in records:
-        if "sweep" in r:
-            sweeps[(r["method"], r["env"], _section(r), r["sweep"]["param"])].append(r)
+        if r.sweep is not None:
+            sweeps[(r.method, r.env, _section(r), r.sweep.param)].append(r)
     grid = _main_runs(records)
     out = []
     for (method, env, budget, param), recs in sorted(sweeps.items()):
-        points = [(float(r["sweep"]["value"]), "sweep", r) for r in recs]
+        points = [(float(r.sweep.value), "sweep", r) for r in recs]
         default = spec_noise_std(env) if param == "noise_std" else None
         if default is not None:
             points += [(default, "env spec", r) for r in grid
-                       if (r["method"], r["env"], _section(r)) == (method, env, budget)]
+                       if (r.method, r.env, _section(r)) == (method, env, budget)]
         by_x = defaultdict(list)
         for x, src, r in points:
             by_x[(x, src)].append(r)
@@ -496,14 +495,14 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
         bars = "std over seeds" if over_seeds else "std over evaluation episodes (one seed per point)"
         rows = []
         for (x, src), rs in sorted(by_x.items()):
-            rs = sorted(rs, key=lambda r: r["seed"])
-            scores = np.array([r["eval"]["mean"] for r in rs])
-            episode_std = float(np.mean([r["eval"]["std"] for r in rs]))
+            rs = sorted(rs, key=lambda r: r.seed)
+            scores = np.array([r.eval.mean for r in rs])
+            episode_std = float(np.mean([r.eval.std for r in rs]))
             rows.append({"noise std": x, "score": scores.mean(), "err": scores.std() if over_seeds else episode_std,
                          "source": src, "runs": rs, "scores": scores, "episode std": episode_std})
-        same = [r for r in grid if r["env"] == env and _section(r) == budget]
+        same = [r for r in grid if r.env == env and _section(r) == budget]
         refs = {m: float(np.mean(v)) for m in sweep_references()
-                if (v := [r["eval"]["mean"] for r in same if r["method"] == m])}
+                if (v := [r.eval.mean for r in same if r.method == m])}
         p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), refs, bars,
                               f"{method} on {env} ({budget}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}.png")
@@ -518,12 +517,13 @@ def sweep_section(records: list[dict], figures: Path) -> list[str]:
                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for row in rows:
             rs, scores = row["runs"], row["scores"]
-            diags = [r.get("diagnostics", {}) for r in rs]
+            diags = [r.diagnostics for r in rs]
             spread = f" ± {scores.std():.2f}" if len(rs) > 1 else ""
-            cells = [_fmt(_mean_of(diags, k)) for k in (
-                "auc_reward_expert_vs_random", "auc_f_expert_vs_random", "discounted_return_expert",
-                "discounted_return_random", "discounted_return_policy")]
-            lines.append(f"| {row['noise std']:.3g} | {row['source']} | {', '.join(str(r['seed']) for r in rs)} | "
+            cells = [_fmt(_mean_of([pick(d) for d in diags])) for pick in (
+                lambda d: d.auc_reward_expert_vs_random, lambda d: d.auc_f_expert_vs_random,
+                lambda d: d.discounted_return_expert, lambda d: d.discounted_return_random,
+                lambda d: d.discounted_return_policy)]
+            lines.append(f"| {row['noise std']:.3g} | {row['source']} | {', '.join(str(r.seed) for r in rs)} | "
                          f"{row['score']:.2f}{spread} | {row['episode std']:.2f} | "
                          + " | ".join(cells) + f" | {policy_ended(rs)} |")
         out += [*lines, ""]
@@ -563,7 +563,7 @@ def expert_cards(results: Path) -> str:
 DEFAULT_LABELS = {"noise_std": "env spec, App. B.1"}
 
 
-def deviations(records: list[dict]) -> list[str]:
+def deviations(records: list[RunRecord]) -> list[str]:
     """Each method-config field a grid run used that differs from the method's paper default, per budget (a sweep
     run's swept value is reported in its Fig. 8 section, not here)."""
     from methods import available
@@ -571,45 +571,45 @@ def deviations(records: list[dict]) -> list[str]:
     methods = available()
     diffs: dict[tuple[str, str], set[str]] = defaultdict(set)
     for r in _main_runs(records):
-        cls = methods.get(r["method"])
-        cfg = r.get("config", {}).get("method")
+        cls = methods.get(r.method)
+        cfg = r.config.get("method")
         if cls is None or not isinstance(cfg, dict):
             continue
-        paper_cls = methods.get(getattr(cls, "config_from", r["method"]), cls).config_cls  # variants vs the paper
-        default = dataclasses.asdict(paper_cls())
+        paper_cls = methods.get(getattr(cls, "config_from", r.method), cls).config_cls  # variants vs the paper
+        default = config_dict(paper_cls())
         for k, v in cfg.items():
             d = default.get(k)
             if (list(d) if isinstance(d, tuple) else d) != v:
-                diffs[(r["budget"], r["method"])].add(f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})")
+                diffs[(r.budget, r.method)].add(f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})")
     lines = [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
-    return budget_deviations(sorted({r["budget"] for r in records})) + lines
+    return budget_deviations(sorted({r.budget for r in records})) + lines
 
 
-def _config_changes(record: dict) -> str:
+def _config_changes(record: RunRecord) -> str:
     """The method-config fields a run set away from its method's defaults (what an ablation changed)."""
     from methods import available
 
-    cls = available().get(record["method"])
-    cfg = record.get("config", {}).get("method", {})
+    cls = available().get(record.method)
+    cfg = record.config.get("method", {})
     if cls is None:
         return "–"
-    default = dataclasses.asdict(cls.config_cls())
+    default = config_dict(cls.config_cls())
     changed = [f"{k}={v}" for k, v in sorted(cfg.items()) if (list(d) if isinstance(d := default.get(k), tuple)
                                                                 else d) != v]
     return ", ".join(changed) or "defaults"
 
 
-def _top_lift_std_ratios(d: dict, k: int = 2) -> str:
+def _top_lift_std_ratios(d: Diagnostics, k: int = 2) -> str:
     """The generator's fake-std ÷ expert-std in the k state dimensions where f's lift is largest: below 1 the
     fakes are under-dispersed exactly where f decides (the mechanism of an inverted reward)."""
-    lifts, ratios = d.get("f_lift_by_dim"), d.get("fake_std_over_expert_std_stage1")
+    lifts, ratios = d.f_lift_by_dim, d.metric("fake_std_over_expert_std_stage1")  # SOLO-IRL's own metric
     if not lifts or not ratios:
         return "–"
     top = np.argsort(-np.abs(np.asarray(lifts, dtype=float)))[:k]
     return ", ".join(f"dim {i}: {ratios[i]:.2f}" if ratios[i] is not None else f"dim {i}: –" for i in top)
 
 
-def reward_only_section(records: list[dict]) -> list[str]:
+def reward_only_section(records: list[RunRecord]) -> list[str]:
     """Reward-only runs (ablations of a learned reward), one row each: what the run changed, AUC of f and r̃
     (held-out expert vs random states), and the fakes' dispersion where f decides."""
     if not records:
@@ -618,11 +618,11 @@ def reward_only_section(records: list[dict]) -> list[str]:
              "Table 1. AUC 0.5 = chance, < 0.5 = inverted (random states scored above the expert's).", "",
              "| method | env | budget | protocol | seed | config changed | AUC f | AUC r̃ | fake std ÷ expert std "
              "(top-lift dims of f) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in sorted(records, key=lambda r: (r["method"], r["env"], r["budget"], _config_changes(r), r["seed"])):
-        d = r["diagnostics"]
-        lines.append(f"| {r['method']} | {r['env']} | {r['budget']} | {r['protocol']} | {r['seed']} | "
-                     f"{_config_changes(r)} | {_fmt(d.get('auc_f_expert_vs_random'))} | "
-                     f"{_fmt(d.get('auc_reward_expert_vs_random'))} | {_top_lift_std_ratios(d)} |")
+    for r in sorted(records, key=lambda r: (r.method, r.env, r.budget, _config_changes(r), r.seed)):
+        d = r.diagnostics
+        lines.append(f"| {r.method} | {r.env} | {r.budget} | {r.protocol} | {r.seed} | "
+                     f"{_config_changes(r)} | {_fmt(d.auc_f_expert_vs_random)} | "
+                     f"{_fmt(d.auc_reward_expert_vs_random)} | {_top_lift_std_ratios(d)} |")
     return lines
 
 
@@ -635,9 +635,9 @@ def ambiguities() -> list[str]:
     return out
 
 
-def dirty_runs(records: list[dict], results: Path) -> list[str]:
+def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
     """Runs an attempt of which ran code with uncommitted changes: their commit does not name all of their code."""
-    dirty = sorted(str(r["_dir"].relative_to(results)) for r in records if r.get("git_dirty"))
+    dirty = sorted(str(r.dir.relative_to(results)) for r in records if r.git_dirty)
     if not dirty:
         return []
     return ["**Runs made from a tree with uncommitted changes** (the recorded commit does not name all of their "
@@ -677,9 +677,9 @@ PROTOCOL_TEXT = {
 
 def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDGETS) -> tuple[str, list[str]]:
     got = collect(results)
-    got.records = [r for r in got.records if r["budget"] in budgets]
+    got.records = [r for r in got.records if r.budget in budgets]
     sections = [(b, p) for b in budgets for p in ("fixed", "paper")
-                if any((r["budget"], r["protocol"]) == (b, p) for r in got.records)]
+                if any((r.budget, r.protocol) == (b, p) for r in got.records)]
     parts = [
         "# Benchmark report", "",
         "Generated by `bench report` from the finished runs under `results/`; every number comes from a run "
@@ -696,7 +696,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
         b = section_of(budget, protocol)
         parts += [f"## Budget `{budget}`, protocol `{protocol}`", "", f"Under the {PROTOCOL_TEXT[protocol]}.", "",
                   "### Table 1", "", table1(got.records, b), ""]
-        if all(r["method"] in ("expert", "random") for r in got.records if _section(r) == b):
+        if all(r.method in ("expert", "random") for r in got.records if _section(r) == b):
             parts += ["No method has finished at this budget yet (`bench status` shows the work in progress).", ""]
             continue
         cost, quality = cost_table(got.records, b), reward_quality(got.records, b)
@@ -729,10 +729,14 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
         figs = figures_section(got.records, b, results, figures)
         if figs:
             parts += ["### Figures", "", *[f"{f}\n" for f in figs]]
+    from bench.report.reproduction import reproduction_section
+
+    parts += reproduction_section(got.records, [r for r in got.reward_only if r.budget in budgets],
+                                  _control("survival"))
     sweep = sweep_section(got.records, figures)
     if sweep:
         parts += ["## Fig. 8: noise sensitivity", "", *sweep]
-    reward_only = reward_only_section([r for r in got.reward_only if r["budget"] in budgets])
+    reward_only = reward_only_section([r for r in got.reward_only if r.budget in budgets])
     if reward_only:
         parts += ["## Reward-only runs", "", *reward_only, ""]
     parts += ["## Experts", "", expert_cards(results), ""]

@@ -4,19 +4,23 @@ confidence intervals, and performance profiles. Pure functions over one layout: 
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from bench.run.record import RunRecord
 
-def seed_means(records: list[dict]) -> dict[tuple[str, str], dict[int, float]]:
+
+def seed_means(records: list[RunRecord]) -> dict[tuple[str, str], dict[int, float]]:
     """(method, env) → {seed: mean true return over that seed's evaluation episodes}."""
     out: dict[tuple[str, str], dict[int, float]] = defaultdict(dict)
     for r in records:
-        out[(r["method"], r["env"])][r["seed"]] = float(r["eval"]["mean"])
+        out[(r.method, r.env)][r.seed] = r.score
     return out
 
 
-def reference_scores(records: list[dict]) -> tuple[dict[str, tuple[float, float]], dict[str, str]]:
+def reference_scores(records: list[RunRecord]) -> tuple[dict[str, tuple[float, float]], dict[str, str]]:
     """env → (expert, random), each the env's mean over seeds of its reference row, where expert > random; and
     env → why not, for the envs where it cannot normalise (a row missing, or an expert no better than random,
     which would flip or blow up every normalised score)."""
@@ -42,7 +46,7 @@ def normalise(score: float, ends: tuple[float, float]) -> float:
     return (score - random) / (expert - random)
 
 
-def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
+def normalised(records: list[RunRecord]) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
     """(score − random) / (expert − random) per run (a seed's mean return on one env), where expert and random
     are that env's means over their seeds (`reference_scores`; envs where expert ≤ random are left out).
 
@@ -68,16 +72,15 @@ def normalised(records: list[dict]) -> tuple[dict[str, np.ndarray], dict[str, li
     return out, covered
 
 
-def auc_score_rank_correlation(records: list[dict], auc_key: str = "auc_reward_expert_vs_random"
-                               ) -> tuple[float, int] | None:
+def auc_score_rank_correlation(records: list[RunRecord]) -> tuple[float, int] | None:
     """Spearman's ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's
     normalised score, with the number of runs; None with fewer than 3 runs or no spread. A protocol that ranks
     rewards shows ρ clearly above 0: a reward that ranks expert states higher makes RL score higher."""
     from scipy import stats as sps
 
     ends, _ = reference_scores(records)
-    pairs = [(r["diagnostics"][auc_key], normalise(float(r["eval"]["mean"]), ends[r["env"]])) for r in records
-             if r["env"] in ends and isinstance(r.get("diagnostics", {}).get(auc_key), int | float)]
+    pairs = [(auc, normalise(r.score, ends[r.env])) for r in records
+             if r.env in ends and (auc := r.diagnostics.auc_reward_expert_vs_random) is not None]
     if len(pairs) < 3:
         return None
     auc, score = np.array(pairs).T

@@ -27,6 +27,7 @@ from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
 from bench.core.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
 from bench.core.store import (
+    KEPT_REWARD_FILE,
     RECORD,
     REWARD_FILE,
     attempt,
@@ -39,8 +40,20 @@ from bench.core.store import (
     write_json,
     write_npz,
 )
+from bench.run.record import (
+    Attempt,
+    Cost,
+    DemoSummary,
+    Diagnostics,
+    EvalCost,
+    Evaluation,
+    RLCost,
+    RunRecord,
+    StageCost,
+    Sweep,
+)
 from bench.stages.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
-from bench.stages.evaluate import evaluate
+from bench.stages.evaluate import EvalResult, evaluate
 from bench.stages.experts import ensure_expert, expert_key, load_expert
 from bench.stages.rl import AsTrained, train_on_reward
 from methods import get_method
@@ -169,31 +182,32 @@ def _start_attempt(out: Path, protocol: str) -> list[dict]:
     return attempts
 
 
-def _record_base(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict]) -> dict:
-    return {
-        "method": job.method,
-        "env": job.env_id,
-        "seed": job.seed,
-        "budget": inputs.budget.name,
-        "protocol": inputs.budget.protocol,
-        "config": cfg,
-        "expert": inputs.expert_name,
-        "demos": {"source": inputs.demos_source, **demos_mod.summary(inputs.demos)},
-        "command": sys.argv,
-        "versions": versions(),
-        "git_commit": attempts[-1]["git_commit"],  # the attempt that finished the run
-        "git_dirty": any(a["git_dirty"] for a in attempts),
-        "attempts": attempts,
-        "finished_at": utc_now(),
-    }
+def _record(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], **parts) -> RunRecord:
+    """A run's record: who ran it and on what, with the `parts` its stages produced (evaluation, cost, ...)."""
+    return RunRecord(
+        method=job.method,
+        env=job.env_id,
+        seed=job.seed,
+        budget=inputs.budget.name,
+        protocol=inputs.budget.protocol,
+        config=cfg,
+        expert=inputs.expert_name,
+        demos=DemoSummary(source=inputs.demos_source, **demos_mod.summary(inputs.demos)),
+        command=sys.argv,
+        versions=versions(),
+        git_commit=attempts[-1]["git_commit"],  # the attempt that finished the run
+        git_dirty=any(a["git_dirty"] for a in attempts),
+        attempts=[Attempt(**a) for a in attempts],
+        finished_at=utc_now(),
+        **parts,
+    )
 
 
-def _finished(out: Path) -> dict | None:
-    path = out / RECORD
-    return read_json(path) if path.exists() else None
+def _finished(out: Path) -> RunRecord | None:
+    return RunRecord.load(out) if (out / RECORD).exists() else None
 
 
-def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> dict:
+def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> RunRecord:
     """The Expert and Random rows of every table, evaluated like any method."""
     cfg, out = reference_dir(row, job_env, seed, inputs, results)
     with locked(out / ".lock"):
@@ -236,15 +250,15 @@ def job_status(job: Job, inputs: Inputs | None, results: Path, stages: Stages = 
     return "partial" if (out / "work").exists() else "to run"
 
 
-def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out: Path) -> dict:
+def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out: Path) -> RunRecord:
     spec, n_eval = inputs.spec, cfg["eval_episodes"]
     policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
     t0 = time.monotonic()
     attempts = [attempt()]
     result = evaluate(policy, spec, n_eval, seed)
-    record = _record_base(Job(row, job_env, seed), inputs, cfg, attempts)
-    record.update(eval=result.to_dict(), cost={"eval": {"wall_s": time.monotonic() - t0}})
-    write_json(out / RECORD, record)
+    record = _record(Job(row, job_env, seed), inputs, cfg, attempts, eval=Evaluation.of(result),
+                     cost=Cost(eval=EvalCost(wall_s=time.monotonic() - t0)))
+    record.write(out)
     return record
 
 
@@ -297,7 +311,7 @@ RL or evaluation (ablations of a learned reward; such records stay out of Table 
 def run_job(
     job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = _no_stage,
     stages: Stages = "all",
-) -> dict:
+) -> RunRecord:
     """One method on one env with one seed; returns its record (the existing one if already finished).
 
     `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
@@ -340,7 +354,7 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
 def _run(
     job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook,
     stages: Stages = "all",
-) -> dict:
+) -> RunRecord:
     budget = inputs.budget
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
@@ -360,8 +374,10 @@ def _run(
     run_log.stop()
     if hasattr(learned.reward, "save"):  # kept once the run's checkpoints are gone (git-ignored: REWARD_FILE)
         learned.reward.save(out / REWARD_FILE)
+        if budget.name == "paper":  # hours to relearn: a half-precision copy is committed with the record
+            learned.reward.save(out / KEPT_REWARD_FILE, half=True)
 
-    rl_cost: dict = {"env_steps": 0, "wall_s": 0.0}
+    rl_cost = RLCost(env_steps=0, wall_s=0.0)
     baseline_source = None
     diagnostics: dict = {}
     diagnosed = None  # the learned reward RL trained on, where there is one to diagnose
@@ -379,14 +395,14 @@ def _run(
             write_npz(out / "reward_map.npz", grid)
             baseline_source = str(baseline_path(inputs, results).relative_to(results))
         if stages == "reward":
-            return _finish(out, _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts),
-                           method, run_log, diagnostics, baseline_source, sweep, stages="reward")
+            return _finish(out, job, inputs, {**key_data, "method": config_dict(cfg)}, attempts, method, run_log,
+                           diagnostics, baseline_source, sweep, stages="reward")
         rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
                              algo=algo, on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
                              checkpoint=out / "work" / "rl")
         policy = rl.policy
-        rl_cost = {"env_steps": rl.env_steps, "wall_s": rl.wall_s, "reward_source": learned.reward_source,
-                   "resumed_at_step": rl.resumed_at, "replay_buffer_refilled_at": rl.refilled_at}
+        rl_cost = RLCost(env_steps=rl.env_steps, wall_s=rl.wall_s, reward_source=learned.reward_source,
+                         resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at)
         run_log.curves["rl_true_return"] = rl.curve
     else:
         policy = learned.policy
@@ -397,31 +413,30 @@ def _run(
     eval_wall = time.monotonic() - t0
     if result.learned_returns is not None:  # beside discounted_return_expert/_random: the reward's own verdict
         diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
-    record = _record_base(job, inputs, {**key_data, "method": config_dict(cfg)}, attempts)  # the full config
-    return _finish(out, record, method, run_log, diagnostics, baseline_source, sweep, evaluation=result.to_dict(),
-                   rl=rl_cost, eval_wall_s=eval_wall)
+    return _finish(out, job, inputs, {**key_data, "method": config_dict(cfg)}, attempts, method, run_log,  # full config
+                   diagnostics, baseline_source, sweep, evaluation=result, rl=rl_cost, eval_wall_s=eval_wall)
 
 
-def _finish(out: Path, record: dict, method, run_log: RunLog, diagnostics: dict, baseline_source: str | None,
-            sweep: dict | None, stages: Stages = "all", evaluation: dict | None = None, rl: dict | None = None,
-            eval_wall_s: float = 0.0) -> dict:
+def _finish(out: Path, job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], method, run_log: RunLog,
+            diagnostics: dict, baseline_source: str | None, sweep: dict | None, stages: Stages = "all",
+            evaluation: EvalResult | None = None, rl: RLCost | None = None, eval_wall_s: float = 0.0) -> RunRecord:
     """Write a run's curves and its record (last: the run counts as finished only now), then drop its
     checkpoints. A reward-only run has no evaluation and no RL."""
     # Compact: a paper-budget run logs ~10^5 points per curve, and indented JSON of them passes 8 MB.
     write_json(out / "curves.json", run_log.curves, indent=None)
-    cost = {"reward_or_policy_learning": {"env_steps": run_log.env_steps, "wall_s": run_log.wall_s}}
-    if stages == "all":
-        cost.update(rl=rl, eval={"wall_s": eval_wall_s})
-        record["eval"] = evaluation
-    else:
-        record["stages"] = stages
-    record.update(
+    learning = StageCost(env_steps=run_log.env_steps, wall_s=run_log.wall_s)
+    whole = stages == "all"
+    record = _record(
+        job, inputs, cfg, attempts,
+        stages=stages,
         needs=sorted(method.needs),
-        diagnostics={**run_log.metrics, **diagnostics},
+        eval=Evaluation.of(evaluation) if whole else None,
+        diagnostics=Diagnostics(**{**run_log.metrics, **diagnostics}),  # the shared diagnostics win a name clash
         baseline_source=baseline_source,
-        **({"sweep": sweep} if sweep is not None else {}),
-        cost=cost,
+        sweep=Sweep(**sweep) if sweep is not None else None,
+        cost=Cost(reward_or_policy_learning=learning, rl=rl if whole else None,
+                  eval=EvalCost(wall_s=eval_wall_s) if whole else None),
     )
-    write_json(out / RECORD, record)
+    record.write(out)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes
     return record

@@ -32,6 +32,7 @@ from bench.run.pipeline import (
     run_job,
     run_reference,
 )
+from bench.run.record import RunRecord
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ def prepare_env(env_id: str, grid: GridSpec) -> str:
     return env_id
 
 
-def execute(job: Job, grid: GridSpec, on_stage: StageHook | None = None) -> dict:
+def execute(job: Job, grid: GridSpec, on_stage: StageHook | None = None) -> RunRecord:
     """Phase 2: one job; returns its record. `on_stage` (inline only) receives the job's stage progress."""
     configure(grid.threads)
     inputs = prepare(job.env_id, grid.budget, grid.results, grid.demos_file)
@@ -138,11 +139,11 @@ def run_grid(
     workers: int = 1,
     ray_address: str | None = None,
     threads: int = 0,
-    on_record: Callable[[dict], Any] | None = None,
+    on_record: Callable[[RunRecord], Any] | None = None,
     on_phase: Callable[[str, int], Any] | None = None,
     on_stage: StageHook | None = None,
     stages: Stages = "all",
-) -> list[dict]:
+) -> list[RunRecord]:
     """Run every job; records come back in completion order (sorted into grid order at the end). With
     `stages="reward"` only reward learning and its diagnostics run, and the Expert and Random rows are left out."""
     if executor not in EXECUTORS:
@@ -168,11 +169,11 @@ def run_grid(
         if on_record:
             on_record(record)
     order = {(j.method, j.env_id, j.seed): i for i, j in enumerate(jobs)}
-    return sorted(records, key=lambda r: order.get((r["method"], r["env"], r["seed"]), len(order)))
+    return sorted(records, key=lambda r: order.get((r.method, r.env, r.seed), len(order)))
 
 
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
-             stages: Stages = "all") -> list[dict]:
+             stages: Stages = "all") -> list[RunRecord]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
     whether it is finished, partial (a rerun continues its checkpoints) or to run."""
     from bench.core.envs import get_spec

@@ -14,7 +14,6 @@ import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -24,13 +23,9 @@ from bench.core.agents import make_env
 from bench.core.envs import AlgoSpec, EnvSpec
 from bench.core.policies import SB3Policy
 from bench.stages.resumable import checkpoint_every, learn_resumably, resume_or_build
-from methods.base import RewardModel
+from methods.base import RewardModel, RewardSource, ShapedRewardModel
 
 log = logging.getLogger(__name__)
-
-RewardSource = Literal["r", "shaped", "logit", "env"]
-"""What RL trains on; "env" keeps the env's own reward (the `env-reward` control)."""
-
 
 def learned_reward(
     model: RewardModel, source: RewardSource, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray
@@ -39,9 +34,12 @@ def learned_reward(
     "logit": f(s) + r̃(s) + γṼ(s') − Ṽ(s), the log density ratio of Eq. (16) (AIRL's choice of reward)."""
     if source == "r":
         return model.reward(obs, acts, next_obs)
+    if source == "env":
+        raise ValueError("the env's own reward comes from the env, not from a model")
+    assert isinstance(model, ShapedRewardModel), "checked by methods.base.Learned when fit returned"
     if source == "shaped":
-        return model.shaped(obs, acts, next_obs)  # type: ignore[attr-defined]
-    return model.shaped(obs, acts, next_obs) + model.state_score(obs)  # type: ignore[attr-defined]
+        return model.shaped(obs, acts, next_obs)
+    return model.shaped(obs, acts, next_obs) + model.state_score(obs)
 
 
 class AsTrained:
@@ -137,7 +135,7 @@ def train_on_reward(
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
     env = make_env(spec, algo.n_envs, seed)
-    if getattr(model, "source", None) != "env":
+    if not (isinstance(model, AsTrained) and model.source == "env"):
         env = LearnedRewardVecEnv(env, model)
     device = "cpu" if algo.algo == "PPO" else "auto"
     resumed = resume_or_build(checkpoint, algo, env, steps, seed, device, tensorboard)

@@ -1,0 +1,229 @@
+"""REPORT.md's "Does <method> reproduce?" section, about the paper's own method (`ReportInfo.proposed`).
+
+It leads with the learned reward's quality (AUC between held-out expert and random-policy states), not with the
+score; gives the method's own account of the result (`ReportInfo.reproduction`) beside the numbers that test it
+(the fakes' dispersion where f decides); shows the reward-only ablations beside the faithful runs; says which of
+the paper's Table 1 cells survival alone can explain; and lists every deviation of the runs it reports."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+
+import numpy as np
+
+from bench.core.config import config_dict, load_budget
+from bench.core.envs import BENCHMARK_ENVS, SPECS
+from bench.run.record import RunRecord
+
+
+def _info(name: str):
+    from methods import available
+    from methods.base import report_info
+
+    cls = available().get(name)
+    return report_info(cls) if cls is not None else None
+
+
+def proposed_method() -> str | None:
+    from methods import available
+
+    return next((m for m in sorted(available()) if _info(m).proposed), None)
+
+
+def _envs(recs: list[RunRecord]) -> list[str]:
+    present = {r.env for r in recs}
+    return [e for e in BENCHMARK_ENVS if e in present] + sorted(present - set(BENCHMARK_ENVS))
+
+
+def _mean(values: list[float | None]) -> float | None:
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
+
+
+def _f(x: float | None) -> str:
+    return "–" if x is None else f"{x:.2f}"
+
+
+def variant(record: RunRecord) -> str:
+    """What a run changed against its budget's config of the method ("faithful" where nothing): an ablation's
+    own options, without the budget's sizes that every run at that budget shares."""
+    from bench.run.pipeline import method_config
+
+    cfg = method_config(record.method, load_budget(record.budget))
+    budget_cfg = json.loads(json.dumps(config_dict(cfg)))  # as a record holds it: tuples are lists
+    ran = record.config.get("method", {})
+    changed = [f"{k}={v}" for k, v in sorted(ran.items())
+               if k in budget_cfg and budget_cfg[k] != v and k not in getattr(cfg, "speed_options", ())]
+    return ", ".join(changed) or "faithful"
+
+
+def _quality_cell(recs: list[RunRecord]) -> str:
+    if not recs:
+        return "–"
+    d = [r.diagnostics for r in recs]
+    score = _mean([r.eval.mean if r.eval else None for r in recs])
+    return (f"r̃ {_f(_mean([x.auc_reward_expert_vs_random for x in d]))}, f {_f(_mean([x.auc_f_expert_vs_random for x in d]))}"
+            + (f"; score {score:.2f}" if score is not None else "") + f" (n={len(recs)})")
+
+
+def quality_table(runs: list[RunRecord]) -> list[str]:
+    """Per budget and protocol (rows) and env: mean over seeds of the AUC of r̃ and of f, then the score."""
+    envs = _envs(runs)
+    by = defaultdict(list)
+    for r in runs:
+        by[(r.budget, r.protocol, r.env)].append(r)
+    rows = sorted({(b, p) for b, p, _ in by})
+    lines = ["| budget | protocol | " + " | ".join(envs) + " |", "|---|---|" + "---|" * len(envs)]
+    for b, p in rows:
+        lines.append(f"| {b} | {p} | " + " | ".join(_quality_cell(by[(b, p, e)]) for e in envs) + " |")
+    return lines
+
+
+UNDER_DISPERSED = 0.95
+"""A fake std ÷ expert std below this counts as under-dispersed (5% less spread than the expert's states)."""
+
+
+def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
+    """Per budget, protocol and env: the two state dimensions where f's lift (the change of f when that dimension
+    alone takes random-policy values, in units of f's std) is largest on average over seeds, and the generator's
+    fake std ÷ expert std there (mean over seeds)."""
+    by = defaultdict(list)
+    for r in runs:
+        d = r.diagnostics
+        if d.f_lift_by_dim and d.f_std_expert_and_random and d.metric(metric):
+            by[(r.budget, r.protocol, r.env)].append(r)
+    if not by:
+        return []
+    lines = ["| budget | protocol | env | seeds | top f-lift dims: lift (f std units) → fake std ÷ expert std | "
+             "all dims: fake std ÷ expert std, min / median |", "|---|---|---|---|---|---|"]
+    under = 0
+    for (b, p, e), recs in sorted(by.items(), key=lambda kv: (kv[0][0], kv[0][1], BENCHMARK_ENVS.index(kv[0][2])
+                                                                if kv[0][2] in BENCHMARK_ENVS else 99)):
+        lifts = np.mean([np.asarray(r.diagnostics.f_lift_by_dim) / r.diagnostics.f_std_expert_and_random
+                         for r in recs], axis=0)
+        ratios = np.array([[np.nan if v is None else v for v in r.diagnostics.metric(metric)] for r in recs])
+        ratio = np.nanmean(ratios, axis=0)
+        top = np.argsort(-np.abs(lifts))[:2]
+        cells = ", ".join(f"dim {i}: {lifts[i]:+.2f} → {ratio[i]:.2f}" for i in top)
+        under += bool(ratio[top[0]] < UNDER_DISPERSED)
+        lines.append(f"| {b} | {p} | {e} | {len(recs)} | {cells} | {np.nanmin(ratio):.2f} / {np.nanmedian(ratio):.2f} |")
+    return [f"Under-dispersed fakes (ratio below {UNDER_DISPERSED}) in the dimension of largest lift: {under} of "
+            f"{len(by)} rows. Where the ratio is near 1 there, the records do not show the mechanism at that "
+            "dimension: the inversion is then not explained by the fakes' std alone.", "", *lines]
+
+
+def ablation_table(runs: list[RunRecord]) -> list[str]:
+    """Rows: method and what the run changed (faithful first); columns: envs; cells: AUC of f and of r̃, mean over
+    seeds. Full grid runs of the faithful config count as its row: their reward is the one a reward-only run of
+    the same config learns."""
+    envs = _envs(runs)
+    by = defaultdict(list)
+    for r in runs:
+        by[(r.method, variant(r), r.env)].append(r)
+    rows = sorted({(m, v) for m, v, _ in by}, key=lambda mv: ((_info(mv[0]).order if _info(mv[0]) else 999),
+                                                              mv[0], mv[1] != "faithful", mv[1]))
+    lines = ["| method | changed | " + " | ".join(f"{e}: AUC f / r̃ (seeds)" for e in envs) + " |",
+             "|---|---|" + "---|" * len(envs)]
+    for m, v in rows:
+        cells = []
+        for e in envs:
+            recs = by[(m, v, e)]
+            d = [r.diagnostics for r in recs]
+            cells.append("–" if not recs else f"{_f(_mean([x.auc_f_expert_vs_random for x in d]))} / "
+                         f"{_f(_mean([x.auc_reward_expert_vs_random for x in d]))} "
+                         f"({', '.join(str(r.seed) for r in sorted(recs, key=lambda r: r.seed))})")
+        lines.append(f"| {m} | {v} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def survival_table(records: list[RunRecord], method: str, survival_control: str | None) -> list[str]:
+    """Per env: the paper's score of the method, what survival alone can earn in the true reward, what our
+    survival control (a constant +1 reward) scored under the `paper` protocol, and whether the paper's number
+    needs a reward with real signal."""
+    paper_row = _info(method).paper_row
+    control = defaultdict(list)
+    for r in records:
+        if r.method == survival_control and r.protocol == "paper" and r.sweep is None:
+            control[(r.env, r.budget)].append(r.eval.mean)
+    lines = [f"| env | paper {paper_row} | survival alone earns at most | {survival_control or 'survival'} "
+             "control, protocol `paper` (mean over seeds) | the paper's number |", "|---|---|---|---|---|"]
+    for env in BENCHMARK_ENVS:
+        paper = SPECS[env].paper_scores.get(paper_row or "")
+        if paper is None:
+            continue
+        ceiling = SPECS[env].survival_return
+        ours = "; ".join(f"`{b}` {np.mean(v):.2f} (n={len(v)})" for (e, b), v in sorted(control.items()) if e == env)
+        if ceiling is None:
+            verdict = "needs real signal: staying alive earns nothing here (the reward is forward progress)"
+        elif paper <= ceiling:
+            verdict = ("consistent with survival alone: an inverted reward that is positive everywhere earns it by "
+                       "keeping the agent alive")
+        else:
+            verdict = (f"needs more than survival: {paper - ceiling:.2f} beyond what staying alive until the time "
+                       "limit pays (forward progress)")
+        lines.append(f"| {env} | {paper:.2f} | {_f(ceiling)} | {ours or '–'} | {verdict} |")
+    return lines
+
+
+def deviation_lines(runs: list[RunRecord]) -> list[str]:
+    """Every deviation of each reported run from the paper: its method config against the paper's defaults, its
+    budget's pipeline fields against the paper budget's, and its protocol; runs that share all three are one line."""
+    from bench.report.build import _config_changes, budget_deviations
+
+    groups = defaultdict(list)
+    for r in runs:
+        pipeline = budget_deviations([r.budget])
+        key = (r.method, r.budget, r.protocol, _config_changes(r), pipeline[0] if pipeline else "")
+        groups[key].append(r)
+    lines = []
+    for (m, b, p, changes, pipeline), recs in sorted(groups.items()):
+        where = ", ".join(sorted({f"{r.env} seed {r.seed}" for r in recs}))
+        kind = "reward only" if recs[0].reward_only else "grid"
+        lines.append(f"- {m}, `{b}`, protocol `{p}` ({kind}; {where}): method config {changes}"
+                     + (f"; {pipeline.removeprefix('- ')}" if pipeline else "; pipeline as the paper")
+                     + ("; protocol `fixed` (not the paper's envs)" if p == "fixed" else ""))
+    return lines
+
+
+def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord], survival_control: str | None
+                         ) -> list[str]:
+    method = proposed_method()
+    if method is None:
+        return []
+    info = _info(method)
+    grid = [r for r in records if r.method == method and r.sweep is None]
+    ours = [r for r in grid if variant(r) == "faithful"]
+    if not ours and not reward_only:
+        return []
+    lmdp = {m for m in {r.method for r in records + reward_only} if (i := _info(m)) and i.kind == "lmdp"}
+    ablations = [r for r in reward_only if r.method in lmdp]
+    budgets_of_ablations = {(r.budget, r.protocol) for r in ablations}
+    faithful_beside = [r for r in records if r.method in {a.method for a in ablations} and r.sweep is None
+                       and (r.budget, r.protocol) in budgets_of_ablations and variant(r) == "faithful"]
+    out = [f"## Does {method} reproduce?", "",
+           f"Reward quality first: the ROC-AUC of the faithful {method}'s learned reward r̃ and of its stage-1 logit "
+           "f between held-out expert and random-policy states (0.5 = chance, below 0.5 = inverted: random states "
+           "scored above the expert's), mean over seeds, then the run's Table 1 score.", "",
+           *quality_table(ours), ""]
+    if info.reproduction:
+        out += [info.reproduction, ""]
+    if info.dispersion_metric:
+        mech = mechanism_table(ours + [r for r in ablations if r.method == method and variant(r) == "faithful"],
+                               info.dispersion_metric)
+        if mech:
+            out += ["The mechanism, in the faithful runs: where f's score moves most when a dimension takes "
+                    "random-policy values, are the generator's fakes less dispersed than the expert's states "
+                    "(ratio below 1)?", "", *mech, ""]
+    if ablations:
+        out += [f"Ablations of the reward (`make ablations`: `bench run --stages reward`, no RL; "
+                f"{', '.join(f'`{b}` protocol `{p}`' for b, p in sorted(budgets_of_ablations))}), beside the "
+                "faithful grid runs of the same budget and protocol. A variant that lifts the AUC of f above 0.5 "
+                "un-inverts the reward where the faithful method inverts it.", "",
+                *ablation_table(ablations + faithful_beside), ""]
+    out += [f"Which of the paper's Table 1 cells for {method} survival alone can explain: under the paper's "
+            "protocol an episode ends when the agent fails, so a reward that is positive everywhere — inverted or "
+            "not — pays for staying alive.", "", *survival_table(records, method, survival_control), ""]
+    out += [f"Every deviation of the runs above from the paper ({method} and the ablated methods):", "",
+            *deviation_lines(ours + ablations), ""]
+    return out

@@ -1,0 +1,182 @@
+"""The run record (`record.json`), typed: what a finished run learned, scored and cost, and who ran it.
+
+The pipeline builds one `RunRecord` per run and writes it last (the run counts as finished only then); the report,
+the CLI and the runner read it by attribute, so a renamed field fails loudly where it is read, not as a "–" in a
+report cell. On disk it is the JSON it always was: `RunRecord.load` reads every record committed since the
+harness began (fields logged later are optional and None in older records) and rejects a field it does not
+know, except among the diagnostics, where a method's own metrics (`RunLog.metrics`) are kept under their names."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from bench.core.store import RECORD, read_json, write_json
+from bench.stages.evaluate import EvalResult
+
+
+class _Part(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Evaluation(_Part):
+    """The true return of each evaluation episode (deterministic actions, seeds from `first_seed` on)."""
+
+    mean: float
+    std: float
+    n_episodes: int
+    returns: list[float]
+    lengths: list[int]
+    terminated: list[bool] | None = None
+    """Per episode: the env ended it (a fall, the cart off the track) rather than its time limit."""
+    learned_returns: list[float] | None = None
+    """Per episode: Σ γ^t r̃_t under the learned reward RL trained on (runs with such a reward)."""
+    first_seed: int
+
+    @classmethod
+    def of(cls, result: EvalResult) -> Evaluation:
+        return cls.model_validate(result.to_dict())
+
+
+class StageCost(_Part):
+    env_steps: int
+    wall_s: float
+
+
+class RLCost(StageCost):
+    reward_source: str | None = None
+    """What RL trained on (`methods.base.RewardSource`)."""
+    resumed_at_step: int | None = None
+    replay_buffer_refilled_at: list[int] | None = None
+
+
+class EvalCost(_Part):
+    wall_s: float
+
+
+class Cost(_Part):
+    reward_or_policy_learning: StageCost | None = None
+    """None for the Expert and Random rows, which learn nothing."""
+    rl: RLCost | None = None
+    eval: EvalCost | None = None
+
+
+class DemoSummary(_Part):
+    """The demonstrations a run learned from (`bench.core.demos.summary`), by path under the results dir."""
+
+    source: str
+    episodes: int
+    transitions: int
+    length_mean: float
+    return_mean: float
+    return_std: float
+
+
+class Diagnostics(BaseModel):
+    """The learned reward's diagnostics (`bench.stages.diagnostics.reward_diagnostics`, AUCs against held-out
+    expert and random-policy states) and the discounted learned return of the trained policy's episodes; None
+    where a run made before a diagnostic existed, or a method without the network, has none. A method's own
+    metrics are extra fields under their own names (`metric`)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    auc_reward_expert_vs_random: float | None = None
+    auc_f_expert_vs_random: float | None = None
+    """SOLO-IRL and LogReg-IRL: the AUC of the stage-1 discriminator's logit f alone."""
+    mean_reward_expert: float | None = None
+    mean_reward_random: float | None = None
+    reward_std_expert_and_random: float | None = None
+    f_std_expert_and_random: float | None = None
+    reward_lift_by_dim: list[float] | None = None
+    f_lift_by_dim: list[float] | None = None
+    pearson_true_reward: float | None = None
+    spearman_true_reward: float | None = None
+    spearman_reward_distance: float | None = None
+    gamma: float | None = None
+    discounted_return_expert: float | None = None
+    discounted_return_random: float | None = None
+    discounted_return_policy: float | None = None
+
+    def metric(self, name: str) -> Any:
+        """A method's own metric (e.g. SOLO-IRL's `fake_std_over_expert_std_stage1`), None where not logged."""
+        return (self.model_extra or {}).get(name)
+
+
+class Sweep(_Part):
+    param: str
+    value: float
+
+
+class Attempt(_Part):
+    """One attempt at a run (`bench.core.store.attempt`): a killed run's rerun is another."""
+
+    git_commit: str
+    git_dirty: bool
+    started_at: str
+    protocol: str | None = None
+
+
+class RunRecord(_Part):
+    """One finished run: a method (or the Expert/Random row) on one env, one seed, one budget and protocol."""
+
+    method: str
+    env: str
+    seed: int
+    budget: str
+    protocol: str = "paper"
+    """Records made before the protocol was an axis ran under `paper`."""
+    stages: Literal["all", "reward"] = "all"
+    """"reward": reward learning and its diagnostics only (an ablation; no RL, no evaluation, never in Table 1)."""
+    config: dict[str, Any]
+    """The run key's data with the method's full config: the directory's hash is computed from it as written,
+    so it stays as the run wrote it (`pipeline.job_dir` builds it)."""
+    expert: str | None = None
+    demos: DemoSummary
+    needs: list[str] | None = None
+    baseline_source: str | None = None
+    sweep: Sweep | None = None
+    eval: Evaluation | None = None
+    """None only for a reward-only run."""
+    diagnostics: Diagnostics = Diagnostics()
+    cost: Cost
+    command: list[str]
+    versions: dict[str, str]
+    git_commit: str
+    """The commit of the attempt that finished the run."""
+    git_dirty: bool | None = None
+    """Any attempt ran from a tree with uncommitted changes; None for records made before it was logged."""
+    attempts: list[Attempt] = []
+    finished_at: str | None = None
+    dir: Path | None = Field(default=None, exclude=True)
+    """The run directory it was read from (not written)."""
+
+    @property
+    def reward_only(self) -> bool:
+        return self.stages == "reward"
+
+    @property
+    def score(self) -> float:
+        """The mean true return over the evaluation episodes (Table 1's number)."""
+        if self.eval is None:
+            raise ValueError(f"{self.dir}: a reward-only run has no score")
+        return self.eval.mean
+
+    @property
+    def sweep_point(self) -> tuple[str | None, float | None]:
+        return (self.sweep.param, self.sweep.value) if self.sweep else (None, None)
+
+    @classmethod
+    def load(cls, run_dir: Path) -> RunRecord:
+        """Read `run_dir/record.json`; a record missing a field, or with one nobody reads, raises ValueError."""
+        data = read_json(run_dir / RECORD)
+        if data.get("stages", "all") == "all" and "eval" not in data:
+            raise ValueError("a run record without an evaluation")
+        return cls.model_validate({**data, "dir": run_dir})
+
+    def write(self, run_dir: Path) -> None:
+        write_json(run_dir / RECORD, self.to_json())
+
+    def to_json(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")

@@ -1,0 +1,37 @@
+"""Hand-made run records for report and statistics tests: every field a real record has, with what a test sets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bench.run.record import RunRecord
+
+
+def record_data(method: str, env: str = "CartPole-v1", seed: int = 0, mean: float = 0.0, budget: str = "quick",
+                eval: dict | None = None, **fields) -> dict:
+    """A record as `record.json` holds it; `eval` updates the evaluation (n_episodes episodes that each return
+    `mean` and last 500 steps unless it says otherwise; a reward-only run has none); `fields` replace top-level
+    fields."""
+    ev = {"mean": mean, "std": 0.0, "n_episodes": 10, "first_seed": 1_000_000, **(eval or {})}
+    n = ev["n_episodes"]
+    ev = {"returns": [ev["mean"]] * n, "lengths": [500] * n, **ev}
+    if fields.get("stages") == "reward":
+        ev = None
+    return {
+        "method": method, "env": env, "seed": seed, "budget": budget, "config": {}, "expert": "a-test-expert",
+        "demos": {"source": "demos/test.npz", "episodes": 1, "transitions": 500, "length_mean": 500.0,
+                  "return_mean": 500.0, "return_std": 0.0},
+        "cost": {}, "command": ["bench"], "versions": {}, "git_commit": "0" * 40, "eval": ev, **fields,
+    }
+
+
+def record(*args, **kwargs) -> RunRecord:
+    return RunRecord.model_validate(record_data(*args, **kwargs))
+
+
+def write_record(run_dir: Path, *args, **kwargs) -> Path:
+    run_dir.mkdir(parents=True)
+    path = run_dir / "record.json"
+    path.write_text(json.dumps(record_data(*args, **kwargs)))
+    return path
