@@ -204,14 +204,15 @@ class Checkpoint:
 
     def resume(self, stage: str, modules: dict, log) -> int:
         """The step `stage` starts at: 0, where the checkpoint stopped, or the end if it was past `stage`."""
-        if self.state is None or self.state["stage"] < stage:  # "stage1" < "stage2"
+        order = list(self.state["totals"]) if self.state is not None else []  # the stages, in the order they run
+        if self.state is None or order.index(self.state["stage"]) < order.index(stage):
             return 0
         # The cost of reward learning is summed over every attempt (checkpoints before this field lack it).
         log.started = time.monotonic() - self.state.get("wall_s", 0.0)
         for name, module in modules.items():
             if name in self.state["modules"]:  # a finished stage's optimisers are not kept
                 module.load_state_dict(self.state["modules"][name])
-        if self.state["stage"] > stage:
+        if order.index(self.state["stage"]) > order.index(stage):
             return self.state["totals"][stage]
         for name, gen in self.generators.items():
             gen.set_state(self.state["rng"][name])
@@ -224,8 +225,9 @@ class Checkpoint:
     def progress(path: Path) -> tuple[str, int, int, float | None]:
         """(stage, steps done over both stages, steps in all, wall s or None where not recorded) of a file."""
         state = torch.load(path, weights_only=True, map_location="cpu")
-        totals = state["totals"]
-        done = state["step"] + (totals["stage1"] if state["stage"] == "stage2" else 0)
+        totals = state["totals"]  # every stage's steps, in the order they run
+        before = list(totals)[: list(totals).index(state["stage"])]
+        done = state["step"] + sum(totals[s] for s in before)
         return state["stage"], done, sum(totals.values()), state.get("wall_s")
 
     @staticmethod

@@ -119,3 +119,13 @@ def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     # a reward-only run is its own run: the full run of the same config has another key
     full = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path)
     assert {r.method for r in full} == {"expert", "random", "solo-irl"} and full[-1].eval is not None
+
+
+def test_a_reward_only_dry_run_lists_learning_alone():
+    from bench.run.runner import estimate
+
+    rows = estimate(["solo-irl", "constant"], ["CartPole-v1"], [0], load_budget("quick"), stages="reward")
+    jobs = {r["job"]: r for r in rows}
+    assert set(jobs) == {"expert CartPole-v1", "solo-irl CartPole-v1 seed 0"}  # no reference rows, no control
+    solo = jobs["solo-irl CartPole-v1 seed 0"]
+    assert "reward only" in solo["stage"] and solo["work"] == "6,000 gradient steps"

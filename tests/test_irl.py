@@ -105,7 +105,7 @@ def test_same_seed_same_reward():
 
 def test_noise_follows_appendix_b1():
     spec = get_spec("BipedalWalker-v3")
-    noise = Noise(spec.noise, 24, -1.0, CPU, seed=0)
+    noise = Noise(spec.noise, 24, None, CPU, seed=0)  # None: the env spec's σ
     s = torch.zeros(20_000, 24)
     s[:, 8] = 1.0  # one leg on the ground, the other (dim 13) in the air
     out = noise(s)

@@ -179,3 +179,14 @@ def test_status_diagnose_reads_a_fixed_protocol_run_against_that_protocols_state
     fixed_held_out, _ = diagnostic_files("CartPole-v1", load_budget("smoke", {"protocol": "fixed"}), results)
     assert message.startswith(f"no {fixed_held_out.relative_to(results)} yet") and "-fixed-" in message
     assert message.endswith("`bench demos CartPole-v1 --budget smoke --protocol fixed` collects it")
+
+
+def test_a_run_path_parses_back_into_what_composed_it():
+    from pathlib import Path
+
+    from bench.core.store import RunPath, run_dir
+
+    path = run_dir(Path("results"), "solo-irl", "CartPole-v1", "quick", 12, "ab12cd34ef").relative_to("results")
+    assert RunPath.parse(path) == RunPath("solo-irl", "CartPole-v1", "quick", 12, "ab12cd34ef")
+    with pytest.raises(ValueError, match="not a run directory"):
+        RunPath.parse(Path("runs/solo-irl/CartPole-v1/quick/latest"))

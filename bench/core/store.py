@@ -11,6 +11,7 @@ import subprocess
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from functools import cache
 from importlib import metadata
@@ -144,3 +145,23 @@ def attempt() -> dict[str, Any]:
 
 def run_dir(results: Path, method: str, env_id: str, budget: str, seed: int, cfg_hash: str) -> Path:
     return results / "runs" / method / env_id / budget / f"seed{seed}-{cfg_hash}"
+
+
+@dataclass(frozen=True)
+class RunPath:
+    """A run directory's parts, as `run_dir` composes them: runs/METHOD/ENV/BUDGET/seed<S>-<config hash>."""
+
+    method: str
+    env_id: str
+    budget: str
+    seed: int
+    key: str
+
+    @classmethod
+    def parse(cls, relative: Path) -> RunPath:
+        """`relative`: the run directory under the results directory (`run_dir`'s inverse)."""
+        runs, method, env_id, budget, leaf = relative.parts
+        seed, _, key = leaf.removeprefix("seed").partition("-")
+        if runs != "runs" or not seed.isdigit() or not key:
+            raise ValueError(f"{relative} is not a run directory (runs/METHOD/ENV/BUDGET/seed<S>-<key>)")
+        return cls(method, env_id, budget, int(seed), key)

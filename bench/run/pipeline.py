@@ -13,7 +13,7 @@ import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -57,7 +57,7 @@ from bench.stages.evaluate import EvalResult, evaluate
 from bench.stages.experts import ensure_expert, expert_key, load_expert
 from bench.stages.rl import AsTrained, train_on_reward
 from methods import get_method
-from methods.base import RunLog, Task, report_info
+from methods.base import Learned, RunLog, Task, report_info
 from methods.nets import pick_device
 
 log = logging.getLogger(__name__)
@@ -351,15 +351,30 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
     return cfg, key_data, run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
 
 
-def _run(
-    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook,
-    stages: Stages = "all",
-) -> RunRecord:
-    budget = inputs.budget
-    # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
-    # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
-    shutil.rmtree(out / "tb", ignore_errors=True)
-    attempts = _start_attempt(out, budget.protocol)
+@dataclass(frozen=True)
+class Diagnosis:
+    """What the reward-diagnosis stage found: the learned reward as RL trains on it (None for a policy and for the
+    env's own reward, which need no diagnosis), its diagnostics, and the baseline they scored it against."""
+
+    reward: AsTrained | None = None
+    values: dict = field(default_factory=dict)
+    baseline_source: str | None = None
+
+
+@dataclass(frozen=True)
+class Trained:
+    """What the RL stage produced: the policy evaluated next, its cost and its true-return curve (a method that
+    returns a policy runs no RL: zero cost, no curve)."""
+
+    policy: Policy
+    cost: RLCost
+    curve: list | None = None
+
+
+def _learn(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_stage: StageHook
+           ) -> tuple[Learned, RunLog]:
+    """Stage 1: the method's `fit`; a learned reward is kept beside the record (and at the paper budget, a
+    half-precision copy that is committed)."""
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,
@@ -374,68 +389,89 @@ def _run(
     run_log.stop()
     if hasattr(learned.reward, "save"):  # kept once the run's checkpoints are gone (git-ignored: REWARD_FILE)
         learned.reward.save(out / REWARD_FILE)
-        if budget.name == "paper":  # hours to relearn: a half-precision copy is committed with the record
+        if inputs.budget.name == "paper":  # hours to relearn: a half-precision copy is committed with the record
             learned.reward.save(out / KEPT_REWARD_FILE, half=True)
+    return learned, run_log
 
-    rl_cost = RLCost(env_steps=0, wall_s=0.0)
-    baseline_source = None
-    diagnostics: dict = {}
-    diagnosed = None  # the learned reward RL trained on, where there is one to diagnose
-    algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
+
+def _diagnose(learned: Learned, inputs: Inputs, results: Path, out: Path, gamma: float) -> Diagnosis:
+    """Stage 2: the learned reward, as RL trains on it, scored on held-out expert, random and noisy-expert states,
+    and mapped over two state dimensions (reward_map.npz)."""
+    if learned.reward is None or learned.reward_source == "env":
+        return Diagnosis()
+    reward = AsTrained(learned.reward, learned.reward_source)
+    held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
+    values = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results), train=inputs.demos,
+                                gamma=gamma)
+    start = held_out.obs[0]  # an initial state the methods never saw
+    grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
+    write_npz(out / "reward_map.npz", grid)
+    return Diagnosis(reward, values, str(baseline_path(inputs, results).relative_to(results)))
+
+
+def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_stage: StageHook) -> Trained:
+    """Stage 3: RL on the learned reward (or on the env's own, for the ceiling control); a policy passes through."""
+    if learned.reward is None:
+        return Trained(learned.policy, RLCost(env_steps=0, wall_s=0.0))
+    rl = train_on_reward(inputs.spec, AsTrained(learned.reward, learned.reward_source), inputs.budget.rl_timesteps,
+                         job.seed, tensorboard=str(out / "tb"), algo=algo,
+                         on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
+                         checkpoint=out / "work" / "rl")
+    cost = RLCost(env_steps=rl.env_steps, wall_s=rl.wall_s, reward_source=learned.reward_source,
+                  resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at)
+    return Trained(rl.policy, cost, rl.curve)
+
+
+def _run(
+    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook,
+    stages: Stages = "all",
+) -> RunRecord:
+    """One job as its stages: learn → diagnose → (reward-only: stop) → RL → evaluate → record."""
+    # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
+    # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
+    shutil.rmtree(out / "tb", ignore_errors=True)
+    attempts = _start_attempt(out, inputs.budget.protocol)
+    config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
+    algo = inputs.spec.rl.with_overrides(inputs.budget.rl_hyperparams)
     gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
-    if learned.reward is not None:
-        reward = AsTrained(learned.reward, learned.reward_source)  # what RL trains on, diagnosed as such
-        if learned.reward_source != "env":  # the env's own reward needs no diagnosis
-            diagnosed = reward
-            held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
-            diagnostics = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results),
-                                             train=inputs.demos, gamma=gamma)
-            start = held_out.obs[0]  # an initial state the methods never saw
-            grid = reward_map(reward, inputs.spec, start, inputs.expert, np.concatenate([held_out.obs, base.obs]))
-            write_npz(out / "reward_map.npz", grid)
-            baseline_source = str(baseline_path(inputs, results).relative_to(results))
-        if stages == "reward":
-            return _finish(out, job, inputs, {**key_data, "method": config_dict(cfg)}, attempts, method, run_log,
-                           diagnostics, baseline_source, sweep, stages="reward")
-        rl = train_on_reward(inputs.spec, reward, budget.rl_timesteps, job.seed, tensorboard=str(out / "tb"),
-                             algo=algo, on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
-                             checkpoint=out / "work" / "rl")
-        policy = rl.policy
-        rl_cost = RLCost(env_steps=rl.env_steps, wall_s=rl.wall_s, reward_source=learned.reward_source,
-                         resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at)
-        run_log.curves["rl_true_return"] = rl.curve
-    else:
-        policy = learned.policy
-
+    learned, run_log = _learn(job, inputs, results, method, cfg, out, on_stage)
+    diagnosis = _diagnose(learned, inputs, results, out, gamma)
+    if stages == "reward" and learned.reward is not None:
+        return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep)
+    trained = _reinforce(job, inputs, learned, out, algo, on_stage)
     t0 = time.monotonic()
     on_stage(f"{job.method}: evaluation", None, 0)
-    result = evaluate(policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosed, gamma=gamma)
-    eval_wall = time.monotonic() - t0
-    if result.learned_returns is not None:  # beside discounted_return_expert/_random: the reward's own verdict
-        diagnostics["discounted_return_policy"] = float(np.mean(result.learned_returns))
-    return _finish(out, job, inputs, {**key_data, "method": config_dict(cfg)}, attempts, method, run_log,  # full config
-                   diagnostics, baseline_source, sweep, evaluation=result, rl=rl_cost, eval_wall_s=eval_wall)
+    result = evaluate(trained.policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosis.reward,
+                      gamma=gamma)
+    return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep, trained, result,
+                   eval_wall_s=time.monotonic() - t0)
 
 
-def _finish(out: Path, job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], method, run_log: RunLog,
-            diagnostics: dict, baseline_source: str | None, sweep: dict | None, stages: Stages = "all",
-            evaluation: EvalResult | None = None, rl: RLCost | None = None, eval_wall_s: float = 0.0) -> RunRecord:
+def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[dict], method, run_log: RunLog,
+            diagnosis: Diagnosis, sweep: dict | None, trained: Trained | None = None,
+            evaluation: EvalResult | None = None, eval_wall_s: float = 0.0) -> RunRecord:
     """Write a run's curves and its record (last: the run counts as finished only now), then drop its
-    checkpoints. A reward-only run has no evaluation and no RL."""
+    checkpoints. A reward-only run (no `trained`, no `evaluation`) has no RL and no score."""
+    curves = dict(run_log.curves)
+    if trained is not None and trained.curve is not None:
+        curves["rl_true_return"] = trained.curve
     # Compact: a paper-budget run logs ~10^5 points per curve, and indented JSON of them passes 8 MB.
-    write_json(out / "curves.json", run_log.curves, indent=None)
-    learning = StageCost(env_steps=run_log.env_steps, wall_s=run_log.wall_s)
-    whole = stages == "all"
+    write_json(out / "curves.json", curves, indent=None)
+    values = {**run_log.metrics, **diagnosis.values}  # the shared diagnostics win a name clash
+    if evaluation is not None and evaluation.learned_returns is not None:
+        # beside discounted_return_expert/_random: the reward's own verdict on the trained policy
+        values["discounted_return_policy"] = float(np.mean(evaluation.learned_returns))
+    whole = evaluation is not None
     record = _record(
-        job, inputs, cfg, attempts,
-        stages=stages,
+        job, inputs, config, attempts,
+        stages="all" if whole else "reward",
         needs=sorted(method.needs),
         eval=Evaluation.of(evaluation) if whole else None,
-        diagnostics=Diagnostics(**{**run_log.metrics, **diagnostics}),  # the shared diagnostics win a name clash
-        baseline_source=baseline_source,
+        diagnostics=Diagnostics(**values),
+        baseline_source=diagnosis.baseline_source,
         sweep=Sweep(**sweep) if sweep is not None else None,
-        cost=Cost(reward_or_policy_learning=learning, rl=rl if whole else None,
-                  eval=EvalCost(wall_s=eval_wall_s) if whole else None),
+        cost=Cost(reward_or_policy_learning=StageCost(env_steps=run_log.env_steps, wall_s=run_log.wall_s),
+                  rl=trained.cost if whole else None, eval=EvalCost(wall_s=eval_wall_s) if whole else None),
     )
     record.write(out)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes

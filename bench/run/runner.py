@@ -173,7 +173,7 @@ def run_grid(
 
 
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
-             stages: Stages = "all") -> list[RunRecord]:
+             stages: Stages = "all") -> list[dict[str, str]]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
     whether it is finished, partial (a rerun continues its checkpoints) or to run."""
     from bench.core.envs import get_spec
@@ -208,8 +208,11 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                          else f"{getattr(cfg, 'epochs', 0)} epochs")
                 rl = (f"{b.rl_timesteps or spec.rl.timesteps:,} env steps ({spec.rl.algo})"
                       if method.returns == "reward" else "–")
-                rows.append({"job": f"{m} {env_id} seed {seed}", "stage": "learn / RL / eval",
-                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes",
+                whole = stages == "all"
+                rows.append({"job": f"{m} {env_id} seed {seed}",
+                             "stage": "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
+                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes" if whole
+                             else learn,
                              "status": job_status(Job(m, env_id, seed), inputs, results, stages)
                              if results is not None else "–"})
     return rows

@@ -19,7 +19,7 @@ import torch
 from bench.core import demos
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
-from bench.core.store import read_json
+from bench.core.store import RunPath, read_json
 from bench.run.pipeline import ATTEMPTS, diagnostic_files
 from bench.stages import resumable
 from bench.stages.diagnostics import auc
@@ -72,7 +72,8 @@ def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
     """ROC-AUC of f, and in stage 2 of r̃ ({"f": …, "r": …}), of a reward-learning checkpoint, held-out expert vs
     random-policy states of its env and budget, as `reward_diagnostics` scores a finished run (f without
     LogReg-IRL's Eq. 11 constant, which no AUC sees); or why it cannot be scored."""
-    _, _, env_id, budget, _ = Path(u.where).parts  # runs/METHOD/ENV/BUDGET/seed…
+    run = RunPath.parse(Path(u.where))
+    env_id, budget = run.env_id, run.budget
     attempts = results / u.where / "work" / ATTEMPTS
     # The protocol is in the run's attempts (runs started before that was logged ran under `paper`).
     protocol = read_json(attempts)[-1].get("protocol", "paper") if attempts.exists() else "paper"
