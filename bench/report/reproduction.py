@@ -14,35 +14,16 @@ import numpy as np
 
 from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS
+from bench.report.build import _config_changes, _envs, _info, budget_deviations
+from bench.report.build import _fmt as _f
+from bench.report.build import _mean_of as _mean
 from bench.run.record import RunRecord
-
-
-def _info(name: str):
-    from methods import available
-    from methods.base import report_info
-
-    cls = available().get(name)
-    return report_info(cls) if cls is not None else None
 
 
 def proposed_method() -> str | None:
     from methods import available
 
     return next((m for m in sorted(available()) if _info(m).proposed), None)
-
-
-def _envs(recs: list[RunRecord]) -> list[str]:
-    present = {r.env for r in recs}
-    return [e for e in BENCHMARK_ENVS if e in present] + sorted(present - set(BENCHMARK_ENVS))
-
-
-def _mean(values: list[float | None]) -> float | None:
-    kept = [v for v in values if v is not None]
-    return float(np.mean(kept)) if kept else None
-
-
-def _f(x: float | None) -> str:
-    return "–" if x is None else f"{x:.2f}"
 
 
 def variant(record: RunRecord) -> str:
@@ -169,8 +150,6 @@ def survival_table(records: list[RunRecord], method: str, survival_control: str 
 def deviation_lines(runs: list[RunRecord]) -> list[str]:
     """Every deviation of each reported run from the paper: its method config against the paper's defaults, its
     budget's pipeline fields against the paper budget's, and its protocol; runs that share all three are one line."""
-    from bench.report.build import _config_changes, budget_deviations
-
     groups = defaultdict(list)
     for r in runs:
         pipeline = budget_deviations([r.budget])
