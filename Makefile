@@ -36,7 +36,7 @@ test-fast: setup
 	$(BIN)/python -m pytest -q $(FAST_TESTS)
 
 # Mutation testing ([tool.mutmut] in pyproject.toml names the files and the tests); prints the killed share and
-# the surviving mutants. Long: hours on 2 cores for the whole set; `make mutants MUTANTS='bench.stats*'` for one
+# the surviving mutants. Long: hours on 2 cores for the whole set; `make mutants MUTANTS='bench.report.stats*'` for one
 # module.
 MUTANTS ?=
 mutants: setup

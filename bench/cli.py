@@ -266,6 +266,30 @@ def sweep(
             console.print(f"{method} {env} {field}={value:g} seed {seed}: {rec.score:.2f}")
 
 
+@app.command("rl-length")
+@guarded
+def rl_length(
+    run: Annotated[Path, typer.Argument(help="A finished run's directory (with its reward.pt).")],
+    timesteps: Annotated[str, typer.Option(help="Comma-separated RL step counts, e.g. 10000,30000,100000.")],
+    results: Results = Path("results"),
+) -> None:
+    """RL (and evaluation) on the reward a finished run learned, for other numbers of steps, without relearning
+    it: does a low score come from the reward or from RL's length? Each length is its own run, out of Table 1."""
+    from bench.run.pipeline import run_on_saved_reward
+
+    try:
+        steps = [int(float(t)) for t in timesteps.split(",") if t.strip()]
+    except ValueError:
+        raise BenchError(f"--timesteps must be numbers, got '{timesteps}'") from None
+    if not steps or min(steps) < 1:
+        raise BenchError(f"--timesteps must be positive step counts, got '{timesteps}'")
+    if not (run / "record.json").exists():
+        raise BenchError(f"{run} is not a finished run (no record.json)")
+    for n in steps:
+        rec = run_on_saved_reward(run.resolve(), n, _writable(results).resolve())
+        console.print(f"{rec.method} {rec.env} seed {rec.seed}, RL {n:,} steps on {rec.reward_from}: {rec.score:.2f}")
+
+
 @app.command("demos")
 @guarded
 def demos_cmd(

@@ -129,3 +129,29 @@ def test_a_reward_only_dry_run_lists_learning_alone():
     assert set(jobs) == {"expert CartPole-v1", "solo-irl CartPole-v1 seed 0"}  # no reference rows, no control
     solo = jobs["solo-irl CartPole-v1 seed 0"]
     assert "reward only" in solo["stage"] and solo["work"] == "6,000 gradient steps"
+
+
+def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_table_1(tmp_path):
+    from bench.core.errors import BenchError
+    from bench.core.store import REWARD_FILE
+    from bench.run.pipeline import run_on_saved_reward
+
+    budget = load_budget("smoke")
+    learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")[0]
+    first = run_on_saved_reward(learned.dir, 1024, tmp_path)
+    assert first.stages == "rl" and first.reward_from == str(learned.dir.relative_to(tmp_path))
+    assert first.cost.rl.env_steps >= 1024 and first.cost.reward_or_policy_learning.env_steps == 0
+    assert first.config["rl_timesteps"] == 1024 and first.eval.n_episodes > 0
+    # the reward RL trained on is the saved one: the same diagnostics as the run that learned it
+    assert first.diagnostics.auc_reward_expert_vs_random == learned.diagnostics.auc_reward_expert_vs_random
+    longer = run_on_saved_reward(learned.dir, 2048, tmp_path)
+    assert longer.dir != first.dir and longer.cost.rl.env_steps >= 2048
+    assert run_on_saved_reward(learned.dir, 1024, tmp_path).dir == first.dir  # finished: found, not rerun
+    got = collect(tmp_path)
+    assert len(got.on_saved_reward) == 2 and got.records == [] and not got.problems
+    write_report(tmp_path, tmp_path / "REPORT.md", budgets=("smoke",))
+    section = (tmp_path / "REPORT.md").read_text().split("## RL length on a saved reward")[1].split("\n## ")[0]
+    assert "1,024 → " in section and "2,048 → " in section
+    (learned.dir / REWARD_FILE).unlink()
+    with pytest.raises(BenchError, match="not on this machine"):
+        run_on_saved_reward(learned.dir, 4096, tmp_path)

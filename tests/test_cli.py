@@ -83,6 +83,9 @@ BAD = {
     "a string for steps": (["run", "--set", "rl_timesteps=many"], "field 'rl_timesteps' expects"),
     "unknown protocol": (["run", "--protocol", "endless"], "protocol"),
     "report budget": (["report", "--budgets", "huge"], "unknown budget(s) huge"),
+    "noise σ below 0": (["run", "--set", "methods.solo-irl.noise_std=-0.5"], "noise_std must be ≥ 0"),
+    "rl-length of no run": (["rl-length", "no/such/run", "--timesteps", "1000"], "is not a finished run"),
+    "rl-length steps": (["rl-length", "no/such/run", "--timesteps", "-5"], "positive step counts"),
 }
 
 

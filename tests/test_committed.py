@@ -10,7 +10,7 @@ import pytest
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.report.build import collect
-from bench.run.pipeline import Inputs, Job, job_dir, reference_dir
+from bench.run.pipeline import Inputs, Job, job_dir, reference_dir, saved_reward_dir
 from bench.run.record import RunRecord
 from bench.stages.experts import expert_key
 
@@ -57,12 +57,16 @@ def test_every_committed_record_loads():
 
 
 def test_every_committed_record_recomputes_to_its_own_run_key():
-    _, records = _all()
+    got, records = _all()
+    records = [*records, *got.on_saved_reward]
     drifted = []
     for r in records:
         inputs = _inputs(r)
         if r.method in ("expert", "random"):
             out = reference_dir(r.method, r.env, r.seed, inputs, RESULTS)[1]
+        elif r.on_saved_reward:  # RL on another run's reward: keyed by that run and the RL settings
+            source = RunRecord.load(RESULTS / r.reward_from)
+            out = saved_reward_dir(source, r.config["rl_timesteps"], inputs, RESULTS)[1]
         else:
             sweep = r.sweep.model_dump() if r.sweep else None
             out = job_dir(Job(r.method, r.env, r.seed), inputs, RESULTS, sweep, r.stages)[2]

@@ -66,6 +66,8 @@ class Collected:
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
     reward_only: list[RunRecord] = field(default_factory=list)
     """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
+    on_saved_reward: list[RunRecord] = field(default_factory=list)
+    """RL on another run's saved reward (`bench rl-length`): the score against RL's length, never in Table 1."""
 
 
 def section_of(budget: str, protocol: str) -> str:
@@ -90,6 +92,8 @@ def collect(results: Path) -> Collected:
             continue
         if rec.reward_only:  # no RL, no score: an ablation of the reward, never in Table 1
             out.reward_only.append(rec)
+        elif rec.on_saved_reward:  # another run's reward, RL of another length: not a Table 1 run
+            out.on_saved_reward.append(rec)
         else:
             out.records.append(rec)
     out.records, superseded = one_record_per_run(out.records)
@@ -626,6 +630,31 @@ def reward_only_section(records: list[RunRecord]) -> list[str]:
     return lines
 
 
+def rl_length_section(saved: list[RunRecord], records: list[RunRecord], results: Path) -> list[str]:
+    """Per source run: its own RL steps and score, then each `bench rl-length` run on its saved reward (steps →
+    score, its terminated share and the γ-return of the policy's episodes under the reward). A score that falls as
+    RL grows longer is RL exploiting the reward better: the reward, not the budget, is then what scores low."""
+    if not saved:
+        return []
+    by_dir = {str(r.dir.relative_to(results)): r for r in records}
+    groups = defaultdict(list)
+    for r in saved:
+        groups[r.reward_from].append(r)
+    lines = ["RL on a finished run's saved reward for other numbers of steps (`bench rl-length RUN --timesteps …`; the "
+             "reward is not relearned, so only RL's length differs). Each cell: score (policy terminated share, "
+             "mean length; γ-return of its episodes under the reward).", "",
+             "| source run | RL steps → score |", "|---|---|"]
+    for source_dir, runs in sorted(groups.items()):
+        source = by_dir.get(source_dir)
+        points = [(r.config.get("rl_timesteps", 0), r) for r in runs]
+        if source is not None and source.cost.rl is not None:
+            points.append((source.config.get("rl_timesteps") or source.cost.rl.env_steps, source))
+        cells = [f"{steps:,} → {r.score:.2f} ({policy_ended([r])}; {_fmt(r.diagnostics.discounted_return_policy)})"
+                 + (", the run itself" if r is source else "") for steps, r in sorted(points, key=lambda p: p[0])]
+        lines.append(f"| `{source_dir}` | " + "; ".join(cells) + " |")
+    return lines
+
+
 def ambiguities() -> list[str]:
     """What each method says the paper leaves open (`ReportInfo.ambiguities`), as the method declares it."""
     out = []
@@ -736,6 +765,9 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     sweep = sweep_section(got.records, figures)
     if sweep:
         parts += ["## Fig. 8: noise sensitivity", "", *sweep]
+    rl_length = rl_length_section([r for r in got.on_saved_reward if r.budget in budgets], got.records, results)
+    if rl_length:
+        parts += ["## RL length on a saved reward", "", *rl_length, ""]
     reward_only = reward_only_section([r for r in got.reward_only if r.budget in budgets])
     if reward_only:
         parts += ["## Reward-only runs", "", *reward_only, ""]

@@ -8,6 +8,7 @@ grid, evaluated under the same protocol. A job holds its run directory's lock wh
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import shutil
 import sys
@@ -20,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 from bench.core import demos as demos_mod
-from bench.core.config import Budget, build_config, config_dict, run_key_config
+from bench.core.config import Budget, build_config, config_dict, load_budget, run_key_config
 from bench.core.demos import Demonstrations
 from bench.core.envs import EnvSpec, get_spec
 from bench.core.errors import BenchError
@@ -257,7 +258,7 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
     attempts = [attempt()]
     result = evaluate(policy, spec, n_eval, seed)
     record = _record(Job(row, job_env, seed), inputs, cfg, attempts, eval=Evaluation.of(result),
-                     cost=Cost(eval=EvalCost(wall_s=time.monotonic() - t0)))
+                     cost=Cost(eval=EvalCost(wall_s=time.monotonic() - t0)), dir=out)
     record.write(out)
     return record
 
@@ -449,7 +450,8 @@ def _run(
 
 def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[dict], method, run_log: RunLog,
             diagnosis: Diagnosis, sweep: dict | None, trained: Trained | None = None,
-            evaluation: EvalResult | None = None, eval_wall_s: float = 0.0) -> RunRecord:
+            evaluation: EvalResult | None = None, eval_wall_s: float = 0.0, reward_from: str | None = None
+            ) -> RunRecord:
     """Write a run's curves and its record (last: the run counts as finished only now), then drop its
     checkpoints. A reward-only run (no `trained`, no `evaluation`) has no RL and no score."""
     curves = dict(run_log.curves)
@@ -464,7 +466,9 @@ def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[di
     whole = evaluation is not None
     record = _record(
         job, inputs, config, attempts,
-        stages="all" if whole else "reward",
+        stages="rl" if reward_from else "all" if whole else "reward",
+        reward_from=reward_from,
+        dir=out,
         needs=sorted(method.needs),
         eval=Evaluation.of(evaluation) if whole else None,
         diagnostics=Diagnostics(**values),
@@ -476,3 +480,60 @@ def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[di
     record.write(out)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes
     return record
+
+
+def saved_reward_dir(source: RunRecord, rl_timesteps: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
+    """The run key data and directory of RL for `rl_timesteps` steps on the reward `source` learned: its own key
+    (the source run, the RL settings, the evaluation), beside the source run's directory."""
+    key_data = {
+        "reward_from": str(source.dir.relative_to(results)),
+        "rl_timesteps": rl_timesteps,
+        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(inputs.budget.rl_hyperparams).hyperparams),
+        "eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
+        "stages": "rl",
+    }
+    return key_data, run_dir(results, source.method, source.env, source.budget, source.seed, config_hash(key_data))
+
+
+def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_stage: StageHook = _no_stage
+                        ) -> RunRecord:
+    """RL and evaluation on the reward a finished run learned (its `reward.pt`), for `rl_timesteps` steps,
+    without relearning it: how the score on one reward depends on RL's length. The run's record has
+    stages "rl" and names the source run (`reward_from`); it stays out of Table 1."""
+    from methods.lmdp import StateReward
+
+    source = RunRecord.load(source_dir)
+    reward_file = source_dir / REWARD_FILE
+    if not reward_file.exists():
+        raise BenchError(f"{reward_file} is not on this machine (git-ignored): a run of the same config "
+                         f"(`bench run --methods {source.method} --envs {source.env} --budget {source.budget} "
+                         f"--seeds {source.seed} --stages reward`) learns it again")
+    inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
+    # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
+    budget = dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps)
+    inputs = dataclasses.replace(inputs, budget=budget)
+    key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
+    if (done := _finished(out)) is not None:
+        return done
+    with locked(out / ".lock"):
+        if (done := _finished(out)) is not None:
+            return done
+        shutil.rmtree(out / "tb", ignore_errors=True)
+        attempts = _start_attempt(out, budget.protocol)
+        trained_on = (source.cost.rl.reward_source if source.cost.rl and source.cost.rl.reward_source
+                      else source.config.get("method", {}).get("reward_source", "r"))
+        learned = Learned(reward=StateReward.load(reward_file), reward_source=trained_on)
+        run_log = RunLog()  # nothing is learned here: zero cost
+        run_log.stop()
+        algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
+        gamma = algo.hyperparams.get("gamma", 0.99)
+        diagnosis = _diagnose(learned, inputs, results, out, gamma)
+        job = Job(source.method, source.env, source.seed)
+        seed_everything(job.seed)
+        trained = _reinforce(job, inputs, learned, out, algo, on_stage)
+        t0 = time.monotonic()
+        result = evaluate(trained.policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosis.reward,
+                          gamma=gamma)
+        config = {**key_data, "method": source.config.get("method", {})}
+        return _finish(out, job, inputs, config, attempts, get_method(source.method), run_log, diagnosis, None,
+                       trained, result, eval_wall_s=time.monotonic() - t0, reward_from=key_data["reward_from"])

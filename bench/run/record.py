@@ -127,8 +127,11 @@ class RunRecord(_Part):
     budget: str
     protocol: str = "paper"
     """Records made before the protocol was an axis ran under `paper`."""
-    stages: Literal["all", "reward"] = "all"
-    """"reward": reward learning and its diagnostics only (an ablation; no RL, no evaluation, never in Table 1)."""
+    stages: Literal["all", "reward", "rl"] = "all"
+    """"reward": reward learning and its diagnostics only (an ablation; no RL, no evaluation, never in Table 1);
+    "rl": RL and evaluation on the reward another run learned (`reward_from`; never in Table 1)."""
+    reward_from: str | None = None
+    """A "rl" run: the run directory (under the results dir) whose saved reward it trained on."""
     config: dict[str, Any]
     """The run key's data with the method's full config: the directory's hash is computed from it as written,
     so it stays as the run wrote it (`pipeline.job_dir` builds it)."""
@@ -155,6 +158,10 @@ class RunRecord(_Part):
     @property
     def reward_only(self) -> bool:
         return self.stages == "reward"
+
+    @property
+    def on_saved_reward(self) -> bool:
+        return self.stages == "rl"
 
     @property
     def score(self) -> float:

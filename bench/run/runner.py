@@ -152,13 +152,16 @@ def run_grid(
         raise BenchError(f"--workers must be at least 1, got {workers}")
     if threads <= 0:
         threads = max(1, (os.cpu_count() or 1) // workers) if executor != "inline" else 0
+    methods = methods_for(methods, stages)
+    for env_id in envs:  # every method config builds (a bad --set value fails here, before anything is written)
+        for m in methods:
+            method_config(m, budget.for_env(env_id))
     grid = GridSpec(budget, results, demos_file, threads, stages)
     run = EXECUTORS[executor]
     if on_phase:
         on_phase("experts and demonstrations", len(envs))
     for env_id in run(prepare_env, envs, grid, workers, ray_address):
         log.info("prepared %s", env_id)
-    methods = methods_for(methods, stages)
     jobs = expand(methods, envs, seeds, references=stages == "all")
     if on_phase:
         on_phase("runs", len(jobs))
