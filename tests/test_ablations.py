@@ -119,6 +119,10 @@ def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     # a reward-only run is its own run: the full run of the same config has another key
     full = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path)
     assert {r.method for r in full} == {"expert", "random", "solo-irl"} and full[-1].eval is not None
+    # ...and learns the same reward: the report counts the faithful grid runs as the reward-only row of their config
+    assert full[-1].dir != rec.dir
+    for auc in ("auc_f_expert_vs_random", "auc_reward_expert_vs_random"):
+        assert getattr(full[-1].diagnostics, auc) == getattr(rec.diagnostics, auc)
 
 
 def test_a_reward_only_dry_run_lists_learning_alone():

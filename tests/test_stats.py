@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fakes import record
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -27,7 +28,7 @@ def test_normalisation_maps_expert_to_one_and_random_to_zero(expert, random, sco
 
 
 def _rec(m, env, seed, mean):
-    return {"method": m, "env": env, "seed": seed, "eval": {"mean": mean}}
+    return record(m, env, seed, mean)
 
 
 def test_reference_scores_refuse_an_expert_no_better_than_random():
@@ -76,14 +77,12 @@ def test_performance_profile_is_the_share_of_runs_above_tau():
 
 def test_cost_table_averages_each_methods_cost_per_env():
     def rec(seed, learn_steps, learn_s, rl_steps, rl_s):
-        return {"method": "solo-irl", "env": "CartPole-v1", "seed": seed, "budget": "quick",
-                "eval": {"mean": 1.0}, "cost": {"reward_or_policy_learning": {"env_steps": learn_steps,
-                                                                             "wall_s": learn_s},
-                                                "rl": {"env_steps": rl_steps, "wall_s": rl_s}}}
+        return record("solo-irl", "CartPole-v1", seed, 1.0,
+                      cost={"reward_or_policy_learning": {"env_steps": learn_steps, "wall_s": learn_s},
+                            "rl": {"env_steps": rl_steps, "wall_s": rl_s}})
 
     recs = [rec(0, 0, 100.0, 1000, 10.0), rec(1, 0, 300.0, 3000, 30.0),
-            {"method": "expert", "env": "CartPole-v1", "seed": 0, "budget": "quick", "eval": {"mean": 500.0},
-             "cost": {"eval": {"wall_s": 1.0}}}]
+            record("expert", "CartPole-v1", 0, 500.0, cost={"eval": {"wall_s": 1.0}})]
     table = cost_table(recs, "quick")
     assert "| solo-irl | CartPole-v1 | 0 | 200 | 2,000 | 20 |" in table
     assert "expert" not in table  # the reference rows learn nothing
