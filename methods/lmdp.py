@@ -204,8 +204,10 @@ class Checkpoint:
 
     def resume(self, stage: str, modules: dict, log) -> int:
         """The step `stage` starts at: 0, where the checkpoint stopped, or the end if it was past `stage`."""
-        order = list(self.state["totals"]) if self.state is not None else []  # the stages, in the order they run
-        if self.state is None or order.index(self.state["stage"]) < order.index(stage):
+        if self.state is None:
+            return 0
+        order = list(self.state["totals"])  # the stages, in the order they run
+        if order.index(self.state["stage"]) < order.index(stage):
             return 0
         # The cost of reward learning is summed over every attempt (checkpoints before this field lack it).
         log.started = time.monotonic() - self.state.get("wall_s", 0.0)

@@ -150,6 +150,7 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
     assert first.diagnostics.auc_reward_expert_vs_random == learned.diagnostics.auc_reward_expert_vs_random
     longer = run_on_saved_reward(learned.dir, 2048, tmp_path)
     assert longer.dir != first.dir and longer.cost.rl.env_steps >= 2048
+    assert first.cost.rl.env_steps < longer.cost.rl.env_steps  # the steps asked for, not the budget's
     assert run_on_saved_reward(learned.dir, 1024, tmp_path).dir == first.dir  # finished: found, not rerun
     got = collect(tmp_path)
     assert len(got.on_saved_reward) == 2 and got.records == [] and not got.problems

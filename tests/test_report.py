@@ -292,9 +292,9 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
     runs = tmp_path / "runs"
     diag = {"auc_reward_expert_vs_random": 0.1, "auc_f_expert_vs_random": 0.05, "f_lift_by_dim": [0.1, 2.0, 0.0, 0.5],
             "f_std_expert_and_random": 1.0, "fake_std_over_expert_std_stage1": [1.0, 0.8, 1.0, 1.0]}
-    for seed in (0, 1):
+    for seed in (0, 1):  # seed 1 ran a speed option: still the faithful method
         write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / f"seed{seed}-a", "solo-irl", seed=seed,
-                     mean=400.0, diagnostics=diag)
+                     mean=400.0, diagnostics=diag, config={"method": {"amp": "bf16"}} if seed else {})
     write_record(runs / "constant" / "CartPole-v1" / "quick" / "seed0-a", "constant", mean=500.0)
     write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / "seed0-b", "solo-irl", stages="reward",
                  config={"method": {"fakes": "noisy_input"}},

@@ -7,6 +7,7 @@ the paper's Table 1 cells survival alone can explain; and lists every deviation 
 
 from __future__ import annotations
 
+import functools
 import json
 from collections import defaultdict
 
@@ -29,14 +30,21 @@ def proposed_method() -> str | None:
 def variant(record: RunRecord) -> str:
     """What a run changed against its budget's config of the method ("faithful" where nothing): an ablation's
     own options, without the budget's sizes that every run at that budget shares."""
-    from bench.run.pipeline import method_config
-
-    cfg = method_config(record.method, load_budget(record.budget))
-    budget_cfg = json.loads(json.dumps(config_dict(cfg)))  # as a record holds it: tuples are lists
+    budget_cfg, speed_options = _budget_config(record.method, record.budget)
     ran = record.config.get("method", {})
     changed = [f"{k}={v}" for k, v in sorted(ran.items())
-               if k in budget_cfg and budget_cfg[k] != v and k not in getattr(cfg, "speed_options", ())]
+               if k in budget_cfg and budget_cfg[k] != v and k not in speed_options]
     return ", ".join(changed) or "faithful"
+
+
+@functools.cache
+def _budget_config(method: str, budget: str) -> tuple[dict, tuple[str, ...]]:
+    """A method's config under a budget, as a record holds it (tuples are lists), and its speed options: read
+    once per (method, budget), not once per record and table."""
+    from bench.run.pipeline import method_config
+
+    cfg = method_config(method, load_budget(budget))
+    return json.loads(json.dumps(config_dict(cfg))), tuple(getattr(cfg, "speed_options", ()))
 
 
 def _quality_cell(recs: list[RunRecord]) -> str:

@@ -208,13 +208,24 @@ def _finished(out: Path) -> RunRecord | None:
     return RunRecord.load(out) if (out / RECORD).exists() else None
 
 
-def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> RunRecord:
-    """The Expert and Random rows of every table, evaluated like any method."""
-    cfg, out = reference_dir(row, job_env, seed, inputs, results)
+def _once(out: Path, work: Callable[[], RunRecord]) -> RunRecord:
+    """A run's record: the finished one, or what `work` writes, under the run's lock (another runner on the same
+    results dir waits there, then finds the record)."""
+    if (done := _finished(out)) is not None:
+        log.info("skip %s: finished", out)
+        # A kill between writing the record and removing the checkpoints leaves them: a finished run never resumes.
+        shutil.rmtree(out / "work", ignore_errors=True)
+        return done
     with locked(out / ".lock"):
         if (done := _finished(out)) is not None:
             return done
-        return _reference(row, job_env, seed, inputs, cfg, out)
+        return work()
+
+
+def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> RunRecord:
+    """The Expert and Random rows of every table, evaluated like any method."""
+    cfg, out = reference_dir(row, job_env, seed, inputs, results)
+    return _once(out, lambda: _reference(row, job_env, seed, inputs, cfg, out))
 
 
 def reference_dir(row: str, env_id: str, seed: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
@@ -321,15 +332,9 @@ def run_job(
     if stages == "reward" and not learns_reward(job.method):
         raise BenchError(f"--stages reward diagnoses a learned reward; '{job.method}' learns none")
     cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
-    if (done := _finished(out)) is not None:
-        log.info("skip %s %s seed %d: finished", job.method, job.env_id, job.seed)
-        # A kill between writing the record and removing the checkpoints leaves them: a finished run never resumes.
-        shutil.rmtree(out / "work", ignore_errors=True)
-        return done
-    with locked(out / ".lock"):  # another runner on the same results dir waits here, then finds the record
-        if (done := _finished(out)) is not None:
-            return done
-        return _run(job, inputs, results, method, cfg, key_data, out, sweep, on_stage, stages)
+    config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
+    return _once(out, lambda: _run(job, inputs, results, method, config, out, sweep, on_stage, stages,
+                                   learn=lambda: _learn(job, inputs, results, method, cfg, out, on_stage)))
 
 
 def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):
@@ -424,28 +429,28 @@ def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_s
 
 
 def _run(
-    job: Job, inputs: Inputs, results: Path, method, cfg, key_data: dict, out: Path, sweep, on_stage: StageHook,
-    stages: Stages = "all",
+    job: Job, inputs: Inputs, results: Path, method, config: dict, out: Path, sweep, on_stage: StageHook,
+    stages: Stages, learn: Callable[[], tuple[Learned, RunLog]], reward_from: str | None = None,
 ) -> RunRecord:
-    """One job as its stages: learn → diagnose → (reward-only: stop) → RL → evaluate → record."""
+    """One job as its stages: learn → diagnose → (reward-only: stop) → RL → evaluate → record. `learn` is the
+    first stage: the method's `fit` (`_learn`), or loading a reward another run learned (`run_on_saved_reward`)."""
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
     attempts = _start_attempt(out, inputs.budget.protocol)
-    config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
     algo = inputs.spec.rl.with_overrides(inputs.budget.rl_hyperparams)
     gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
-    learned, run_log = _learn(job, inputs, results, method, cfg, out, on_stage)
+    learned, run_log = learn()
     diagnosis = _diagnose(learned, inputs, results, out, gamma)
     if stages == "reward" and learned.reward is not None:
         return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep)
     trained = _reinforce(job, inputs, learned, out, algo, on_stage)
     t0 = time.monotonic()
     on_stage(f"{job.method}: evaluation", None, 0)
-    result = evaluate(trained.policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosis.reward,
+    result = evaluate(trained.policy, inputs.spec, config["eval_episodes"], job.seed, reward=diagnosis.reward,
                       gamma=gamma)
     return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep, trained, result,
-                   eval_wall_s=time.monotonic() - t0)
+                   eval_wall_s=time.monotonic() - t0, reward_from=reward_from)
 
 
 def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[dict], method, run_log: RunLog,
@@ -485,10 +490,10 @@ def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[di
 def saved_reward_dir(source: RunRecord, rl_timesteps: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
     """The run key data and directory of RL for `rl_timesteps` steps on the reward `source` learned: its own key
     (the source run, the RL settings, the evaluation), beside the source run's directory."""
+    budget = dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps)
     key_data = {
         "reward_from": str(source.dir.relative_to(results)),
-        "rl_timesteps": rl_timesteps,
-        "rl_hyperparams": dict(inputs.spec.rl.with_overrides(inputs.budget.rl_hyperparams).hyperparams),
+        **_rl_key(get_method(source.method), dataclasses.replace(inputs, budget=budget)),
         "eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
         "stages": "rl",
     }
@@ -509,31 +514,19 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
                          f"(`bench run --methods {source.method} --envs {source.env} --budget {source.budget} "
                          f"--seeds {source.seed} --stages reward`) learns it again")
     inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
-    # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
-    budget = dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps)
-    inputs = dataclasses.replace(inputs, budget=budget)
     key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
-    if (done := _finished(out)) is not None:
-        return done
-    with locked(out / ".lock"):
-        if (done := _finished(out)) is not None:
-            return done
-        shutil.rmtree(out / "tb", ignore_errors=True)
-        attempts = _start_attempt(out, budget.protocol)
-        trained_on = (source.cost.rl.reward_source if source.cost.rl and source.cost.rl.reward_source
-                      else source.config.get("method", {}).get("reward_source", "r"))
-        learned = Learned(reward=StateReward.load(reward_file), reward_source=trained_on)
+    # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
+    inputs = dataclasses.replace(inputs, budget=dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps))
+    trained_on = (source.cost.rl.reward_source if source.cost.rl and source.cost.rl.reward_source
+                  else source.config.get("method", {}).get("reward_source", "r"))
+
+    def load() -> tuple[Learned, RunLog]:
+        seed_everything(source.seed)  # where `_learn` seeds before fitting: RL then starts as in any run
         run_log = RunLog()  # nothing is learned here: zero cost
         run_log.stop()
-        algo = inputs.spec.rl.with_overrides(budget.rl_hyperparams)
-        gamma = algo.hyperparams.get("gamma", 0.99)
-        diagnosis = _diagnose(learned, inputs, results, out, gamma)
-        job = Job(source.method, source.env, source.seed)
-        seed_everything(job.seed)
-        trained = _reinforce(job, inputs, learned, out, algo, on_stage)
-        t0 = time.monotonic()
-        result = evaluate(trained.policy, inputs.spec, key_data["eval_episodes"], job.seed, reward=diagnosis.reward,
-                          gamma=gamma)
-        config = {**key_data, "method": source.config.get("method", {})}
-        return _finish(out, job, inputs, config, attempts, get_method(source.method), run_log, diagnosis, None,
-                       trained, result, eval_wall_s=time.monotonic() - t0, reward_from=key_data["reward_from"])
+        return Learned(reward=StateReward.load(reward_file), reward_source=trained_on), run_log
+
+    job = Job(source.method, source.env, source.seed)
+    config = {**key_data, "method": source.config.get("method", {})}
+    return _once(out, lambda: _run(job, inputs, results, get_method(source.method), config, out, None, on_stage,
+                                   "all", learn=load, reward_from=key_data["reward_from"]))
