@@ -312,3 +312,32 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
     assert "needs more than survival: 84.46" in hopper
     assert "needs real signal" in next(line for line in section.splitlines() if line.startswith("| BipedalWalker"))
     assert "fakes=noisy_input" in text.split("## Reward-only runs")[1]  # the per-run table stays
+
+
+def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_difference(tmp_path):
+    from bench.core.config import load_budget
+    from bench.run.pipeline import shared_settings
+
+    now = shared_settings(load_budget("quick"), "Hopper-v5")  # what a quick Hopper run is keyed with today
+    steps = {**now, "rl_timesteps": now["rl_timesteps"] + 1}
+    batch = {**now, "rl_hyperparams": {**now["rl_hyperparams"], "batch_size": 100}}
+    runs = tmp_path / "runs"
+    write_record(runs / "env-reward/Hopper-v5/quick/seed0-a", "env-reward", "Hopper-v5", 0, 1000.0, config=now)
+    write_record(runs / "constant/Hopper-v5/quick/seed0-b", "constant", "Hopper-v5", 0, 574.0, config=steps)
+    write_record(runs / "gail/Hopper-v5/quick/seed0-c", "gail", "Hopper-v5", 0, 321.0, config=batch)
+    write_record(runs / "expert/Hopper-v5/quick/seed0-d", "expert", "Hopper-v5", 0, 3000.0,
+                 config={"eval_episodes": 100, "expert": "another-expert"})
+    write_record(runs / "random/Hopper-v5/quick/seed0-e", "random", "Hopper-v5", 0, 18.0,
+                 config={"eval_episodes": 100, "expert": None})  # None: the random policy uses no expert
+    got = collect(tmp_path)
+    assert sorted(r.method for r in got.records) == ["env-reward", "random"]
+    other = {r.method: change for r, change in got.other_settings}
+    assert other == {"constant": f"rl_timesteps: {now['rl_timesteps'] + 1} → {now['rl_timesteps']}",
+                     "gail": "rl_hyperparams.batch_size: 100 → 256",
+                     "expert": f"expert: another-expert → {now['expert']}"}
+    text = _text(tmp_path)
+    table1 = text.split("### Table 1")[1].split("###")[0]
+    assert "1000.00" in table1 and "574.00" not in table1 and "321.00" not in table1 and "3000.00" not in table1
+    listed = text.split("## Records at other settings")[1].split("##")[0]
+    assert "| quick | paper | Hopper-v5 | rl_hyperparams.batch_size: 100 → 256 | gail | 0 | 321.00 (n=1×10) |" in listed
+    assert "574.00" in listed and "another-expert" in listed and "1000.00" not in listed

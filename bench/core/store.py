@@ -92,6 +92,11 @@ def config_hash(data: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
+def as_written(data: Any) -> Any:
+    """`data` as a record's JSON holds it (tuples as lists, mappings as dicts): what a read record compares with."""
+    return json.loads(json.dumps(data, default=_json_default, sort_keys=True))
+
+
 def versions() -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     for pkg in PACKAGES:

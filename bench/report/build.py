@@ -13,14 +13,17 @@ import os
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 from gymnasium import spec as gym_spec
 
-from bench.core.config import config_dict
+from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
-from bench.core.store import RECORD, atomic_write, versions
+from bench.core.errors import BenchError
+from bench.core.store import RECORD, as_written, atomic_write, versions
+from bench.run.pipeline import SHARED_SETTINGS, shared_settings
 from bench.run.record import Diagnostics, RunRecord
 from bench.stages.experts import all_score_cards
 
@@ -64,6 +67,9 @@ class Collected:
     problems: list[str] = field(default_factory=list)
     superseded: list[str] = field(default_factory=list)
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
+    other_settings: list[tuple[RunRecord, str]] = field(default_factory=list)
+    """Records made at other shared settings (expert, RL) than their budget gives today, with how they differ
+    (`settings_changes`): kept and listed, never in a table beside today's runs."""
     reward_only: list[RunRecord] = field(default_factory=list)
     """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
     on_saved_reward: list[RunRecord] = field(default_factory=list)
@@ -96,11 +102,64 @@ def collect(results: Path) -> Collected:
             out.on_saved_reward.append(rec)
         else:
             out.records.append(rec)
-    out.records, superseded = one_record_per_run(out.records)
+    changes = {id(r): settings_changes(r) for r in out.records}
+    out.other_settings = [(r, changes[id(r)]) for r in out.records if changes[id(r)]]
+    out.records, superseded = one_record_per_run([r for r in out.records if not changes[id(r)]])
     out.superseded = [f"{old.dir.relative_to(results)}: superseded by {new.dir.relative_to(results)} (same "
                      "method, env, budget, protocol and seed; the later finished record counts)"
                      for old, new in superseded]
     return out
+
+
+def settings_changes(record: RunRecord) -> str | None:
+    """How a record's shared settings (`SHARED_SETTINGS`: expert, RL steps and hyperparameters) differ from those
+    its budget gives its env today, "field: the run's → the budget's; …"; None when they agree (or the budget or env is not
+    a built-in one, whose settings the report cannot know)."""
+    now = _settings_now(record.budget, record.protocol, record.env)
+    if now is None:
+        return None
+    diffs = []
+    for name in SHARED_SETTINGS:
+        # A field the record holds as None does not apply to it (the random policy's expert).
+        if record.config.get(name) is not None and as_written(record.config[name]) != now[name]:
+            diffs += _differences(name, as_written(record.config[name]), now[name])
+    return "; ".join(diffs) or None
+
+
+@cache
+def _settings_now(budget: str, protocol: str, env: str) -> dict | None:
+    try:
+        return shared_settings(dataclasses.replace(load_budget(budget), protocol=protocol), env)
+    except BenchError:
+        return None
+
+
+def _differences(name: str, run, now) -> list[str]:
+    """`name: run → now` for a value, or for each key of two mappings that differs ("–": absent)."""
+    if isinstance(run, dict) and isinstance(now, dict):
+        return [f"{name}.{k}: {run.get(k, '–')} → {now.get(k, '–')}" for k in sorted({*run, *now})
+                if run.get(k, "–") != now.get(k, "–")]
+    return [f"{name}: {run} → {now}"]
+
+
+def other_settings_section(other: list[tuple[RunRecord, str]]) -> list[str]:
+    """The records made at other shared settings, by budget, protocol, env, how they differ and method."""
+    if not other:
+        return []
+    by: dict[tuple, list[RunRecord]] = defaultdict(list)
+    for rec, change in other:
+        by[(rec.budget, rec.protocol, rec.env, change, rec.method)].append(rec)
+    lines = ["Finished runs whose expert or RL settings are not the ones their budget gives today (made before "
+             "the budget changed, or with `--set`/`--config` overrides): kept, and left out of every table above, "
+             "since a score at other settings is not comparable with the others'. A run at the budget's settings "
+             "has its own run key and never overwrites them.", "",
+             "| budget | protocol | env | settings (the run's → the budget's) | method | seeds | score |",
+             "|---|---|---|---|---|---|---|"]
+    for (budget, protocol, env, change, method), recs in sorted(
+            by.items(), key=lambda kv: (kv[0][0], kv[0][1], _env_order({kv[0][2]}), kv[0][3], *_ordered([kv[0][4]]))):
+        seeds = ",".join(str(r.seed) for r in sorted(recs, key=lambda r: r.seed))
+        lines.append(f"| {budget} | {protocol} | {env} | {change} | {method} | {seeds} | {_cell(recs)} |")
+    return lines
 
 
 def run_identity(record: RunRecord) -> tuple:
@@ -450,7 +509,6 @@ def spec_noise_std(env: str) -> float | None:
     """The one Normal σ of an env's SOLO-IRL noise spec (paper App. B.1), or None where dims differ (BipedalWalker's
     Table 5): where a grid run of the swept method sits on Fig. 8's x axis."""
     from bench.core.envs import NormalNoise
-    from bench.core.errors import BenchError
 
     try:
         dims = get_spec(env).noise.dims
@@ -675,8 +733,6 @@ def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
 
 def budget_deviations(budgets: list[str]) -> list[str]:
     """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...)."""
-    from bench.core.config import load_budget
-
     paper = load_budget("paper")
     out = []
     for name in budgets:
@@ -777,10 +833,14 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
               *(deviations(got.records) or ["- none"]), "",
               *dirty_runs(got.records, results),
               *ambiguities(),
-              "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3) at the budget's "
-              "step count; experts use settings that reach expert level on this stack (score cards name them).", ""]
+              "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3), except where a "
+              "budget's `rl_timesteps`, `rl_hyperparams` or per-env overrides (`envs`) above say otherwise; experts "
+              "use settings that reach expert level on this stack (score cards name them).", ""]
     if got.problems:
         parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
+    other = other_settings_section(got.other_settings)
+    if other:
+        parts += ["## Records at other settings", "", *other, ""]
     if got.superseded:
         parts += ["## Superseded records", "", "Left out of every table: a later record of the same run counts.", "",
                   *[f"- {p}" for p in got.superseded], ""]

@@ -31,6 +31,7 @@ from bench.core.store import (
     KEPT_REWARD_FILE,
     RECORD,
     REWARD_FILE,
+    as_written,
     attempt,
     config_hash,
     locked,
@@ -295,10 +296,26 @@ def _rl_key(method, inputs: Inputs) -> dict:
     `paper`-protocol keys keep them, as the records made before this rule were keyed."""
     if method.returns == "policy" and inputs.budget.protocol != "paper":
         return {}
-    budget = inputs.budget
+    return _rl_settings(inputs.spec, inputs.budget)
+
+
+def _rl_settings(spec: EnvSpec, budget: Budget) -> dict:
     # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys.
     return {"rl_timesteps": budget.rl_timesteps or 0,
-            "rl_hyperparams": dict(inputs.spec.rl.with_overrides(budget.rl_hyperparams).hyperparams)}
+            "rl_hyperparams": dict(spec.rl.with_overrides(budget.rl_hyperparams).hyperparams)}
+
+
+SHARED_SETTINGS = ("expert", "rl_timesteps", "rl_hyperparams")
+"""Run-key fields every method of one env under one budget and protocol shares: the expert (hence the
+demonstrations) and the RL on learned rewards. Scores made with different values are not comparable."""
+
+
+def shared_settings(budget: Budget, env_id: str) -> dict:
+    """What `SHARED_SETTINGS` a run of `env_id` under `budget` (its protocol included) is keyed with today, as its
+    record's config holds them. A finished record with other values was made before the budget changed."""
+    budget = budget.for_env(env_id)
+    spec = get_spec(env_id).under(budget.protocol)
+    return as_written({"expert": expert_key(spec, budget).name, **_rl_settings(spec, budget)})
 
 
 StageHook = Callable[[str, int | None, int], None]
