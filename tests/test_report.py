@@ -115,32 +115,6 @@ def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path
     assert "| bc | CartPole-v1 |" not in text.split("### Normalised scores")[-1]
 
 
-def test_rank_correlation_of_auc_and_score():
-    from bench.report.stats import auc_score_rank_correlation
-
-    def run(m, seed, mean, auc=None):
-        return typed(m, "A", seed, mean, diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc})
-
-    refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
-    agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
-    assert auc_score_rank_correlation(refs + agreeing) == (pytest.approx(1.0), 4)
-    flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
-    assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
-    assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
-
-
-def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
-    from bench.report.stats import normalised
-
-    recs = [typed(m, e, s, v) for m, e, s, v in [
-        ("expert", "A", 0, 100.0), ("random", "A", 0, 0.0), ("expert", "B", 0, 10.0), ("random", "B", 0, -10.0),
-        ("x", "A", 0, 50.0), ("x", "A", 1, 100.0), ("x", "A", 2, 0.0), ("x", "B", 0, 0.0),  # B: seed 0 only
-        ("y", "A", 0, 25.0), ("y", "A", 1, 75.0),
-    ]]
-    scores, covered = normalised(recs)
-    assert covered == {"x": ["A", "B"], "y": ["A"]}
-    assert scores["x"].tolist() == [[0.5, 0.5]]  # seeds run on both envs only: seed 0
-    assert scores["y"].tolist() == [[0.25], [0.75]]
 
 
 def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_training_was_resumed(tmp_path):

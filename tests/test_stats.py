@@ -40,6 +40,34 @@ def test_reference_scores_refuse_an_expert_no_better_than_random():
     assert covered == {"x": ["B"]} and scores["x"].tolist() == [[0.5]]  # A gives no number at all
 
 
+def test_reference_scores_need_both_rows_and_an_expert_above_random():
+    recs = [_rec("expert", "A", 0, 5.0), _rec("random", "B", 0, 1.0),  # first in order: neither ends the loop
+            _rec("expert", "C", 0, 10.0), _rec("random", "C", 0, 2.0),
+            _rec("expert", "D", 0, 5.0), _rec("random", "D", 0, 5.0)]  # a tie is no better either
+    ends, unusable = reference_scores(recs)
+    assert ends == {"C": (10.0, 2.0)}
+    assert unusable == {"A": "no expert or no random row", "B": "no expert or no random row",
+                        "D": "expert 5.00 ≤ random 5.00"}
+
+
+def test_normalised_leaves_out_methods_without_a_usable_env_or_a_common_seed_and_keeps_the_rest():
+    recs = [_rec("expert", "B", 0, 10.0), _rec("random", "B", 0, 0.0), _rec("expert", "C", 0, 4.0),
+            _rec("random", "C", 0, 2.0), _rec("expert", "U", 0, 1.0),  # U: no random row
+            _rec("a0", "U", 0, 1.0),  # ran only where nothing normalises
+            _rec("a1", "B", 0, 5.0), _rec("a1", "C", 1, 3.0),  # no seed ran on both of its envs
+            _rec("b", "B", 0, 5.0), _rec("b", "C", 0, 3.0)]
+    scores, covered = normalised(recs)
+    assert covered == {"b": ["B", "C"]} and scores["b"].tolist() == [[0.5, 0.5]]
+
+
+def test_aggregates_are_reproducible_from_their_seed_with_the_documented_defaults():
+    scores = {"m": np.array([[0.1, 0.9], [0.4, 0.2], [0.8, 0.5]])}
+    first = aggregates(scores)
+    assert aggregates(scores) == first  # the report's numbers do not change between builds
+    assert aggregates(scores, reps=2000, seed=0) == first  # the report says "2000 resamples"
+    assert aggregates(scores, reps=200, seed=1) != aggregates(scores, reps=200, seed=2)
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.lists(st.floats(-10, 10, allow_nan=False, allow_subnormal=False), min_size=8, max_size=8))
 def test_iqm_is_the_mean_of_the_middle_half(values):
@@ -86,3 +114,30 @@ def test_cost_table_averages_each_methods_cost_per_env():
     table = cost_table(recs, "quick")
     assert "| solo-irl | CartPole-v1 | 0 | 200 | 2,000 | 20 |" in table
     assert "expert" not in table  # the reference rows learn nothing
+
+
+def test_rank_correlation_of_auc_and_score():
+    from bench.report.stats import auc_score_rank_correlation
+
+    def run(m, seed, mean, auc=None):
+        return record(m, "A", seed, mean, diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc})
+
+    refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
+    agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
+    assert auc_score_rank_correlation(refs + agreeing) == (pytest.approx(1.0), 4)
+    flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
+    assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
+    assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
+
+def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
+    from bench.report.stats import normalised
+
+    recs = [record(m, e, s, v) for m, e, s, v in [
+        ("expert", "A", 0, 100.0), ("random", "A", 0, 0.0), ("expert", "B", 0, 10.0), ("random", "B", 0, -10.0),
+        ("x", "A", 0, 50.0), ("x", "A", 1, 100.0), ("x", "A", 2, 0.0), ("x", "B", 0, 0.0),  # B: seed 0 only
+        ("y", "A", 0, 25.0), ("y", "A", 1, 75.0),
+    ]]
+    scores, covered = normalised(recs)
+    assert covered == {"x": ["A", "B"], "y": ["A"]}
+    assert scores["x"].tolist() == [[0.5, 0.5]]  # seeds run on both envs only: seed 0
+    assert scores["y"].tolist() == [[0.25], [0.75]]
