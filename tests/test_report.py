@@ -305,13 +305,31 @@ def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_
                  config={"eval_episodes": 100, "expert": None})  # None: the random policy uses no expert
     got = collect(tmp_path)
     assert sorted(r.method for r in got.records) == ["env-reward", "random"]
-    other = {r.method: change for r, change in got.other_settings}
-    assert other == {"constant": f"rl_timesteps: {now['rl_timesteps'] + 1} → {now['rl_timesteps']}",
-                     "gail": "rl_hyperparams.batch_size: 100 → 256",
-                     "expert": f"expert: another-expert → {now['expert']}"}
+    other = {r.method: (change.text, change.rl_only) for r, change in got.other_settings}
+    assert other == {"constant": (f"rl_timesteps: {now['rl_timesteps'] + 1} → {now['rl_timesteps']}", True),
+                     "gail": ("rl_hyperparams.batch_size: 100 → 256", True),
+                     "expert": (f"expert: another-expert → {now['expert']}", False)}
     text = _text(tmp_path)
     table1 = text.split("### Table 1")[1].split("###")[0]
     assert "1000.00" in table1 and "574.00" not in table1 and "321.00" not in table1 and "3000.00" not in table1
     listed = text.split("## Records at other settings")[1].split("##")[0]
     assert "| quick | paper | Hopper-v5 | rl_hyperparams.batch_size: 100 → 256 | gail | 0 | 321.00 (n=1×10) |" in listed
     assert "574.00" in listed and "another-expert" in listed and "1000.00" not in listed
+
+
+def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction_section_but_not_its_score(
+        tmp_path):
+    from bench.core.config import load_budget
+    from bench.run.pipeline import shared_settings
+
+    now = shared_settings(load_budget("quick"), "Hopper-v5")
+    runs = tmp_path / "runs"
+    auc = {"auc_reward_expert_vs_random": 0.11, "auc_f_expert_vs_random": 0.09}
+    for seed, cfg in ((0, now), (1, {**now, "rl_timesteps": 7}), (2, {**now, "expert": "another-expert"})):
+        write_record(runs / f"solo-irl/Hopper-v5/quick/seed{seed}-a", "solo-irl", "Hopper-v5", seed, 100.0 + seed,
+                     config={**cfg, "method": {}}, diagnostics=auc)
+    text = _text(tmp_path)
+    row = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
+               if line.startswith("| quick | paper |"))
+    # seeds 0 and 1 learned today's reward (only seed 1's RL differs); seed 2's expert is another one
+    assert "r̃ 0.11, f 0.09 (n=2); score at today's RL settings 100.00 (n=1)" in row

@@ -13,7 +13,6 @@ import os
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +21,8 @@ from gymnasium import spec as gym_spec
 from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.core.errors import BenchError
-from bench.core.store import RECORD, as_written, atomic_write, versions
-from bench.run.pipeline import SHARED_SETTINGS, shared_settings
+from bench.core.store import RECORD, atomic_write, versions
+from bench.report.settings import OtherSettings, settings_changes
 from bench.run.record import Diagnostics, RunRecord
 from bench.stages.experts import all_score_cards
 
@@ -67,7 +66,7 @@ class Collected:
     problems: list[str] = field(default_factory=list)
     superseded: list[str] = field(default_factory=list)
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
-    other_settings: list[tuple[RunRecord, str]] = field(default_factory=list)
+    other_settings: list[tuple[RunRecord, OtherSettings]] = field(default_factory=list)
     """Records made at other shared settings (expert, RL) than their budget gives today, with how they differ
     (`settings_changes`): kept and listed, never in a table beside today's runs."""
     reward_only: list[RunRecord] = field(default_factory=list)
@@ -102,7 +101,7 @@ def collect(results: Path) -> Collected:
             out.on_saved_reward.append(rec)
         else:
             out.records.append(rec)
-    changes = {id(r): settings_changes(r) for r in out.records}
+    changes = {id(r): settings_changes(r) for r in out.records}  # None: today's settings
     out.other_settings = [(r, changes[id(r)]) for r in out.records if changes[id(r)]]
     out.records, superseded = one_record_per_run([r for r in out.records if not changes[id(r)]])
     out.superseded = [f"{old.dir.relative_to(results)}: superseded by {new.dir.relative_to(results)} (same "
@@ -111,44 +110,13 @@ def collect(results: Path) -> Collected:
     return out
 
 
-def settings_changes(record: RunRecord) -> str | None:
-    """How a record's shared settings (`SHARED_SETTINGS`: expert, RL steps and hyperparameters) differ from those
-    its budget gives its env today, "field: the run's → the budget's; …"; None when they agree (or the budget or env is not
-    a built-in one, whose settings the report cannot know)."""
-    now = _settings_now(record.budget, record.protocol, record.env)
-    if now is None:
-        return None
-    diffs = []
-    for name in SHARED_SETTINGS:
-        # A field the record holds as None does not apply to it (the random policy's expert).
-        if record.config.get(name) is not None and as_written(record.config[name]) != now[name]:
-            diffs += _differences(name, as_written(record.config[name]), now[name])
-    return "; ".join(diffs) or None
-
-
-@cache
-def _settings_now(budget: str, protocol: str, env: str) -> dict | None:
-    try:
-        return shared_settings(dataclasses.replace(load_budget(budget), protocol=protocol), env)
-    except BenchError:
-        return None
-
-
-def _differences(name: str, run, now) -> list[str]:
-    """`name: run → now` for a value, or for each key of two mappings that differs ("–": absent)."""
-    if isinstance(run, dict) and isinstance(now, dict):
-        return [f"{name}.{k}: {run.get(k, '–')} → {now.get(k, '–')}" for k in sorted({*run, *now})
-                if run.get(k, "–") != now.get(k, "–")]
-    return [f"{name}: {run} → {now}"]
-
-
-def other_settings_section(other: list[tuple[RunRecord, str]]) -> list[str]:
+def other_settings_section(other: list[tuple[RunRecord, OtherSettings]]) -> list[str]:
     """The records made at other shared settings, by budget, protocol, env, how they differ and method."""
     if not other:
         return []
     by: dict[tuple, list[RunRecord]] = defaultdict(list)
     for rec, change in other:
-        by[(rec.budget, rec.protocol, rec.env, change, rec.method)].append(rec)
+        by[(rec.budget, rec.protocol, rec.env, change.text, rec.method)].append(rec)
     lines = ["Finished runs whose expert or RL settings are not the ones their budget gives today (made before "
              "the budget changed, or with `--set`/`--config` overrides): kept, and left out of every table above, "
              "since a score at other settings is not comparable with the others'. A run at the budget's settings "
@@ -817,7 +785,8 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     from bench.report.reproduction import reproduction_section
 
     parts += reproduction_section(got.records, [r for r in got.reward_only if r.budget in budgets],
-                                  _control("survival"))
+                                  _control("survival"),
+                                  [r for r, other in got.other_settings if other.rl_only and r.budget in budgets])
     sweep = sweep_section(got.records, figures)
     if sweep:
         parts += ["## Fig. 8: noise sensitivity", "", *sweep]

@@ -15,7 +15,14 @@ import numpy as np
 
 from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS
-from bench.report.build import _config_changes, _envs, _info, budget_deviations
+from bench.report.build import (
+    _config_changes,
+    _envs,
+    _info,
+    budget_deviations,
+    one_record_per_run,
+    run_identity,
+)
 from bench.report.build import _fmt as _f
 from bench.report.build import _mean_of as _mean
 from bench.run.record import RunRecord
@@ -47,17 +54,22 @@ def _budget_config(method: str, budget: str) -> tuple[dict, tuple[str, ...]]:
     return json.loads(json.dumps(config_dict(cfg))), tuple(getattr(cfg, "speed_options", ()))
 
 
-def _quality_cell(recs: list[RunRecord]) -> str:
+def _quality_cell(recs: list[RunRecord], scored: set[int]) -> str:
     if not recs:
         return "–"
     d = [r.diagnostics for r in recs]
-    score = _mean([r.eval.mean if r.eval else None for r in recs])
-    return (f"r̃ {_f(_mean([x.auc_reward_expert_vs_random for x in d]))}, f {_f(_mean([x.auc_f_expert_vs_random for x in d]))}"
-            + (f"; score {score:.2f}" if score is not None else "") + f" (n={len(recs)})")
+    aucs = f"r̃ {_f(_mean([x.auc_reward_expert_vs_random for x in d]))}, f {_f(_mean([x.auc_f_expert_vs_random for x in d]))}"
+    at_today = [r.eval.mean for r in recs if r.eval and id(r) in scored]
+    if len(at_today) == len(recs):
+        return f"{aucs}; score {np.mean(at_today):.2f} (n={len(recs)})"
+    score = f"score at today's RL settings {np.mean(at_today):.2f} (n={len(at_today)})" if at_today else (
+        "no score at today's RL settings yet")
+    return f"{aucs} (n={len(recs)}); {score}"
 
 
-def quality_table(runs: list[RunRecord]) -> list[str]:
-    """Per budget and protocol (rows) and env: mean over seeds of the AUC of r̃ and of f, then the score."""
+def quality_table(runs: list[RunRecord], scored: set[int]) -> list[str]:
+    """Per budget and protocol (rows) and env: mean over seeds of the AUC of r̃ and of f, then the score of the
+    runs in `scored` (those made at today's RL settings: a reward's AUC does not depend on them, its score does)."""
     envs = _envs(runs)
     by = defaultdict(list)
     for r in runs:
@@ -65,7 +77,7 @@ def quality_table(runs: list[RunRecord]) -> list[str]:
     rows = sorted({(b, p) for b, p, _ in by})
     lines = ["| budget | protocol | " + " | ".join(envs) + " |", "|---|---|" + "---|" * len(envs)]
     for b, p in rows:
-        lines.append(f"| {b} | {p} | " + " | ".join(_quality_cell(by[(b, p, e)]) for e in envs) + " |")
+        lines.append(f"| {b} | {p} | " + " | ".join(_quality_cell(by[(b, p, e)], scored) for e in envs) + " |")
     return lines
 
 
@@ -173,26 +185,31 @@ def deviation_lines(runs: list[RunRecord]) -> list[str]:
     return lines
 
 
-def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord], survival_control: str | None
-                         ) -> list[str]:
+def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord], survival_control: str | None,
+                         rl_elsewhere: list[RunRecord] = ()) -> list[str]:
+    """`records`: the runs at today's settings; `rl_elsewhere`: runs at other RL settings only, whose learned
+    reward (and its diagnostics) is today's: they count for reward quality, never for a score."""
     method = proposed_method()
     if method is None:
         return []
     info = _info(method)
-    grid = [r for r in records if r.method == method and r.sweep is None]
+    scored = {id(r) for r in records}
+    today = {run_identity(r) for r in records}  # a run at today's settings counts before one at other RL settings
+    with_rewards = [*records, *one_record_per_run([r for r in rl_elsewhere if run_identity(r) not in today])[0]]
+    grid = [r for r in with_rewards if r.method == method and r.sweep is None]
     ours = [r for r in grid if variant(r) == "faithful"]
     if not ours and not reward_only:
         return []
     lmdp = {m for m in {r.method for r in records + reward_only} if (i := _info(m)) and i.kind == "lmdp"}
     ablations = [r for r in reward_only if r.method in lmdp]
     budgets_of_ablations = {(r.budget, r.protocol) for r in ablations}
-    faithful_beside = [r for r in records if r.method in {a.method for a in ablations} and r.sweep is None
+    faithful_beside = [r for r in with_rewards if r.method in {a.method for a in ablations} and r.sweep is None
                        and (r.budget, r.protocol) in budgets_of_ablations and variant(r) == "faithful"]
     out = [f"## Does {method} reproduce?", "",
            f"Reward quality first: the ROC-AUC of the faithful {method}'s learned reward r̃ and of its stage-1 logit "
            "f between held-out expert and random-policy states (0.5 = chance, below 0.5 = inverted: random states "
            "scored above the expert's), mean over seeds, then the run's Table 1 score.", "",
-           *quality_table(ours), ""]
+           *quality_table(ours, scored), ""]
     if info.reproduction:
         out += [info.reproduction, ""]
     if info.dispersion_metric:

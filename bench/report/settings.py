@@ -1,0 +1,57 @@
+"""Which finished runs were made at the settings every method of their env shares today (`SHARED_SETTINGS`: the
+expert, and the RL on learned rewards), and how the others differ. Scores made at other settings never share a
+table with today's; a learned reward's diagnostics do not depend on the RL settings, so they still count."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import cache
+
+from bench.core.config import load_budget
+from bench.core.errors import BenchError
+from bench.core.store import as_written
+from bench.run.pipeline import SHARED_SETTINGS, shared_settings
+from bench.run.record import RunRecord
+
+
+@dataclass(frozen=True)
+class OtherSettings:
+    """How one record's shared settings differ from those its budget gives its env today."""
+
+    text: str
+    """"field: the run's → the budget's; …" (a mapping field: one entry per key that differs)."""
+    rl_only: bool
+    """Only the RL settings differ: the run learned the reward today's settings learn (same expert and demos)."""
+
+
+def settings_changes(record: RunRecord) -> OtherSettings | None:
+    """None when the record's shared settings are today's (or its budget or env is not a built-in one, whose
+    settings the report cannot know)."""
+    now = _settings_now(record.budget, record.protocol, record.env)
+    if now is None:
+        return None
+    diffs: dict[str, list[str]] = {}
+    for name in SHARED_SETTINGS:
+        # A field the record holds as None does not apply to it (the random policy's expert).
+        if record.config.get(name) is not None and as_written(record.config[name]) != now[name]:
+            diffs[name] = _differences(name, as_written(record.config[name]), now[name])
+    if not diffs:
+        return None
+    return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), "expert" not in diffs)
+
+
+@cache
+def _settings_now(budget: str, protocol: str, env: str) -> dict | None:
+    try:
+        return shared_settings(dataclasses.replace(load_budget(budget), protocol=protocol), env)
+    except BenchError:
+        return None
+
+
+def _differences(name: str, run, now) -> list[str]:
+    """`name: run → now` for a value, or for each key of two mappings that differs ("–": absent)."""
+    if isinstance(run, dict) and isinstance(now, dict):
+        return [f"{name}.{k}: {run.get(k, '–')} → {now.get(k, '–')}" for k in sorted({*run, *now})
+                if run.get(k, "–") != now.get(k, "–")]
+    return [f"{name}: {run} → {now}"]
