@@ -47,7 +47,7 @@ class ShapedRewardModel(RewardModel, Protocol):
 
 
 RewardSource = Literal["r", "shaped", "logit", "env"]
-"""What RL trains on (`bench.stages.rl.learned_reward`): "r" the model's `reward`, r̃(s_t) for the LMDP
+"""What RL trains on (`bench.stages.reward_env.learned_reward`): "r" the model's `reward`, r̃(s_t) for the LMDP
 methods (the paper's reward); "shaped" r̃(s) + γṼ(s') − Ṽ(s) and "logit" f(s) + r̃(s) + γṼ(s') − Ṽ(s), the log
 density ratio of Eq. (16), which need a `ShapedRewardModel`; "env" the env's own reward (the env-reward control)."""
 

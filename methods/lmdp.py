@@ -154,7 +154,7 @@ class StateReward:
 
     def _net(self, net: nn.Module, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
+            x = torch.as_tensor(np.ascontiguousarray(obs), dtype=torch.float32, device=self.device)  # any view
             return net(x).squeeze(-1).double().cpu().numpy()
 
     def reward(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray:

@@ -78,7 +78,8 @@ def test_constant_control_learns_to_survive():
 
 def test_env_reward_control_trains_on_the_env_reward():
     """The RL-budget ceiling: RL keeps the env's reward (EnvReward.reward would raise if it were asked)."""
-    from bench.stages.rl import AsTrained, train_on_reward
+    from bench.stages.reward_env import AsTrained
+    from bench.stages.rl import train_on_reward
 
     learned = get_method("env-reward").fit(None, get_method("env-reward").config_cls(), 0, RunLog())
     with pytest.raises(NotImplementedError):

@@ -12,7 +12,7 @@ from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
 from bench.core.envs import get_spec
 from bench.stages.diagnostics import auc, discounted_returns, lift_by_dimension, reward_diagnostics
-from bench.stages.rl import LearnedRewardVecEnv
+from bench.stages.reward_env import LearnedRewardVecEnv
 from methods import get_method
 from methods.base import RunLog, Task
 from methods.lmdp import adam

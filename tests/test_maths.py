@@ -82,7 +82,7 @@ def test_state_reward_sources_on_known_networks():
     assert reward.reward(s, None, s_next) == pytest.approx([3.0])  # r̃(s_t) alone: the paper's RL reward
     assert reward.shaped(s, None, s_next) == pytest.approx([3.0 + 0.9 * 14.25 - 5.25])
     assert reward.state_score(s) == pytest.approx([1.5])
-    from bench.stages.rl import learned_reward
+    from bench.stages.reward_env import learned_reward
 
     assert learned_reward(reward, "logit", s, None, s_next) == pytest.approx([12.075])  # solo-irl-neg's reward
     assert learned_reward(reward, "shaped", s, None, s_next) == pytest.approx([10.575])
@@ -194,3 +194,77 @@ def test_frozen_f_does_not_change_during_stage_two(monkeypatch):
     monkeypatch.setattr(solo, "cast_once", after_stage1)
     reward, _ = _solo(monkeypatch, {}, amp="bf16")  # cast_once is called where stage 2 starts
     assert snapshots and all(torch.equal(v, reward.f.state_dict()[k]) for k, v in snapshots[0].items())
+
+
+# ---- a reward's networks outside the fit: eval-mode forwards from a checkpoint, value, save/load -----------------
+
+
+def _nets(slope: float) -> dict[str, nn.Module]:
+    from methods.lmdp import scalar_net
+    from methods.solo_irl import _Standardise
+
+    torch.manual_seed(0)
+    f = nn.Sequential(_Standardise(np.array([0.5, -1.0, 2.0]), np.array([2.0, 0.5, 4.0])),
+                      scalar_net(3, 8, (0.3, 0.3, 0.3, 0.3), slope=slope))  # normalize_obs puts the standardisation first
+    return {"f": f.eval(), "r": scalar_net(3, 8, (0.3, 0.3, 0.3, 0.3), slope=slope).eval(),
+            "v": scalar_net(3, 16, (0.3, 0.3, 0.3, 0.3), slope=slope).eval()}
+
+
+@pytest.mark.parametrize("slope", [0.01, 0.2])
+def test_eval_forward_rebuilds_a_networks_eval_mode_output_from_its_state_dict_alone(slope):
+    from methods.lmdp import eval_forward
+
+    x = torch.randn(64, 3, generator=torch.Generator().manual_seed(1)) * 3
+    for name, net in _nets(slope).items():
+        with torch.no_grad():
+            expected = net(x).squeeze(-1)
+        got = eval_forward(net.state_dict(), slope)(x)
+        assert got.shape == (64,), name
+        torch.testing.assert_close(got, expected, msg=name)
+    # the slope matters (negative pre-activations exist), so a forward rebuilt with another one differs
+    net = _nets(slope)["r"]
+    assert not torch.allclose(eval_forward(net.state_dict(), 0.5)(x), net(x).squeeze(-1))
+
+
+def test_a_checkpoint_file_tells_its_progress_and_gives_its_networks(tmp_path):
+    from methods.lmdp import Checkpoint
+
+    nets = _nets(0.2)
+    log = RunLog()
+    path = tmp_path / "fit.pt"
+    ckpt = Checkpoint(path, every=10, generators={"g": torch.Generator().manual_seed(0)}, leaky_slope=0.2)
+    totals = {"stage1": 30, "stage2": 50}
+    ckpt.step("stage1", 7, totals, {"f": nets["f"]}, log)  # not a multiple of `every`: nothing written
+    assert not path.exists()
+    ckpt.step("stage1", 30, totals, {"f": nets["f"]}, log)  # a stage's last step always is
+    assert Checkpoint.progress(path)[:3] == ("stage1", 30, 80)
+    assert set(Checkpoint.networks(path)) == {"f"}  # r̃ and Ṽ exist from stage 2 on
+    ckpt.step("stage2", 20, totals, nets, log)
+    stage, done, total, wall = Checkpoint.progress(path)
+    assert (stage, done, total) == ("stage2", 50, 80) and wall is not None and wall >= 0  # 30 of stage 1 + 20
+    x = torch.randn(16, 3, generator=torch.Generator().manual_seed(2))
+    forwards = Checkpoint.networks(path)
+    assert set(forwards) == {"f", "r", "v"}
+    for name, net in nets.items():
+        with torch.no_grad():
+            torch.testing.assert_close(forwards[name](x), net(x).squeeze(-1), msg=name)  # with the saved slope
+
+
+def test_a_saved_reward_loads_as_the_same_reward_value_and_state_score(tmp_path):
+    nets = _nets(0.01)
+    reward = StateReward(nets["f"], nets["r"], nets["v"], 0.9, CPU)
+    obs = np.random.default_rng(0).normal(size=(32, 3)) * 2
+    with torch.no_grad():
+        v = nets["v"](torch.as_tensor(obs, dtype=torch.float32)).squeeze(-1).double().numpy()
+    np.testing.assert_allclose(reward.value(obs), v, rtol=1e-6)  # Ṽ, not r̃ or f
+    assert not np.allclose(reward.value(obs), reward.reward(obs, None, obs))
+    reward.save(tmp_path / "reward.pt")
+    back = StateReward.load(tmp_path / "reward.pt")
+    assert back.gamma == 0.9 and back.device == CPU
+    for name in ("value", "state_score"):
+        np.testing.assert_array_equal(getattr(back, name)(obs), getattr(reward, name)(obs))
+    np.testing.assert_array_equal(back.shaped(obs, None, obs[::-1]), reward.shaped(obs, None, obs[::-1]))
+    reward.save(tmp_path / "half.pt", half=True)
+    half = StateReward.load(tmp_path / "half.pt")
+    assert all(p.dtype == torch.float32 for net in (half.f, half.r, half.v) for p in net.parameters())
+    np.testing.assert_allclose(half.value(obs), reward.value(obs), atol=2e-2 * np.ptp(reward.value(obs)))

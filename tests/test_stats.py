@@ -128,6 +128,11 @@ def test_rank_correlation_of_auc_and_score():
     flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
     assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
     assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
+    # three runs are enough; AUCs spanning exactly 0..1 and scores exactly random..expert are a spread
+    span = [run("x", 0, 0.0, 0.0), run("x", 1, 50.0, 0.5), run("y", 0, 100.0, 1.0)]
+    assert auc_score_rank_correlation(refs + span) == (pytest.approx(1.0), 3)
+    same_auc = [run(r.method, r.seed, r.score, 0.5) for r in agreeing]
+    assert auc_score_rank_correlation(refs + same_auc) is None  # nothing to rank by: no ρ, not ρ = nan
 
 def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
     from bench.report.stats import normalised

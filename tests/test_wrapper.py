@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from bench.stages.rl import LearnedRewardVecEnv
+from bench.stages.reward_env import LearnedRewardVecEnv
 
 
 class Counter(gym.Env):
@@ -65,6 +66,7 @@ def test_wrapper_sees_s_t_and_s_t1_across_terminations_truncations_and_resets():
             ep, t = seen[i]
             final = (ep, t + 1)
             assert _decode(rewards[i]) == (ep, t, *final, actions[i]), (step, i)
+            assert rewards.dtype == np.float32  # what SB3's buffers store
             assert infos[i]["true_reward"] == 1.0
             true_return[i] += infos[i]["true_reward"]
             if dones[i]:
@@ -81,3 +83,32 @@ def test_wrapper_sees_s_t_and_s_t1_across_terminations_truncations_and_resets():
     # Both kinds of ending happened, several times, on both envs.
     assert ends[0][:4] == [("terminated", 3), ("truncated", 5), ("terminated", 3), ("truncated", 5)]
     assert ends[1][:3] == [("terminated", 4), ("truncated", 5), ("terminated", 4)]
+
+
+class Spy:
+    """A reward model whose every output says which of (s_t, a_t, s_{t+1}) reached which of its methods."""
+
+    gamma = 0.5
+
+    def reward(self, obs, acts, next_obs):
+        return 1.0 * obs[:, 0] + 10.0 * acts[:, 0] + 100.0 * next_obs[:, 0]
+
+    def shaped(self, obs, acts, next_obs):
+        return 1000.0 * obs[:, 0] + 1e4 * acts[:, 0] + 1e5 * next_obs[:, 0]
+
+    def state_score(self, obs):
+        return 1e6 * obs[:, 0]
+
+
+def test_each_reward_source_passes_s_t_a_t_and_s_t1_where_they_belong():
+    from bench.stages.reward_env import AsTrained, learned_reward
+
+    s, a, s1 = np.array([[1.0]]), np.array([[2.0]]), np.array([[3.0]])
+    assert learned_reward(Spy(), "r", s, a, s1).tolist() == [321.0]  # model.reward(s_t, a_t, s_{t+1})
+    assert learned_reward(Spy(), "shaped", s, a, s1).tolist() == [321_000.0]
+    assert learned_reward(Spy(), "logit", s, a, s1).tolist() == [1_321_000.0]  # shaped + f(s_t)
+    assert AsTrained(Spy(), "shaped").reward(s, a, s1).tolist() == [321_000.0]
+    assert AsTrained(Spy()).reward(s, a, s1).tolist() == [321.0]  # "r" unless told
+    assert AsTrained(Spy(), "logit").gamma == 0.5  # the model's own attributes show through
+    with pytest.raises(ValueError):
+        learned_reward(Spy(), "env", s, a, s1)  # the env's reward never comes from a model

@@ -57,7 +57,8 @@ from bench.run.record import (
 from bench.stages.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.stages.evaluate import EvalResult, evaluate
 from bench.stages.experts import ensure_expert, expert_key, load_expert
-from bench.stages.rl import AsTrained, train_on_reward
+from bench.stages.reward_env import AsTrained
+from bench.stages.rl import train_on_reward
 from methods import get_method
 from methods.base import Learned, RunLog, Task, report_info
 from methods.nets import pick_device
