@@ -268,3 +268,38 @@ def test_a_saved_reward_loads_as_the_same_reward_value_and_state_score(tmp_path)
     half = StateReward.load(tmp_path / "half.pt")
     assert all(p.dtype == torch.float32 for net in (half.f, half.r, half.v) for p in net.parameters())
     np.testing.assert_allclose(half.value(obs), reward.value(obs), atol=2e-2 * np.ptp(reward.value(obs)))
+
+
+def test_cast_once_gives_the_values_autocast_would_and_leaves_the_frozen_network_as_it_was():
+    from methods.lmdp import cast_once
+
+    f = _nets(0.01)["f"]
+    copy = cast_once(f)
+    linears = [m for m in copy.modules() if isinstance(m, nn.Linear)]
+    assert linears and all(m.weight.dtype == torch.bfloat16 for m in linears)
+    assert all(p.dtype == torch.float32 for p in f.parameters())  # a copy: f itself is untouched
+    x = torch.randn(8, 3, generator=torch.Generator().manual_seed(4))
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        torch.testing.assert_close(copy(x), f(x))  # the same bf16 numbers autocast makes from f
+
+
+class _NotAWeight:
+    """An arbitrary pickled object: what a checkpoint file of unknown origin could smuggle in."""
+
+
+def test_checkpoint_files_are_read_as_weights_only_and_older_ones_get_the_default_slope(tmp_path):
+    import pickle
+
+    from methods.lmdp import LEAKY_SLOPE, Checkpoint
+
+    nets = _nets(LEAKY_SLOPE)
+    state = {"stage": "stage2", "step": 5, "totals": {"stage1": 10, "stage2": 10},
+             "modules": {k: m.state_dict() for k, m in nets.items()}}  # written before `leaky_slope` was kept
+    torch.save(state, tmp_path / "old.pt")
+    x = torch.randn(8, 3, generator=torch.Generator().manual_seed(5))
+    with torch.no_grad():
+        torch.testing.assert_close(Checkpoint.networks(tmp_path / "old.pt")["r"](x), nets["r"](x).squeeze(-1))
+    torch.save({**state, "smuggled": _NotAWeight()}, tmp_path / "odd.pt")
+    for read in (Checkpoint.progress, Checkpoint.networks):
+        with pytest.raises(pickle.UnpicklingError):
+            read(tmp_path / "odd.pt")  # `bench status --diagnose` never unpickles code from a file

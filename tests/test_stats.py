@@ -61,10 +61,12 @@ def test_normalised_leaves_out_methods_without_a_usable_env_or_a_common_seed_and
 
 
 def test_aggregates_are_reproducible_from_their_seed_with_the_documented_defaults():
-    scores = {"m": np.array([[0.1, 0.9], [0.4, 0.2], [0.8, 0.5]])}
+    # enough distinct values that the bootstrap's percentiles move with every resample
+    scores = {"m": np.random.default_rng(3).normal(size=(10, 2))}
     first = aggregates(scores)
     assert aggregates(scores) == first  # the report's numbers do not change between builds
     assert aggregates(scores, reps=2000, seed=0) == first  # the report says "2000 resamples"
+    assert aggregates(scores, reps=2001, seed=0) != first
     assert aggregates(scores, reps=200, seed=1) != aggregates(scores, reps=200, seed=2)
 
 
