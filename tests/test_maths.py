@@ -303,3 +303,19 @@ def test_checkpoint_files_are_read_as_weights_only_and_older_ones_get_the_defaul
     for read in (Checkpoint.progress, Checkpoint.networks):
         with pytest.raises(pickle.UnpicklingError):
             read(tmp_path / "odd.pt")  # `bench status --diagnose` never unpickles code from a file
+
+
+def test_expert_minibatches_follow_their_own_seed_pair_s_with_its_successor_and_are_float32():
+    from methods.lmdp import ExpertSampler
+
+    obs = np.arange(40, dtype=np.float64).reshape(20, 2)  # float64 in: what a user's demonstrations may hold
+    next_obs = obs + 0.5
+    torch.manual_seed(0)
+    s, s_next = ExpertSampler(obs, next_obs, CPU, seed=3).sample(64)
+    torch.manual_seed(123)  # the global RNG (dropout's) does not decide which transitions a step sees
+    s2, _ = ExpertSampler(obs, next_obs, CPU, seed=3).sample(64)
+    assert torch.equal(s, s2) and s.dtype == s_next.dtype == torch.float32
+    torch.testing.assert_close(s_next, s + 0.5)  # each s_t with its own s_{t+1}
+    assert len({tuple(row.tolist()) for row in s}) > 10  # a uniform draw over the 20, not one transition
+    s3, _ = ExpertSampler(obs, next_obs, CPU, seed=4).sample(64)
+    assert not torch.equal(s, s3)
