@@ -115,8 +115,6 @@ def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path
     assert "| bc | CartPole-v1 |" not in text.split("### Normalised scores")[-1]
 
 
-
-
 def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_training_was_resumed(tmp_path):
     def card(env, mean, returns=None, **extra):
         path = tmp_path / "experts" / env / "td3-1000000-seed0" / "scorecard.json"
@@ -134,6 +132,8 @@ def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_t
     walker = next(line for line in lines if line.startswith("| Walker2d-v5 |"))
     assert "| no (3498) | 2/3 |" in hopper and "| yes (5009) | – |" in walker  # Walker's card has no returns
     assert walker.count("550,000") == 2 and "550,000" not in hopper
+    # which budgets run with each expert: Hopper's budgets name another seed (budgets.toml `expert_seed`)
+    assert walker.endswith("| `quick`, `paper` |") and hopper.endswith("| – |")
 
 
 def test_terminated_fraction_reads_the_flag_or_falls_back_on_the_time_limit():

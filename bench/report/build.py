@@ -22,7 +22,7 @@ from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.core.errors import BenchError
 from bench.core.store import RECORD, atomic_write, versions
-from bench.report.settings import OtherSettings, settings_changes
+from bench.report.settings import OtherSettings, settings_changes, settings_now
 from bench.run.record import Diagnostics, RunRecord
 from bench.stages.experts import all_score_cards
 
@@ -566,9 +566,11 @@ def expert_cards(results: Path) -> str:
     an expert that is good on most starts and fails outright on a few."""
     lines = ["| env | algorithm | steps | seed | return (mean ± std) | episodes | ≥ 95% of paper's expert | "
              "episodes at target | selection episodes: mean ± std (n, ended early) | train wall time | "
-             "resumed at step | replay buffer refilled at | settings |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "resumed at step | replay buffer refilled at | settings | used by |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in all_score_cards(results):
+        name = f"{c['algo'].lower()}-{c['timesteps']}-seed{c['seed']}"
+        used_by = [b for b in REPORTED_BUDGETS if (now := settings_now(b, "paper", c["env"])) and now["expert"] == name]
         ev, wall = c["eval"], c.get("train_wall_s")
         paper = SPECS[c["env"]].paper_scores.get("Expert") if c["env"] in SPECS else None
         bar = None if paper is None else 0.95 * paper
@@ -584,9 +586,13 @@ def expert_cards(results: Path) -> str:
             f"| {c['env']} | {c['algo']} | {c['timesteps']:,} | {c['seed']} | {ev['mean']:.2f} ± {ev['std']:.2f} "
             f"| {ev['n_episodes']} | {target} | {at_target} | {selection} | {f'{wall:.0f} s' if wall else '–'} "
             f"| {resumed} | {refilled} "
-            f"| {c.get('algo_source', '')} |"
+            f"| {c.get('algo_source', '')} | {', '.join(f'`{u}`' for u in used_by) or '–'} |"
         )
-    return "\n".join(lines)
+    return "\n".join(lines) + (
+        "\n\n\"Used by\": the budgets whose runs use this expert (their `expert_seed`). Where an env has several "
+        "candidates, the one used was chosen by true return on the selection episodes (`bench experts select`: "
+        "seeds no demonstration, diagnostic or grid evaluation uses) — legitimate, since the expert is the data "
+        "source, not a method under test.")
 
 
 # How a sentinel default reads in the report (the config keeps the sentinel: it is part of every run's key).

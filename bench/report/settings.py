@@ -28,7 +28,7 @@ class OtherSettings:
 def settings_changes(record: RunRecord) -> OtherSettings | None:
     """None when the record's shared settings are today's (or its budget or env is not a built-in one, whose
     settings the report cannot know)."""
-    now = _settings_now(record.budget, record.protocol, record.env)
+    now = settings_now(record.budget, record.protocol, record.env)
     if now is None:
         return None
     diffs: dict[str, list[str]] = {}
@@ -42,7 +42,7 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
 
 
 @cache
-def _settings_now(budget: str, protocol: str, env: str) -> dict | None:
+def settings_now(budget: str, protocol: str, env: str) -> dict | None:
     try:
         return shared_settings(dataclasses.replace(load_budget(budget), protocol=protocol), env)
     except BenchError:
