@@ -1,5 +1,6 @@
 """The committed results: every record loads, and every record's directory name recomputes to the run key the
-code gives it today, so a fresh clone reruns nothing it has (records a later one supersedes excepted)."""
+code gives it today, so a fresh clone reruns nothing it has (records a later one supersedes, and records made at
+other shared settings than their budget's today — REPORT.md's "Records at other settings" — excepted)."""
 
 from __future__ import annotations
 
