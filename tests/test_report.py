@@ -116,8 +116,8 @@ def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path
 
 
 def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_training_was_resumed(tmp_path):
-    def card(env, mean, returns=None, **extra):
-        path = tmp_path / "experts" / env / "td3-1000000-seed0" / "scorecard.json"
+    def card(env, mean, returns=None, name="td3-1000000-seed0", **extra):
+        path = tmp_path / "experts" / env / name / "scorecard.json"
         path.parent.mkdir(parents=True)
         ev = {"mean": mean, "std": 1.0, "n_episodes": 100}
         if returns:
@@ -127,13 +127,15 @@ def test_expert_table_checks_the_target_counts_the_episodes_at_it_and_says_how_t
     # paper: Hopper-v5 3682.28 (95%: 3498), Walker2d-v5 5272.42 (95%: 5009). Hopper: good on two starts, falls on one.
     card("Hopper-v5", 2394.0, returns=[3670.0, 3500.0, 12.0])
     card("Walker2d-v5", 5100.0, resumed_at_step=550_000, replay_buffer_refilled_at=[550_000])
+    card("Walker2d-v5", 4000.0, name="td3-1000000-seed0-abc123")  # same seed and steps, other hyperparameters
     lines = _text(tmp_path).split("## Experts")[1].splitlines()
     hopper = next(line for line in lines if line.startswith("| Hopper-v5 |"))
-    walker = next(line for line in lines if line.startswith("| Walker2d-v5 |"))
+    walker, other_walker = [line for line in lines if line.startswith("| Walker2d-v5 |")]
     assert "| no (3498) | 2/3 |" in hopper and "| yes (5009) | – |" in walker  # Walker's card has no returns
     assert walker.count("550,000") == 2 and "550,000" not in hopper
     # which budgets run with each expert: Hopper's budgets name another seed (budgets.toml `expert_seed`)
     assert walker.endswith("| `quick`, `paper` |") and hopper.endswith("| – |")
+    assert "4000.00" in other_walker and other_walker.endswith("| – |")  # the key name decides, not the seed
 
 
 def test_terminated_fraction_reads_the_flag_or_falls_back_on_the_time_limit():

@@ -569,8 +569,8 @@ def expert_cards(results: Path) -> str:
              "resumed at step | replay buffer refilled at | settings | used by |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in all_score_cards(results):
-        name = f"{c['algo'].lower()}-{c['timesteps']}-seed{c['seed']}"
-        used_by = [b for b in REPORTED_BUDGETS if (now := settings_now(b, "paper", c["env"])) and now["expert"] == name]
+        used_by = [b for b in REPORTED_BUDGETS
+                   if (now := settings_now(b, "paper", c["env"])) and now["expert"] == c["name"]]
         ev, wall = c["eval"], c.get("train_wall_s")
         paper = SPECS[c["env"]].paper_scores.get("Expert") if c["env"] in SPECS else None
         bar = None if paper is None else 0.95 * paper

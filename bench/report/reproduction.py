@@ -8,13 +8,13 @@ the paper's Table 1 cells survival alone can explain; and lists every deviation 
 from __future__ import annotations
 
 import functools
-import json
 from collections import defaultdict
 
 import numpy as np
 
 from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS
+from bench.core.store import as_written
 from bench.report.build import (
     _config_changes,
     _envs,
@@ -51,7 +51,7 @@ def _budget_config(method: str, budget: str) -> tuple[dict, tuple[str, ...]]:
     from bench.run.pipeline import method_config
 
     cfg = method_config(method, load_budget(budget))
-    return json.loads(json.dumps(config_dict(cfg))), tuple(getattr(cfg, "speed_options", ()))
+    return as_written(config_dict(cfg)), tuple(getattr(cfg, "speed_options", ()))
 
 
 def _quality_cell(recs: list[RunRecord], scored: set[int]) -> str:

@@ -4,7 +4,6 @@ table with today's; a learned reward's diagnostics do not depend on the RL setti
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from functools import cache
 
@@ -34,8 +33,9 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
     diffs: dict[str, list[str]] = {}
     for name in SHARED_SETTINGS:
         # A field the record holds as None does not apply to it (the random policy's expert).
-        if record.config.get(name) is not None and as_written(record.config[name]) != now[name]:
-            diffs[name] = _differences(name, as_written(record.config[name]), now[name])
+        ran = record.config.get(name)
+        if ran is not None and (ran := as_written(ran)) != now[name]:
+            diffs[name] = _differences(name, ran, now[name])
     if not diffs:
         return None
     return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), "expert" not in diffs)
@@ -44,7 +44,7 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
 @cache
 def settings_now(budget: str, protocol: str, env: str) -> dict | None:
     try:
-        return shared_settings(dataclasses.replace(load_budget(budget), protocol=protocol), env)
+        return shared_settings(load_budget(budget, {"protocol": protocol}), env)
     except BenchError:
         return None
 

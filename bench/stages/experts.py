@@ -171,11 +171,12 @@ def ensure_expert(key: ExpertKey, results: Path, eval_episodes: int) -> SB3Polic
 
 
 def all_score_cards(results: Path) -> list[dict]:
+    """Every expert's score card, with its `name`: its directory's, the expert's key name (`ExpertKey.name`)."""
     root = results / "experts"
     cards = []
     for path in sorted(root.glob("*/*/scorecard.json")):
         try:
-            cards.append(read_json(path))
+            cards.append({**read_json(path), "name": path.parent.name})
         except (OSError, ValueError) as e:
             raise BenchError(f"unreadable score card {path}: {e}") from e
     return cards
