@@ -82,6 +82,7 @@ BAD = {
     "zero episodes": (["run", "--set", "eval_episodes=0"], "eval_episodes must be a positive integer or left out"),
     "a string for steps": (["run", "--set", "rl_timesteps=many"], "field 'rl_timesteps' expects"),
     "unknown protocol": (["run", "--protocol", "endless"], "protocol"),
+    "unknown RL setup": (["run", "--set", "envs.Hopper-v5.rl_algo=sac-magic"], "unknown RL setup 'sac-magic'"),
     "report budget": (["report", "--budgets", "huge"], "unknown budget(s) huge"),
     "noise σ below 0": (["run", "--set", "methods.solo-irl.noise_std=-0.5"], "noise_std must be ≥ 0"),
     "rl-length of no run": (["rl-length", "no/such/run", "--timesteps", "1000"], "is not a finished run"),

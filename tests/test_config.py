@@ -11,6 +11,7 @@ from bench.core.config import (
     parse_set,
     run_key_config,
 )
+from bench.core.envs import RL_SETUPS, get_spec
 from bench.core.errors import BenchError
 
 
@@ -75,3 +76,16 @@ def test_an_optional_field_keeps_the_placeholder_old_runs_were_keyed_with():
     assert config_dict(method_config("solo-irl", quick, {"noise_std": 0.1}))["noise_std"] == 0.1
     with pytest.raises(BenchError, match="noise_std must be ≥ 0"):
         method_config("solo-irl", quick, {"noise_std": -0.5})
+
+
+def test_a_named_rl_setup_replaces_the_env_specs_rl_and_takes_only_its_own_algorithms_overrides():
+    spec = get_spec("Hopper-v5")
+    paper = load_budget("quick", {"rl_hyperparams": {"TD3": {"batch_size": 100}}})
+    assert paper.rl_for(spec).algo == "TD3" and paper.rl_for(spec).hyperparams["batch_size"] == 100
+    named = load_budget("quick", {"rl_algo": "ppo-normalized",
+                                  "rl_hyperparams": {"TD3": {"batch_size": 100}, "PPO": {"n_epochs": 5}}})
+    rl = named.rl_for(spec)
+    assert rl.algo == "PPO" and rl.normalize and rl.n_envs == RL_SETUPS["ppo-normalized"].n_envs
+    assert rl.hyperparams["n_epochs"] == 5 and rl.hyperparams["batch_size"] == 64, "TD3's override is not PPO's"
+    with pytest.raises(BenchError, match="unknown RL setup 'nope' \\(choose from ppo-normalized"):
+        load_budget("quick", {"envs": {"Hopper-v5": {"rl_algo": "nope"}}})

@@ -309,14 +309,36 @@ def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_
     assert sorted(r.method for r in got.records) == ["env-reward", "random"]
     other = {r.method: (change.text, change.rl_only) for r, change in got.other_settings}
     assert other == {"constant": (f"rl_timesteps: {now['rl_timesteps'] + 1} → {now['rl_timesteps']}", True),
-                     "gail": ("rl_hyperparams.batch_size: 100 → 256", True),
+                     "gail": (f"rl_hyperparams.batch_size: 100 → {now['rl_hyperparams']['batch_size']}", True),
                      "expert": (f"expert: another-expert → {now['expert']}", False)}
     text = _text(tmp_path)
     table1 = text.split("### Table 1")[1].split("###")[0]
     assert "1000.00" in table1 and "574.00" not in table1 and "321.00" not in table1 and "3000.00" not in table1
     listed = text.split("## Records at other settings")[1].split("##")[0]
-    assert "| quick | paper | Hopper-v5 | rl_hyperparams.batch_size: 100 → 256 | gail | 0 | 321.00 (n=1×10) |" in listed
+    assert (f"| quick | paper | Hopper-v5 | rl_hyperparams.batch_size: 100 → {now['rl_hyperparams']['batch_size']} "
+            "| gail | 0 | 321.00 (n=1×10) |") in listed
     assert "574.00" in listed and "another-expert" in listed and "1000.00" not in listed
+
+
+def test_a_run_made_before_its_budget_named_an_rl_setup_is_at_other_settings_and_says_which(tmp_path, monkeypatch):
+    from bench.core.config import load_budget
+    from bench.report import settings
+    from bench.run.pipeline import shared_settings
+
+    before = shared_settings(load_budget("quick", {"rl_algo": None}), "Walker2d-v5")  # the env spec's TD3
+    now = shared_settings(load_budget("quick", {"rl_algo": "ppo-normalized"}), "Walker2d-v5")
+    assert "rl_algo" not in before and now["rl_algo"] == "ppo-normalized", "keyed only where a budget names one"
+    monkeypatch.setattr(settings, "settings_now", lambda budget, protocol, env: now)
+    runs = tmp_path / "runs"
+    write_record(runs / "env-reward/Walker2d-v5/quick/seed0-a", "env-reward", "Walker2d-v5", 0, 900.0, config=before)
+    write_record(runs / "env-reward/Walker2d-v5/quick/seed1-b", "env-reward", "Walker2d-v5", 1, 3000.0, config=now)
+    write_record(runs / "bc/Walker2d-v5/quick/seed0-c", "bc", "Walker2d-v5", 0, 700.0,
+                 config={"expert": now["expert"]})  # a policy: no RL settings in its key
+    got = collect(tmp_path)
+    assert sorted((r.method, r.seed) for r in got.records) == [("bc", 0), ("env-reward", 1)]
+    [(record, change)] = got.other_settings
+    assert record.seed == 0 and change.rl_only
+    assert change.text == "rl_algo: – → ppo-normalized", "another algorithm's hyperparameters are not listed"
 
 
 def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction_section_but_not_its_score(

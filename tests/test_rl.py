@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3 import TD3
+from stable_baselines3.common.vec_env import VecNormalize
 
 from bench.core.agents import make_env
 from bench.core.envs import AlgoSpec, get_spec
@@ -98,3 +99,41 @@ def test_resume_without_replay_buffer_refills_it_before_updating(tmp_path, monke
     run = train_on_reward(spec, _Survive(), 1200, seed=0, algo=algo, checkpoint=ckpt)
     assert run.env_steps >= 1200 and run.refilled_at == [done], "the buffer was restored this time: no refill"
 
+
+
+class _RawObservations:
+    """Records what the learned reward is given; Pendulum's first two dimensions are cos θ and sin θ."""
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def reward(self, obs, acts, next_obs):
+        self.seen.append(np.concatenate([obs, next_obs], axis=1))
+        return np.ones(len(obs))
+
+
+def test_rl_behind_vecnormalize_resumes_its_statistics_scores_raw_states_and_acts_on_raw_observations(
+        tmp_path, monkeypatch):
+    monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)
+    algo = AlgoSpec("PPO", 2048, hyperparams={"n_steps": 256, "batch_size": 64}, normalize=True)
+    spec, ckpt, reward = get_spec("Pendulum-v1"), tmp_path / "rl", _RawObservations()
+    with pytest.raises(_KilledAt):
+        train_on_reward(spec, reward, 2048, seed=0, algo=algo, on_progress=_kill_after(1024), checkpoint=ckpt)
+    done = resumable.read_json(ckpt / "progress.json")["num_timesteps"]
+    saved = VecNormalize.load(str(ckpt / resumable.NORMALIZATION), make_env(spec, 1, 0))
+    assert saved.obs_rms.count > done - 1, "the checkpoint holds the statistics of every step so far"
+
+    run = train_on_reward(spec, reward, 2048, seed=0, algo=algo, checkpoint=ckpt)
+    assert run.resumed_at == done
+    norm = run.policy.normalize_obs.__self__
+    assert isinstance(norm, VecNormalize) and not norm.training
+    assert norm.obs_rms.count > 2048, "the resume went on from the saved statistics instead of restarting them"
+    # The learned reward sits below the normalisation: it scores raw states (cos² + sin² = 1), never normalised ones.
+    seen = np.concatenate(reward.seen)
+    np.testing.assert_allclose(seen[:, 0] ** 2 + seen[:, 1] ** 2, 1.0, rtol=1e-5)
+    np.testing.assert_allclose(seen[:, 3] ** 2 + seen[:, 4] ** 2, 1.0, rtol=1e-5)
+    # Evaluation hands the policy raw observations; it acts as the model does on their normalised form.
+    obs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 4.0], [-1.0, 0.0, -6.0]], dtype=np.float32)
+    expected = run.policy.model.predict(norm.normalize_obs(obs), deterministic=True)[0]
+    np.testing.assert_allclose(run.policy.act(obs), expected)
+    assert not np.allclose(run.policy.model.predict(obs, deterministic=True)[0], expected)

@@ -17,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+from bench.core.envs import AlgoSpec, EnvSpec, rl_setup
 from bench.core.errors import BenchError
 
 if sys.version_info >= (3, 11):
@@ -48,6 +49,9 @@ class Budget:
     """Evaluation episodes per policy; None: the env spec's (1000, as in the paper)."""
     rl_timesteps: int | None = None
     """RL steps on a learned reward; None: the env spec's (paper Tables 2–3)."""
+    rl_algo: str | None = None
+    """A named RL setup for RL on learned rewards (`bench.core.envs.RL_SETUPS`); None: the env spec's (paper
+    Tables 2–3)."""
     expert_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Overrides of the expert's hyperparameters, by algorithm: {"TD3": {"batch_size": 64}}."""
     rl_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -61,8 +65,12 @@ class Budget:
             if value is not None and value < 1:
                 spec = " or left out (the env spec's value)" if name in _SPEC_VALUED else ""
                 raise BenchError(f"budget '{self.name}': {name} must be a positive integer{spec}, got {value}")
+        if self.rl_algo is not None:
+            rl_setup(self.rl_algo)
         if self.expert_seed < 0:
             raise BenchError(f"budget '{self.name}': expert_seed must be non-negative, got {self.expert_seed}")
+        for env_id in self.envs:  # an env's overrides are checked when the budget loads, not when the env runs
+            self.for_env(env_id)
 
     def for_env(self, env_id: str) -> Budget:
         """This budget with the env's own overrides applied."""
@@ -72,6 +80,11 @@ class Budget:
         merged = deep_merge(_as_dict(self), extra)
         merged["envs"] = {}
         return build_config(Budget, merged, where=f"budget '{self.name}' env '{env_id}'")
+
+    def rl_for(self, spec: EnvSpec) -> AlgoSpec:
+        """RL on learned rewards for `spec`'s env under this budget (already `for_env`): the named setup or the
+        spec's paper settings, with the budget's hyperparameter overrides for that algorithm."""
+        return (rl_setup(self.rl_algo) if self.rl_algo else spec.rl).with_overrides(self.rl_hyperparams)
 
     def method_overrides(self, method: str) -> Mapping[str, Any]:
         return self.methods.get(method, {})

@@ -42,6 +42,10 @@ class AlgoSpec:
     timesteps: int
     n_envs: int = 1
     hyperparams: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    normalize: bool = False
+    """Train behind SB3's VecNormalize (running standardisation of observations and of rewards by the spread of
+    the discounted return; rl-baselines3-zoo's `normalize: true`); the trained policy acts through the
+    observation statistics as they were at the end of training."""
     source: str = ""
     """Where these settings come from (paper table, rl-baselines3-zoo), for the score card and the report."""
 
@@ -76,6 +80,29 @@ PAPER_TD3 = AlgoSpec(
     ),
     source="paper Table 2",
 )
+
+
+# RL setups a budget can name (`rl_algo`) in place of an env's paper settings.
+RL_SETUPS: Mapping[str, AlgoSpec] = _frozen({
+    # SB3's PPO defaults (those of the PPO paper's MuJoCo runs), written out so that every record names them.
+    # Measured here (Walker2d-v5, protocol `fixed`, true reward, one thread): ~500 env steps per CPU-second,
+    # against ~45 for TD3 256-256 batch 256, and at equal CPU time far ahead (see budgets.toml's `quick`).
+    "ppo-normalized": AlgoSpec(
+        "PPO",
+        timesteps=1_000_000,
+        n_envs=4,
+        hyperparams=_frozen({"n_steps": 2048, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4,
+                             "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0}),
+        normalize=True,
+        source="SB3 PPO defaults, 4 envs, VecNormalize",
+    ),
+})
+
+
+def rl_setup(name: str) -> AlgoSpec:
+    if name not in RL_SETUPS:
+        raise BenchError(f"unknown RL setup '{name}' (choose from {', '.join(RL_SETUPS)})")
+    return RL_SETUPS[name]
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -16,12 +17,15 @@ class Policy(Protocol):
 
 
 class SB3Policy:
-    """An SB3 model's deterministic action (mean for TD3/SAC, argmax for PPO)."""
+    """An SB3 model's deterministic action (mean for TD3/SAC, argmax for PPO), on raw observations: a model trained
+    behind VecNormalize gets them through `normalize_obs` (its statistics at the end of training)."""
 
-    def __init__(self, model: Any) -> None:
-        self.model = model
+    def __init__(self, model: Any, normalize_obs: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        self.model, self.normalize_obs = model, normalize_obs
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.normalize_obs is not None:
+            obs = self.normalize_obs(obs)
         actions, _ = self.model.predict(obs, deterministic=True)
         return actions
 

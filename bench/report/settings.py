@@ -32,10 +32,14 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
         return None
     diffs: dict[str, list[str]] = {}
     for name in SHARED_SETTINGS:
-        # A field the record holds as None does not apply to it (the random policy's expert).
-        ran = record.config.get(name)
-        if ran is not None and (ran := as_written(ran)) != now[name]:
-            diffs[name] = _differences(name, ran, now[name])
+        # A field the record holds as None does not apply to it (the random policy's expert, a policy's RL).
+        ran, today = record.config.get(name), now.get(name)
+        if name == "rl_algo" and "rl_hyperparams" in record.config:
+            ran, today = ran or "–", today or "–"  # keyed only when named; absent: the env spec's own RL
+        if ran is not None and (ran := as_written(ran)) != today:
+            diffs[name] = _differences(name, ran, today)
+    if "rl_algo" in diffs:
+        diffs.pop("rl_hyperparams", None)  # another algorithm: its hyperparameters are its own, not a change
     if not diffs:
         return None
     return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), "expert" not in diffs)

@@ -301,12 +301,14 @@ def _rl_key(method, inputs: Inputs) -> dict:
 
 
 def _rl_settings(spec: EnvSpec, budget: Budget) -> dict:
-    # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys.
+    # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys;
+    # a named RL setup enters the key only where a budget names one (the records before `rl_algo` keep theirs).
     return {"rl_timesteps": budget.rl_timesteps or 0,
-            "rl_hyperparams": dict(spec.rl.with_overrides(budget.rl_hyperparams).hyperparams)}
+            "rl_hyperparams": dict(budget.rl_for(spec).hyperparams),
+            **({"rl_algo": budget.rl_algo} if budget.rl_algo else {})}
 
 
-SHARED_SETTINGS = ("expert", "rl_timesteps", "rl_hyperparams")
+SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams")
 """Run-key fields every method of one env under one budget and protocol shares: the expert (hence the
 demonstrations) and the RL on learned rewards. Scores made with different values are not comparable."""
 
@@ -456,7 +458,7 @@ def _run(
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
     attempts = _start_attempt(out, inputs.budget.protocol)
-    algo = inputs.spec.rl.with_overrides(inputs.budget.rl_hyperparams)
+    algo = inputs.budget.rl_for(inputs.spec)
     gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
     learned, run_log = learn()
     diagnosis = _diagnose(learned, inputs, results, out, gamma)

@@ -9,6 +9,9 @@ machine lacks it). A resume without it first refills the buffer with `learning_s
 batch) from the restored policy and its exploration noise, making no updates, so TD3 does not restart its updates on
 a handful of transitions; progress.json lists the steps where that happened (`replay_buffer_refilled_at`).
 
+An algorithm trained behind VecNormalize (`AlgoSpec.normalize`) also has vecnormalize.pkl, its running statistics,
+so a resumed run normalises as the killed one did.
+
 A resumed run continues the same optimisation but is not bit-identical to an uninterrupted one: SB3 does not save
 the envs' state or the RNG streams, so the episodes in progress at the kill are lost and the envs restart from a
 reset. Checkpointing itself draws no random numbers, so a run that is never killed is the same with or without it.
@@ -24,13 +27,14 @@ from pathlib import Path
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from bench.core.agents import build_agent, load_agent
 from bench.core.envs import AlgoSpec
 from bench.core.store import atomic_write, read_json, write_json
 
 REFILLED_KEY = "replay_buffer_refilled_at"
+NORMALIZATION = "vecnormalize.pkl"
 CHECKPOINTS_PER_RUN = 20
 MIN_CHECKPOINT_STEPS = 10_000
 """Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same result."""
@@ -75,6 +79,13 @@ def resume_or_build(
     return Resumed(model, done, wall, state, refilled_at, refill)
 
 
+def normalized(env: VecEnv, ckpt: Path | None, gamma: float) -> VecNormalize:
+    """`env` behind VecNormalize (observations and rewards), with the statistics `ckpt` saved if it has them."""
+    if ckpt is not None and (ckpt / NORMALIZATION).exists():
+        return VecNormalize.load(str(ckpt / NORMALIZATION), env)
+    return VecNormalize(env, gamma=gamma)
+
+
 def progress(ckpt: Path) -> tuple[int, int | None, float]:
     """(env steps done, steps in all or None for checkpoints older than that field, wall s) of a checkpoint."""
     state = read_json(ckpt / "progress.json")
@@ -104,6 +115,8 @@ class _Checkpoint(BaseCallback):
         model = self.model
         if isinstance(model, OffPolicyAlgorithm):
             atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
+        if (norm := model.get_vec_normalize_env()) is not None:
+            atomic_write(self.ckpt / NORMALIZATION, lambda p: norm.save(p))
         atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
         write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "total_timesteps": self.total,
                                                  "wall_s": self.wall(), **self.extra(),

@@ -16,7 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from bench.core.agents import make_env
 from bench.core.envs import AlgoSpec, EnvSpec
 from bench.core.policies import SB3Policy
-from bench.stages.resumable import checkpoint_every, learn_resumably, resume_or_build
+from bench.stages.resumable import checkpoint_every, learn_resumably, normalized, resume_or_build
 from bench.stages.reward_env import AsTrained, LearnedRewardVecEnv
 from methods.base import RewardModel
 
@@ -70,6 +70,8 @@ def train_on_reward(
     env = make_env(spec, algo.n_envs, seed)
     if not (isinstance(model, AsTrained) and model.source == "env"):
         env = LearnedRewardVecEnv(env, model)
+    if algo.normalize:  # above the learned reward, which sees raw observations, as the true reward does
+        env = normalized(env, checkpoint, gamma=algo.hyperparams.get("gamma", 0.99))
     device = "cpu" if algo.algo == "PPO" else "auto"
     resumed = resume_or_build(checkpoint, algo, env, steps, seed, device, tensorboard)
     if resumed.done:
@@ -82,4 +84,7 @@ def train_on_reward(
     env.close()
     if checkpoint is not None:
         shutil.rmtree(checkpoint, ignore_errors=True)
-    return RLResult(SB3Policy(agent), curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at)
+    if (norm := agent.get_vec_normalize_env()) is not None:
+        norm.training = False  # the statistics stay as training left them
+    policy = SB3Policy(agent, norm.normalize_obs if norm is not None else None)
+    return RLResult(policy, curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at)
