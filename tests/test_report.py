@@ -357,3 +357,19 @@ def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction
                if line.startswith("| quick | paper |"))
     # seeds 0 and 1 learned today's reward (only seed 1's RL differs); seed 2's expert is another one
     assert "r̃ 0.11, f 0.09 (n=2); score at today's RL settings 100.00 (n=1)" in row
+
+
+def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation(monkeypatch):
+    from bench.core import config
+    from bench.report import build
+
+    def quick_with_ppo_on_hopper(name):
+        return config.load_budget(name, {"envs": {"Hopper-v5": {"rl_algo": "ppo-normalized",
+                                                                "rl_timesteps": 123_000}}})
+
+    monkeypatch.setattr(build, "load_budget", quick_with_ppo_on_hopper)
+    rows = {row.split(" | ")[1]: row for row in build.rl_settings_table(("quick",))[2:]}
+    assert list(rows) == ["CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5"]
+    assert "| PPO, 4 envs, VecNormalize | 123,000 |" in rows["Hopper-v5"]
+    assert "n_epochs=10" in rows["Hopper-v5"] and "SB3 PPO defaults" in rows["Hopper-v5"]
+    assert "| PPO, 1 env | 100,000 |" in rows["CartPole-v1"] and "paper Table 3" in rows["CartPole-v1"]

@@ -560,6 +560,21 @@ def sweep_section(records: list[RunRecord], figures: Path) -> list[str]:
     return out
 
 
+def rl_settings_table(budgets: tuple[str, ...]) -> list[str]:
+    """What RL each budget runs on each benchmark env today, from budgets.toml (both protocols share it)."""
+    rows = ["| budget | env | RL | steps | hyperparameters | source |", "|---|---|---|---|---|---|"]
+    for name in budgets:
+        budget = load_budget(name)
+        for env_id in BENCHMARK_ENVS:
+            b, spec = budget.for_env(env_id), get_spec(env_id)
+            rl = b.rl_for(spec)
+            algo = f"{rl.algo}, {rl.n_envs} env{'s' if rl.n_envs > 1 else ''}" + (", VecNormalize" if rl.normalize
+                                                                              else "")
+            hp = ", ".join(f"{k}={v}" for k, v in sorted(rl.hyperparams.items()))
+            rows.append(f"| {name} | {env_id} | {algo} | {b.rl_timesteps or rl.timesteps:,} | {hp} | {rl.source} |")
+    return rows
+
+
 def expert_cards(results: Path) -> str:
     """The score cards, each against 95% of the paper's expert (issue target) and with how training was resumed.
     "Episodes at target" counts the evaluation episodes that reach it on their own: a mean below the target can be
@@ -808,9 +823,10 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
               *(deviations(got.records) or ["- none"]), "",
               *dirty_runs(got.records, results),
               *ambiguities(),
-              "Everywhere: RL on learned rewards uses the paper's PPO/TD3 settings (Tables 2–3), except where a "
-              "budget's `rl_timesteps`, `rl_hyperparams` or per-env overrides (`envs`) above say otherwise; experts "
-              "use settings that reach expert level on this stack (score cards name them).", ""]
+              "RL on learned rewards (and on the env's reward, the `env-reward` row), by budget and env: the paper's "
+              "PPO/TD3 settings (Tables 2–3) unless a budget names another setup (`rl_algo`) or overrides steps or "
+              "hyperparameters; experts use settings that reach expert level on this stack (score cards name them).",
+              "", *rl_settings_table(budgets), ""]
     if got.problems:
         parts += ["## Records that could not be read", "", *[f"- {p}" for p in got.problems], ""]
     other = other_settings_section(got.other_settings)
