@@ -54,7 +54,7 @@ def _all():
 def test_every_committed_record_loads():
     got, records = _all()
     assert not got.problems, got.problems
-    assert len(records) > 100
+    assert len(records) + len(got.other_settings) > 100  # a budget change moves records, never loses them
 
 
 def test_every_committed_record_recomputes_to_its_own_run_key():
