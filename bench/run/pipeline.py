@@ -369,7 +369,7 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
         "demos": inputs.demos_source,
         "demo_transitions": len(inputs.demos),
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
-        **_rl_key(method, inputs),
+        **(_rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
         **({"sweep": sweep} if sweep is not None else {}),
         **_protocol_key(budget),
         **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay

@@ -1,0 +1,46 @@
+"""Which settings a run key holds: the RL settings only where the run trains RL on a reward, so a change of RL
+settings reruns exactly the runs it affects."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bench.core.config import load_budget
+from bench.core.envs import get_spec
+from bench.run.pipeline import Inputs, Job, job_dir
+
+
+class _Demos:
+    def __len__(self) -> int:
+        return 2000
+
+
+def _dir(method: str, protocol: str, stages: str = "all", **rl) -> Path:
+    budget = load_budget("quick", {"protocol": protocol, "envs": {"Walker2d-v5": rl}}).for_env("Walker2d-v5")
+    inputs = Inputs(get_spec("Walker2d-v5").under(protocol), budget, None, "td3-1000000-seed0", _Demos(),
+                    "demos/Walker2d-v5/expert.npz")
+    return job_dir(Job(method, "Walker2d-v5", 0), inputs, Path("results"), stages=stages)[2]
+
+
+TD3 = {"rl_algo": None, "rl_timesteps": 100_000}
+PPO = {"rl_algo": "ppo-normalized", "rl_timesteps": 1_000_000}
+
+
+@pytest.mark.parametrize("protocol", ["paper", "fixed"])
+def test_a_reward_methods_full_run_is_keyed_by_its_rl_settings(protocol):
+    assert _dir("solo-irl", protocol, **TD3) != _dir("solo-irl", protocol, **PPO)
+    assert _dir("solo-irl", protocol, **PPO) != _dir("solo-irl", protocol, rl_algo="ppo-normalized",
+                                                     rl_timesteps=2_000_000)
+
+
+@pytest.mark.parametrize("protocol", ["paper", "fixed"])
+def test_a_reward_only_run_is_not_keyed_by_rl_settings_it_never_uses(protocol):
+    assert _dir("solo-irl", protocol, "reward", **TD3) == _dir("solo-irl", protocol, "reward", **PPO)
+    assert _dir("solo-irl", protocol, "reward", **PPO) != _dir("solo-irl", protocol, **PPO)
+
+
+def test_a_policy_method_is_keyed_by_rl_settings_only_where_the_old_paper_keys_were():
+    assert _dir("bc", "fixed", **TD3) == _dir("bc", "fixed", **PPO)
+    assert _dir("bc", "paper", **TD3) != _dir("bc", "paper", **PPO)  # the committed paper-protocol keys keep them
