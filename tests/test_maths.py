@@ -319,3 +319,26 @@ def test_expert_minibatches_follow_their_own_seed_pair_s_with_its_successor_and_
     assert len({tuple(row.tolist()) for row in s}) > 10  # a uniform draw over the 20, not one transition
     s3, _ = ExpertSampler(obs, next_obs, CPU, seed=4).sample(64)
     assert not torch.equal(s, s3)
+
+
+def test_generator_is_table_4s_encoder_decoder_with_leaky_relu_after_every_layer_but_the_last():
+    """R (Table 4): Linear n→h→h→latent, then latent→h→h→n, a leaky ReLU after each Linear except the output one;
+    `init` reaches every layer."""
+    from methods.solo_irl import encoder_decoder
+
+    torch.manual_seed(0)
+    net = encoder_decoder(3, 8, 2, slope=0.3)
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in linears] == [(3, 8), (8, 8), (8, 2), (2, 8), (8, 8), (8, 3)]
+    x = torch.randn(5, 3)
+    expected = x
+    for i, layer in enumerate(linears):
+        expected = layer(expected)
+        if i < len(linears) - 1:
+            expected = nn.functional.leaky_relu(expected, 0.3)
+    torch.testing.assert_close(net(x), expected)
+    lecun = encoder_decoder(3, 256, 64, init="lecun_normal")
+    for m in lecun:
+        if isinstance(m, nn.Linear):
+            assert torch.count_nonzero(m.bias) == 0
+            assert abs(m.weight.std().item() * m.in_features**0.5 - 1) < 0.15
