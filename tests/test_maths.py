@@ -342,3 +342,42 @@ def test_generator_is_table_4s_encoder_decoder_with_leaky_relu_after_every_layer
         if isinstance(m, nn.Linear):
             assert torch.count_nonzero(m.bias) == 0
             assert abs(m.weight.std().item() * m.in_features**0.5 - 1) < 0.15
+
+
+def _tiny_solo_fit(spec, **cfg) -> RunLog:
+    method = get_method("solo-irl")
+    tiny = dict(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                steps_per_epoch_stage1=4, epochs_stage2=1, steps_per_epoch_stage2=4, batch_size=16)
+    log = RunLog()
+    method.fit(Task(spec, ring(2, 10, seed=0), None, CPU, None), method.config_cls(**{**tiny, **cfg}), 0, log)
+    return log
+
+
+def test_solo_irl_takes_a_noise_spec_with_one_entry_per_dimension_and_names_the_env_of_one_that_does_not():
+    """Paper Table 5 gives ν per state dimension (BipedalWalker); a spec of another length is refused, by env."""
+    import dataclasses
+
+    from bench.core.envs import NoiseSpec, NormalNoise
+    from bench.core.errors import BenchError
+
+    def fit(*dims):
+        return _tiny_solo_fit(dataclasses.replace(toy_spec(0.3), noise=NoiseSpec(tuple(NormalNoise(v) for v in dims))))
+
+    np.testing.assert_allclose(fit(0.01, 0.04).metrics["noise_std"], [0.1, 0.2], rtol=1e-6)
+    with pytest.raises(BenchError, match="noise spec for Pendulum-v1 has 3 dims, the env has 2"):
+        fit(0.01, 0.04, 0.09)
+
+
+def test_solo_irl_noise_std_replaces_the_specs_sigma_in_every_dimension():
+    """The Fig. 8 sweep's knob: σ for all dimensions instead of the env spec's."""
+    np.testing.assert_allclose(_tiny_solo_fit(toy_spec(0.3)).metrics["noise_std"], [0.3, 0.3], rtol=1e-6)
+    np.testing.assert_allclose(_tiny_solo_fit(toy_spec(0.3), noise_std=0.5).metrics["noise_std"], [0.5, 0.5])
+
+
+def test_solo_irl_d_on_logits_is_an_option_that_changes_what_d_outputs():
+    """`d_is_probability` (default, the paper's D = σ(logit) in Eqs. 22–23) against D on raw logits."""
+    prob = _tiny_solo_fit(toy_spec(0.3)).curves
+    logit = _tiny_solo_fit(toy_spec(0.3), d_is_probability=False).curves
+    values = [v for name in ("stage1_d_true", "stage1_d_fake") for _, v in prob[name]]
+    assert all(0 < v < 1 for v in values)
+    assert [v for _, v in logit["stage1_d_true"]] != [v for _, v in prob["stage1_d_true"]]
