@@ -381,3 +381,25 @@ def test_solo_irl_d_on_logits_is_an_option_that_changes_what_d_outputs():
     values = [v for name in ("stage1_d_true", "stage1_d_fake") for _, v in prob[name]]
     assert all(0 < v < 1 for v in values)
     assert [v for _, v in logit["stage1_d_true"]] != [v for _, v in prob["stage1_d_true"]]
+
+
+def test_the_generators_reconstruction_term_is_minimised():
+    """Eq. (23) + (24) with the adversarial term off: R1 learns to denoise, so its reconstruction error falls
+    (a sign or an inversion of the term makes it rise)."""
+    log = _tiny_solo_fit(toy_spec(0.3), adv_weight=0.0, epochs_stage1=4, steps_per_epoch_stage1=50, log_every=10,
+                         lr_gen=3e-3, gen_hidden=32, batch_size=128)
+    rec = [v for _, v in log.curves["stage1_rec"]]
+    assert rec[-1] < 0.5 * rec[0]
+
+
+def test_fakes_without_a_generator_are_the_noisy_states_themselves():
+    """`fakes = noisy_input`: x̃ = s + ν, so each dimension's std grows to √(var + σ²), a known ratio to the data's."""
+    demos = ring(20, 100, seed=1)
+    var = demos.obs.var(0)
+    method = get_method("solo-irl")
+    cfg = method.config_cls(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                            steps_per_epoch_stage1=2, epochs_stage2=1, steps_per_epoch_stage2=2, batch_size=2000,
+                            fakes="noisy_input")
+    log = RunLog()
+    method.fit(Task(toy_spec(0.3), demos, None, CPU, None), cfg, 0, log)
+    np.testing.assert_allclose(log.metrics["fake_std_over_expert_std_stage1"], np.sqrt(1 + 0.09 / var), rtol=0.04)
