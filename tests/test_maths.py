@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from torch import nn
-from toy_tasks import ring, toy_spec
+from toy_tasks import far_from_ring, ring, toy_spec
 
 from methods import get_method
 from methods.base import RunLog, Task
@@ -403,3 +403,18 @@ def test_fakes_without_a_generator_are_the_noisy_states_themselves():
     log = RunLog()
     method.fit(Task(toy_spec(0.3), demos, None, CPU, None), cfg, 0, log)
     np.testing.assert_allclose(log.metrics["fake_std_over_expert_std_stage1"], np.sqrt(1 + 0.09 / var), rtol=0.04)
+
+
+def test_a_solo_irl_checkpoint_rebuilds_f_with_the_fits_own_leaky_slope(tmp_path):
+    """`bench status --diagnose` scores a running fit from its checkpoint alone: the networks must come back with
+    the slope the fit used (an ablation runs 0.2), not the default."""
+    from methods.lmdp import Checkpoint
+
+    method = get_method("solo-irl")
+    cfg = method.config_cls(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                            steps_per_epoch_stage1=4, epochs_stage2=1, steps_per_epoch_stage2=4, batch_size=16,
+                            leaky_slope=0.9, normalize_obs=False)
+    learned = method.fit(Task(toy_spec(0.3), ring(2, 10, seed=0), None, CPU, tmp_path), cfg, 0, RunLog())
+    x = torch.as_tensor(far_from_ring(50, seed=2))
+    f_saved = Checkpoint.networks(tmp_path / "solo_irl.pt")["f"](x)
+    np.testing.assert_allclose(f_saved.numpy(), learned.reward.state_score(x.numpy()), rtol=1e-5, atol=1e-6)
