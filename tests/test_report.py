@@ -325,8 +325,11 @@ def test_a_run_made_before_its_budget_named_an_rl_setup_is_at_other_settings_and
     from bench.report import settings
     from bench.run.pipeline import shared_settings
 
-    before = shared_settings(load_budget("quick", {"rl_algo": None}), "Walker2d-v5")  # the env spec's TD3
-    now = shared_settings(load_budget("quick", {"rl_algo": "ppo-normalized"}), "Walker2d-v5")
+    def walker(**rl):
+        return shared_settings(load_budget("quick", {"envs": {"Walker2d-v5": rl}}), "Walker2d-v5")
+
+    before = walker(rl_algo=None, rl_timesteps=100_000)  # the env spec's TD3, as quick ran it before
+    now = walker(rl_algo="ppo-normalized", rl_timesteps=100_000)
     assert "rl_algo" not in before and now["rl_algo"] == "ppo-normalized", "keyed only where a budget names one"
     monkeypatch.setattr(settings, "settings_now", lambda budget, protocol, env: now)
     runs = tmp_path / "runs"
