@@ -181,6 +181,16 @@ def test_each_stage_trains_only_its_own_networks(monkeypatch):
     assert not any(p.requires_grad for p in reward.f.parameters())
 
 
+def test_each_learning_rate_reaches_its_own_optimiser(monkeypatch):
+    """lr 0 for one network group freezes exactly that group (Table 4's rates are per network)."""
+    for frozen, index in (("lr_f", 0), ("lr_gen", 1)):
+        steps: dict = {}
+        _solo(monkeypatch, steps, **{frozen: 0.0})
+        moved = list(steps.values())
+        assert set(moved[index]) == {0}, f"{frozen} = 0 left its optimiser moving"
+        assert all(m > 0 for m in moved[1 - index])
+
+
 def test_frozen_f_does_not_change_during_stage_two(monkeypatch):
     import methods.solo_irl as solo
 
