@@ -41,6 +41,8 @@ def test_a_reward_only_run_is_not_keyed_by_rl_settings_it_never_uses(protocol):
     assert _dir("solo-irl", protocol, "reward", **PPO) != _dir("solo-irl", protocol, **PPO)
 
 
-def test_a_policy_method_is_keyed_by_rl_settings_only_where_the_old_paper_keys_were():
-    assert _dir("bc", "fixed", **TD3) == _dir("bc", "fixed", **PPO)
-    assert _dir("bc", "paper", **TD3) != _dir("bc", "paper", **PPO)  # the committed paper-protocol keys keep them
+@pytest.mark.parametrize("protocol", ["paper", "fixed"])
+@pytest.mark.parametrize("method", ["bc", "gail", "airl"])
+def test_a_method_that_returns_a_policy_is_not_keyed_by_rl_settings(protocol, method):
+    assert _dir(method, protocol, **TD3) == _dir(method, protocol, **PPO)
+    assert _dir("airl-transfer", protocol, **TD3) != _dir("airl-transfer", protocol, **PPO)  # RL on its reward

@@ -293,9 +293,9 @@ def _protocol_key(budget: Budget) -> dict:
 
 def _rl_key(method, inputs: Inputs) -> dict:
     """The RL settings, part of the key of a method whose reward RL trains on. A method that returns a policy runs
-    no RL, so under any protocol but `paper` its key leaves them out and a change of RL settings reruns nothing;
-    `paper`-protocol keys keep them, as the records made before this rule were keyed."""
-    if method.returns == "policy" and inputs.budget.protocol != "paper":
+    no RL, so its key leaves them out and a change of RL settings reruns nothing of it (its `paper`-protocol records
+    were keyed with them until quick's RL changed; they moved to the keys this rule gives)."""
+    if method.returns == "policy":
         return {}
     return _rl_settings(inputs.spec, inputs.budget)
 
