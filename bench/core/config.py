@@ -83,8 +83,9 @@ class Budget:
 
     def rl_for(self, spec: EnvSpec) -> AlgoSpec:
         """RL on learned rewards for `spec`'s env under this budget (already `for_env`): the named setup or the
-        spec's paper settings, with the budget's hyperparameter overrides for that algorithm."""
-        return (rl_setup(self.rl_algo) if self.rl_algo else spec.rl).with_overrides(self.rl_hyperparams)
+        spec's paper settings, with the budget's hyperparameter overrides for that algorithm and its steps."""
+        algo = (rl_setup(self.rl_algo) if self.rl_algo else spec.rl).with_overrides(self.rl_hyperparams)
+        return dataclasses.replace(algo, timesteps=self.rl_timesteps or algo.timesteps)
 
     def method_overrides(self, method: str) -> Mapping[str, Any]:
         return self.methods.get(method, {})

@@ -566,12 +566,11 @@ def rl_settings_table(budgets: tuple[str, ...]) -> list[str]:
     for name in budgets:
         budget = load_budget(name)
         for env_id in BENCHMARK_ENVS:
-            b, spec = budget.for_env(env_id), get_spec(env_id)
-            rl = b.rl_for(spec)
-            algo = f"{rl.algo}, {rl.n_envs} env{'s' if rl.n_envs > 1 else ''}" + (", VecNormalize" if rl.normalize
-                                                                              else "")
+            rl = budget.for_env(env_id).rl_for(get_spec(env_id))
+            envs = f"{rl.n_envs} env{'s' if rl.n_envs > 1 else ''}"
+            algo = ", ".join([rl.algo, envs, *(["VecNormalize"] if rl.normalize else [])])
             hp = ", ".join(f"{k}={v}" for k, v in sorted(rl.hyperparams.items()))
-            rows.append(f"| {name} | {env_id} | {algo} | {b.rl_timesteps or rl.timesteps:,} | {hp} | {rl.source} |")
+            rows.append(f"| {name} | {env_id} | {algo} | {rl.timesteps:,} | {hp} | {rl.source} |")
     return rows
 
 

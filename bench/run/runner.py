@@ -210,7 +210,7 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                          f"{getattr(cfg, 'total_timesteps', 0):,} env steps" if hasattr(cfg, "total_timesteps")
                          else f"{getattr(cfg, 'epochs', 0)} epochs")
                 rl_algo = b.rl_for(spec)
-                rl = (f"{b.rl_timesteps or rl_algo.timesteps:,} env steps ({rl_algo.algo})"
+                rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
                 whole = stages == "all"
                 rows.append({"job": f"{m} {env_id} seed {seed}",
