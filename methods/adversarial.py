@@ -13,6 +13,16 @@ Under the `fixed` protocol every episode lasts the full horizon, so imitation ru
 (`allow_variable_horizon=False`) whatever the config says: a variable-length episode there is a bug.
 Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs,
 demo batch 1024, 8 discriminator updates a round); its tuned MuJoCo runs use 10⁷ steps.
+
+`generator` names an RL setup (`bench.core.envs.RL_SETUPS`) for the generator instead: its PPO settings, env
+count and normalisation, i.e. the RL that the harness runs on a learned reward, so that an adversarial method
+and a reward method spend the same kind of RL on a continuous env (the budget gives both the same steps).
+Normalisation is the RL stage's own VecNormalize, placed above imitation's reward wrapper: the discriminator,
+its replay buffer and the demonstrations stay in raw observations, the generator sees normalised ones and a
+discriminator reward scaled by its discounted return's spread. AIRL's discriminator scores log π(a|s) on raw
+buffer observations, so they are normalised there with the generator's statistics (imitation's own tuned MuJoCo
+configs normalise inside the policy instead, a RunningNorm feature extractor that AIRL's disc batches, expert
+states included, then update).
 """
 
 from __future__ import annotations
@@ -22,7 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from bench.core.agents import make_env
+from bench.core.agents import build_agent, make_env
+from bench.core.config import option_added_later
+from bench.core.envs import AlgoSpec, rl_setup
 from bench.core.policies import SB3Policy
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
@@ -44,6 +56,32 @@ class AdversarialConfig:
     gen_replay_buffer_capacity: int = 512
     n_disc_updates_per_round: int = 8
     allow_variable_horizon: bool = True
+    generator: str | None = option_added_later(None)
+    """An RL setup (`bench.core.envs.RL_SETUPS`, PPO) whose settings, env count and normalisation the generator
+    takes in place of the PPO fields above (n_envs … ent_coef, which must then stay at their defaults)."""
+
+    def __post_init__(self) -> None:
+        if self.generator is None:
+            return
+        setup = rl_setup(self.generator)
+        if setup.algo != "PPO":
+            raise ValueError(f"generator '{self.generator}' is {setup.algo}; the generator here is PPO")
+        defaults = AdversarialConfig()
+        clash = [f for f in _GENERATOR_FIELDS if getattr(self, f) != getattr(defaults, f)]
+        if clash:
+            raise ValueError(f"generator '{self.generator}' sets the generator's PPO; drop {', '.join(clash)}")
+
+    def generator_setup(self) -> AlgoSpec:
+        """The generator's PPO: the named setup, or this config's own fields (no normalisation)."""
+        if self.generator is not None:
+            return rl_setup(self.generator)
+        return AlgoSpec("PPO", self.total_timesteps, n_envs=self.n_envs, source="imitation's CartPole example",
+                        hyperparams={"n_steps": self.n_steps, "batch_size": self.batch_size,
+                                     "learning_rate": self.learning_rate, "gamma": self.gamma,
+                                     "n_epochs": self.n_epochs, "ent_coef": self.ent_coef})
+
+
+_GENERATOR_FIELDS = ("n_envs", "n_steps", "batch_size", "learning_rate", "gamma", "n_epochs", "ent_coef")
 
 
 class ImitationReward:
@@ -64,18 +102,17 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
     from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
     from imitation.util import logger as imit_logger
     from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO
 
     torch.manual_seed(seed)
-    venv = make_env(task.spec, cfg.n_envs, seed)
-    learner = PPO(
-        "MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, learning_rate=cfg.learning_rate,
-        gamma=cfg.gamma, n_epochs=cfg.n_epochs, ent_coef=cfg.ent_coef, seed=seed, device="cpu", verbose=0,
-    )
+    setup = cfg.generator_setup()
+    venv = make_env(task.spec, setup.n_envs, seed)
+    learner = build_agent(setup, venv, cfg.total_timesteps, seed, device="cpu")
     net_cls = BasicRewardNet if algorithm == "gail" else BasicShapedRewardNet
     reward_net = net_cls(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
     workdir = task.workdir / algorithm if task.workdir else None
     trainer_cls = GAIL if algorithm == "gail" else AIRL
+    if setup.normalize:
+        trainer_cls = _behind_vecnormalize(trainer_cls, gamma=setup.hyperparams.get("gamma", 0.99))
     trainer = trainer_cls(
         demonstrations=task.demos.to_trajectories(),
         demo_batch_size=min(cfg.demo_batch_size, len(task.demos)),
@@ -96,7 +133,35 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
 
     trainer.train(cfg.total_timesteps, callback=on_round)
     log.env_steps = int(learner.num_timesteps)
+    if (norm := learner.get_vec_normalize_env()) is not None:
+        norm.training = False  # the statistics stay as training left them
     return trainer
+
+
+def generator_policy(trainer) -> SB3Policy:
+    """The generator's deterministic policy on raw observations (through its VecNormalize statistics, if any)."""
+    norm = trainer.gen_algo.get_vec_normalize_env()
+    return SB3Policy(trainer.gen_algo, norm.normalize_obs if norm is not None else None)
+
+
+def _behind_vecnormalize(trainer_cls: type, gamma: float) -> type:
+    """`trainer_cls` whose generator trains behind VecNormalize, above imitation's reward wrapper (observations
+    and the discriminator reward normalised for the generator only), and whose log π(a|s) (AIRL's discriminator)
+    sees the buffer's raw observations as the generator would."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    class Normalized(trainer_cls):
+        def __init__(self, **kwargs) -> None:
+            super().__init__(**kwargs)
+            self.venv_train = VecNormalize(self.venv_wrapped, gamma=gamma)
+            self.gen_algo.set_env(self.venv_train)
+
+        def _get_log_policy_act_prob(self, obs_th: torch.Tensor, acts_th: torch.Tensor):
+            obs = self.venv_train.normalize_obs(obs_th.cpu().numpy())
+            return super()._get_log_policy_act_prob(torch.as_tensor(obs, device=obs_th.device), acts_th)
+
+    Normalized.__name__ = f"{trainer_cls.__name__}BehindVecNormalize"
+    return Normalized
 
 
 class _Adversarial:
@@ -107,7 +172,7 @@ class _Adversarial:
 
     def fit(self, task: Task, cfg: AdversarialConfig, seed: int, log: RunLog) -> Learned:
         trainer = train_adversarial(self.algorithm, task, cfg, seed, log)
-        return Learned(policy=SB3Policy(trainer.gen_algo))
+        return Learned(policy=generator_policy(trainer))
 
 
 @register

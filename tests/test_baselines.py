@@ -124,3 +124,59 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
             assert r.cost.rl.env_steps >= 1000 and d.auc_reward_expert_vs_random is None
         if r.method in ("gail", "airl", "airl-transfer"):
             assert r.cost.reward_or_policy_learning.env_steps > 0
+
+
+@pytest.mark.parametrize("name", ["gail", "airl"])
+def test_generator_named_by_an_rl_setup_trains_behind_vecnormalize_with_the_discriminator_on_raw_states(
+        tmp_path, name):
+    """`generator = "ppo-normalized"`: the generator is the RL stage's PPO (settings, 4 envs) behind VecNormalize,
+    above imitation's reward wrapper; the discriminator's buffer stays in raw states; AIRL's log π(a|s) and the
+    evaluated policy see raw observations through the generator's statistics."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from bench.core.envs import rl_setup
+    from methods.adversarial import AdversarialConfig, generator_policy, train_adversarial
+
+    spec = get_spec("Pendulum-v1")
+    demos_ = demos.collect_baseline(spec, 2, seed=0)  # any state-action pairs: the structure is what is tested
+    cfg = AdversarialConfig(generator="ppo-normalized", total_timesteps=8192, demo_batch_size=256)
+    log = RunLog()
+    trainer = train_adversarial(name, Task(spec, demos_, None, torch.device("cpu"), tmp_path), cfg, 0, log)
+    learner, setup = trainer.gen_algo, rl_setup("ppo-normalized")
+    assert log.env_steps >= 8192 and learner.n_envs == setup.n_envs == 4
+    assert (learner.n_steps, learner.batch_size, learner.n_epochs, learner.gamma, learner.gae_lambda) == (
+        2048, 64, 10, 0.99, 0.95)
+    assert learner.learning_rate == setup.hyperparams["learning_rate"]
+    norm = learner.get_vec_normalize_env()
+    assert isinstance(norm, VecNormalize) and not norm.training and norm.obs_rms.count >= 8192
+    # The generator learned from normalised observations; the discriminator's buffer holds raw ones.
+    seen = learner.rollout_buffer.observations.reshape(-1, 3)
+    assert not np.allclose(seen[:, 0] ** 2 + seen[:, 1] ** 2, 1.0, rtol=1e-3)
+    sample = trainer._gen_replay_buffer.sample(256)
+    raw, acts = np.array(sample.obs, dtype=np.float32), np.array(sample.acts, dtype=np.float32)
+    np.testing.assert_allclose(raw[:, 0] ** 2 + raw[:, 1] ** 2, 1.0, rtol=1e-5)
+    # AIRL's log π(a|s) on raw states is the policy's on their normalised form.
+    logp = trainer._get_log_policy_act_prob(torch.as_tensor(raw), torch.as_tensor(acts))
+    with torch.no_grad():
+        _, expected, _ = learner.policy.evaluate_actions(torch.as_tensor(norm.normalize_obs(raw)), torch.as_tensor(acts))
+        _, on_raw, _ = learner.policy.evaluate_actions(torch.as_tensor(raw), torch.as_tensor(acts))
+    torch.testing.assert_close(logp, expected)
+    assert not torch.allclose(logp, on_raw)
+    # The evaluated policy takes raw observations and acts as the model on normalised ones; acting moves no statistic.
+    policy, count = generator_policy(trainer), norm.obs_rms.count
+    obs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 4.0], [-1.0, 0.0, -6.0]], dtype=np.float32)
+    np.testing.assert_allclose(policy.act(obs), learner.predict(norm.normalize_obs(obs), deterministic=True)[0])
+    assert not np.allclose(learner.predict(obs, deterministic=True)[0], policy.act(obs))
+    assert norm.obs_rms.count == count
+
+
+def test_generator_setup_and_its_own_ppo_fields_do_not_mix():
+    from bench.core.errors import BenchError
+    from methods.adversarial import AdversarialConfig
+
+    with pytest.raises(BenchError, match="drop n_envs, learning_rate"):
+        build_config(AdversarialConfig, {"generator": "ppo-normalized", "n_envs": 2, "learning_rate": 1e-3}, "gail")
+    with pytest.raises(BenchError, match="unknown RL setup 'sac-magic'"):
+        build_config(AdversarialConfig, {"generator": "sac-magic"}, "gail")
+    default = AdversarialConfig().generator_setup()  # without a setup: imitation's CartPole example, as before
+    assert (default.n_envs, default.normalize, default.hyperparams["gamma"]) == (8, False, 0.95)

@@ -265,12 +265,16 @@ def test_a_record_with_a_field_nobody_reads_or_one_missing_is_named_not_read(tmp
 
 
 def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(tmp_path):
+    from bench.core.config import config_dict, load_budget
+    from bench.run.pipeline import method_config
+
+    quick = config_dict(method_config("solo-irl", load_budget("quick").for_env("CartPole-v1")))  # as records hold it
     runs = tmp_path / "runs"
     diag = {"auc_reward_expert_vs_random": 0.1, "auc_f_expert_vs_random": 0.05, "f_lift_by_dim": [0.1, 2.0, 0.0, 0.5],
             "f_std_expert_and_random": 1.0, "fake_std_over_expert_std_stage1": [1.0, 0.8, 1.0, 1.0]}
     for seed in (0, 1):  # seed 1 ran a speed option: still the faithful method
         write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / f"seed{seed}-a", "solo-irl", seed=seed,
-                     mean=400.0, diagnostics=diag, config={"method": {"amp": "bf16"}} if seed else {})
+                     mean=400.0, diagnostics=diag, config={"method": {**quick, "amp": "bf16"}} if seed else {})
     write_record(runs / "constant" / "CartPole-v1" / "quick" / "seed0-a", "constant", mean=500.0)
     write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / "seed0-b", "solo-irl", stages="reward",
                  config={"method": {"fakes": "noisy_input"}},
@@ -346,20 +350,47 @@ def test_a_run_made_before_its_budget_named_an_rl_setup_is_at_other_settings_and
 
 def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction_section_but_not_its_score(
         tmp_path):
-    from bench.core.config import load_budget
-    from bench.run.pipeline import shared_settings
+    from bench.core.config import config_dict, load_budget
+    from bench.run.pipeline import method_config, shared_settings
 
     now = shared_settings(load_budget("quick"), "Hopper-v5")
+    method = config_dict(method_config("solo-irl", load_budget("quick").for_env("Hopper-v5")))
     runs = tmp_path / "runs"
     auc = {"auc_reward_expert_vs_random": 0.11, "auc_f_expert_vs_random": 0.09}
     for seed, cfg in ((0, now), (1, {**now, "rl_timesteps": 7}), (2, {**now, "expert": "another-expert"})):
         write_record(runs / f"solo-irl/Hopper-v5/quick/seed{seed}-a", "solo-irl", "Hopper-v5", seed, 100.0 + seed,
-                     config={**cfg, "method": {}}, diagnostics=auc)
+                     config={**cfg, "method": method}, diagnostics=auc)
     text = _text(tmp_path)
     row = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
                if line.startswith("| quick | paper |"))
     # seeds 0 and 1 learned today's reward (only seed 1's RL differs); seed 2's expert is another one
     assert "r̃ 0.11, f 0.09 (n=2); score at today's RL settings 100.00 (n=1)" in row
+
+
+def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is_at_other_settings(tmp_path):
+    """quick gives GAIL on Walker2d the RL stage's PPO (`generator`) and its steps: a GAIL record made with
+    imitation's CartPole PPO for 2e5 steps leaves Table 1 and says so; a field the budget does not set (a `--set`
+    of another one) is not a change of the budget's settings."""
+    from bench.core.config import config_dict, load_budget
+    from bench.run.pipeline import method_config, shared_settings
+
+    budget = load_budget("quick").for_env("Walker2d-v5")
+    now, gail = shared_settings(budget, "Walker2d-v5"), config_dict(method_config("gail", budget))
+    assert gail["generator"] == "ppo-normalized"
+    before = {k: v for k, v in gail.items() if k != "generator"} | {"total_timesteps": 200_000}
+    runs = tmp_path / "runs"
+    write_record(runs / "gail/Walker2d-v5/quick/seed0-a", "gail", "Walker2d-v5", 0, 300.0,
+                 config={"expert": now["expert"], "method": before})
+    write_record(runs / "gail/Walker2d-v5/quick/seed1-b", "gail", "Walker2d-v5", 1, 2000.0,
+                 config={"expert": now["expert"], "method": gail | {"demo_batch_size": 512}})
+    got = collect(tmp_path)
+    assert [(r.seed, r.score) for r in got.records] == [(1, 2000.0)]
+    [(record, change)] = got.other_settings
+    assert record.seed == 0 and not change.rl_only
+    assert change.text == ("methods.gail.generator: – → ppo-normalized; "
+                           "methods.gail.total_timesteps: 200000 → 1000000")
+    listed = _text(tmp_path).split("## Records at other settings")[1].split("##")[0]
+    assert "methods.gail.generator: – → ppo-normalized" in listed and "300.00" in listed
 
 
 def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation(monkeypatch):

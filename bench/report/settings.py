@@ -1,17 +1,19 @@
 """Which finished runs were made at the settings every method of their env shares today (`SHARED_SETTINGS`: the
-expert, and the RL on learned rewards), and how the others differ. Scores made at other settings never share a
-table with today's; a learned reward's diagnostics do not depend on the RL settings, so they still count."""
+expert, and the RL on learned rewards) and at the method settings their budget gives the env today, and how the
+others differ. Scores made at other settings never share a table with today's; a learned reward's diagnostics do
+not depend on the RL settings, so they still count."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
 
-from bench.core.config import load_budget
+from bench.core.config import Budget, config_dict, load_budget
 from bench.core.errors import BenchError
 from bench.core.store import as_written
-from bench.run.pipeline import SHARED_SETTINGS, shared_settings
+from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
 from bench.run.record import RunRecord
+from methods import available
 
 
 @dataclass(frozen=True)
@@ -40,9 +42,32 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
             diffs[name] = _differences(name, ran, today)
     if "rl_algo" in diffs:
         diffs.pop("rl_hyperparams", None)  # another algorithm: its hyperparameters are its own, not a change
+    if method_diffs := _method_differences(record, budget_now(record.budget, record.protocol, record.env)):
+        diffs["method"] = method_diffs
     if not diffs:
         return None
-    return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), "expert" not in diffs)
+    return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), not diffs.keys() & {"expert", "method"})
+
+
+def _method_differences(record: RunRecord, budget: Budget) -> list[str]:
+    """`methods.<name>.<field>: the run's → today's` for each method field the budget sets for this env today
+    (e.g. quick's generator for GAIL on a continuous env) that the run ran otherwise; a field absent from an older
+    record had its default then. A sweep's own field is the sweep's, not a change."""
+    method = available().get(record.method)
+    ran = record.config.get("method")
+    if method is None or not isinstance(ran, dict):
+        return []
+    swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
+    set_today = {**budget.method_overrides(getattr(method, "config_from", record.method)),
+                 **budget.method_overrides(record.method)}.keys() - swept.keys()
+    today = config_dict(method_config(record.method, budget, swept))
+    defaults = config_dict(method.config_cls())
+    return [f"methods.{record.method}.{k}: {_text(ran.get(k, defaults[k]))} → {_text(today[k])}"
+            for k in sorted(set_today) if as_written(ran.get(k, defaults[k])) != as_written(today[k])]
+
+
+def _text(value) -> str:
+    return "–" if value is None else str(value)
 
 
 @cache
@@ -51,6 +76,12 @@ def settings_now(budget: str, protocol: str, env: str) -> dict | None:
         return shared_settings(load_budget(budget, {"protocol": protocol}), env)
     except BenchError:
         return None
+
+
+@cache
+def budget_now(budget: str, protocol: str, env: str) -> Budget:
+    """The budget as it is today for `env` (its own overrides applied); known to load (`settings_now` did)."""
+    return load_budget(budget, {"protocol": protocol}).for_env(env)
 
 
 def _differences(name: str, run, now) -> list[str]:
