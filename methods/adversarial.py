@@ -27,15 +27,19 @@ states included, then update).
 
 from __future__ import annotations
 
+import tempfile
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from bench.core.agents import build_agent, make_env
-from bench.core.config import option_added_later
+from bench.core.config import not_in_run_key, option_added_later
 from bench.core.envs import AlgoSpec, rl_setup
 from bench.core.policies import SB3Policy
+from bench.core.store import atomic_write
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 
@@ -56,6 +60,8 @@ class AdversarialConfig:
     gen_replay_buffer_capacity: int = 512
     n_disc_updates_per_round: int = 8
     allow_variable_horizon: bool = True
+    checkpoint_rounds: int = not_in_run_key(10)
+    """Save a resumable checkpoint every this many rounds (0: never); a short run never reaches one."""
     generator: str | None = option_added_later(None)
     """An RL setup (`bench.core.envs.RL_SETUPS`, PPO) whose settings, env count and normalisation the generator
     takes in place of the PPO fields above (n_envs … ent_coef, which must then stay at their defaults)."""
@@ -126,16 +132,102 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
         custom_logger=imit_logger.configure(str(workdir) if workdir else None, ["csv"]),
     )
 
-    def on_round(round_num: int) -> None:
+    rounds = cfg.total_timesteps // trainer.gen_train_timesteps  # as imitation counts them
+    ckpt = RoundCheckpoint(workdir / "checkpoint.pt" if workdir and cfg.checkpoint_rounds else None)
+    done = ckpt.restore(trainer, log)
+
+    def on_round(round_num: int) -> None:  # after the round's generator and discriminator updates
         returns = [ep["r"] for ep in learner.ep_info_buffer]  # SB3's Monitor: the env's true reward
         if returns:
             log.log(int(learner.num_timesteps), generator_true_return=float(np.mean(returns)))
+        if ckpt.path and (finished := done + round_num + 1) % cfg.checkpoint_rounds == 0 and finished < rounds:
+            ckpt.save(trainer, log, finished)
 
-    trainer.train(cfg.total_timesteps, callback=on_round)
+    if rounds > done:
+        trainer.train((rounds - done) * trainer.gen_train_timesteps, callback=on_round)
     log.env_steps = int(learner.num_timesteps)
     if (norm := learner.get_vec_normalize_env()) is not None:
         norm.training = False  # the statistics stay as training left them
     return trainer
+
+
+class RoundCheckpoint:
+    """Resumable GAIL/AIRL: after every few rounds, the generator (policy and optimiser), its VecNormalize
+    statistics, the discriminator (reward net, its RunningNorm, optimiser), the generator replay buffer, the global
+    RNGs (imitation samples its batches from numpy's and torch's) and the curves, in one file. A killed run
+    continues from the last round saved; as with RL (`bench.stages.resumable`), not bit-identical to an
+    uninterrupted one, since the envs restart from a reset. Saving draws no random numbers. Short runs (smoke)
+    are never checkpointed: rerun, they give the same result."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+
+    def save(self, trainer, log: RunLog, rounds: int) -> None:
+        assert self.path is not None
+        buffer = trainer._gen_replay_buffer._buffer
+        norm = trainer.gen_algo.get_vec_normalize_env()
+        with tempfile.TemporaryDirectory() as tmp:  # SB3 saves to a file; its bytes go into the one checkpoint
+            trainer.gen_algo.save(Path(tmp) / "generator.zip")
+            generator = (Path(tmp) / "generator.zip").read_bytes()
+        state = {
+            "rounds": rounds, "num_timesteps": int(trainer.gen_algo.num_timesteps), "wall_s": time.monotonic() - log.started,
+            "generator": torch.frombuffer(bytearray(generator), dtype=torch.uint8),
+            "normalize": _rms_state(norm) if norm is not None else {},
+            "reward_net": trainer._reward_net.state_dict(), "disc_opt": trainer._disc_opt.state_dict(),
+            "steps": torch.tensor([trainer._global_step, trainer._disc_step]),
+            # the transitions; their `infos` (Monitor dicts) are read by no discriminator and not kept
+            "buffer": {k: torch.as_tensor(v) for k, v in buffer._arrays.items() if v.dtype != object},
+            "buffer_fill": torch.tensor([buffer._idx, buffer._n_data]),
+            "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_rng_state()},
+            "curves": {k: torch.tensor(v, dtype=torch.float64) for k, v in log.curves.items()},
+        }
+        atomic_write(self.path, lambda tmp: torch.save(state, tmp))
+
+    def restore(self, trainer, log: RunLog) -> int:
+        """Rounds already done (0: no checkpoint), with every saved state put back into `trainer` and `log`."""
+        if self.path is None or not self.path.exists():
+            return 0
+        state = torch.load(self.path, weights_only=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / "generator.zip").write_bytes(state["generator"].numpy().tobytes())
+            trainer.gen_algo.set_parameters(str(Path(tmp) / "generator.zip"), exact_match=True, device="cpu")
+        trainer.gen_algo.num_timesteps = int(state["num_timesteps"])
+        if (norm := trainer.gen_algo.get_vec_normalize_env()) is not None:
+            _load_rms_state(norm, state["normalize"])
+        trainer._reward_net.load_state_dict(state["reward_net"])
+        trainer._disc_opt.load_state_dict(state["disc_opt"])
+        trainer._global_step, trainer._disc_step = (int(x) for x in state["steps"])
+        buffer = trainer._gen_replay_buffer._buffer
+        for k, v in state["buffer"].items():
+            buffer._arrays[k][...] = v.numpy()
+        for k in buffer._arrays.keys() - state["buffer"].keys():
+            buffer._arrays[k][...] = [{} for _ in range(len(buffer._arrays[k]))]
+        buffer._idx, buffer._n_data = (int(x) for x in state["buffer_fill"])
+        torch.set_rng_state(state["rng"]["torch"])
+        keys, (pos, has_gauss, cached) = state["rng"]["numpy"][0], state["rng"]["numpy"][1].tolist()
+        np.random.set_state(("MT19937", keys.numpy().astype(np.uint32), int(pos), int(has_gauss), cached))
+        log.curves.clear()
+        log.curves.update({k: [(int(step), float(v)) for step, v in points.tolist()]
+                           for k, points in state["curves"].items()})
+        log.started = time.monotonic() - float(state["wall_s"])  # the cost counts every attempt
+        return int(state["rounds"])
+
+
+def _numpy_rng_state() -> tuple[torch.Tensor, torch.Tensor]:
+    _, keys, pos, has_gauss, cached = np.random.get_state()
+    return torch.from_numpy(keys.astype(np.int64)), torch.tensor([pos, has_gauss, cached], dtype=torch.float64)
+
+
+def _rms_state(norm) -> dict[str, torch.Tensor]:
+    return {f"{name}.{part}": torch.as_tensor(np.asarray(getattr(getattr(norm, name), part), dtype=np.float64))
+            for name in ("obs_rms", "ret_rms") for part in ("mean", "var", "count")}
+
+
+def _load_rms_state(norm, state: dict[str, torch.Tensor]) -> None:
+    for key, value in state.items():
+        name, part = key.split(".")
+        rms = getattr(norm, name)
+        setattr(rms, part, value.numpy().copy() if value.ndim else float(value))
 
 
 def generator_policy(trainer) -> SB3Policy:

@@ -180,3 +180,80 @@ def test_generator_setup_and_its_own_ppo_fields_do_not_mix():
         build_config(AdversarialConfig, {"generator": "sac-magic"}, "gail")
     default = AdversarialConfig().generator_setup()  # without a setup: imitation's CartPole example, as before
     assert (default.n_envs, default.normalize, default.hyperparams["gamma"]) == (8, False, 0.95)
+
+
+class _KilledAfterRound(Exception):
+    pass
+
+
+def _adam_moments(opt: torch.optim.Optimizer) -> dict:
+    return {f"{i}.{k}": v.clone() for i, st in opt.state_dict()["state"].items() for k, v in st.items()
+            if torch.is_tensor(v)}
+
+
+@pytest.mark.parametrize("name", ["gail", "airl"])
+def test_a_killed_adversarial_run_resumes_from_its_last_round_with_every_state_restored(
+        tmp_path, cartpole_demos, monkeypatch, name):
+    """Killed after round 2 of 3 (checkpoint every round), rerun: round 3 is the only one trained again, from the
+    generator, discriminator, optimisers, replay buffer and step counters round 2 ended with."""
+    from methods import adversarial
+
+    cfg = build_config(adversarial.AdversarialConfig, {**load_budget("smoke").method_overrides(name),
+                                                       "total_timesteps": 768, "checkpoint_rounds": 1}, where=name)
+    task = Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path)
+    saved: dict = {}
+    save = adversarial.RoundCheckpoint.save
+
+    def save_then_kill(self, trainer, log, rounds):
+        save(self, trainer, log, rounds)
+        saved[rounds] = {"reward_net": {k: v.clone() for k, v in trainer._reward_net.state_dict().items()},
+                         "policy": {k: v.clone() for k, v in trainer.gen_algo.policy.state_dict().items()},
+                         "disc_opt": _adam_moments(trainer._disc_opt),
+                         "gen_opt": _adam_moments(trainer.gen_algo.policy.optimizer),
+                         "disc_step": trainer._disc_step, "steps": trainer.gen_algo.num_timesteps,
+                         "buffer": trainer._gen_replay_buffer._buffer._arrays["obs"].copy()}
+        if rounds == 2:
+            raise _KilledAfterRound
+
+    monkeypatch.setattr(adversarial.RoundCheckpoint, "save", save_then_kill)
+    with pytest.raises(_KilledAfterRound):
+        adversarial.train_adversarial(name, task, cfg, 0, RunLog())
+    assert sorted(saved) == [1, 2] and saved[2]["steps"] == 512
+
+    restored = {}
+    restore = adversarial.RoundCheckpoint.restore
+
+    def restore_and_look(self, trainer, log):
+        done = restore(self, trainer, log)
+        restored.update(done=done, reward_net={k: v.clone() for k, v in trainer._reward_net.state_dict().items()},
+                        policy={k: v.clone() for k, v in trainer.gen_algo.policy.state_dict().items()},
+                        disc_opt=_adam_moments(trainer._disc_opt),
+                        gen_opt=_adam_moments(trainer.gen_algo.policy.optimizer), disc_step=trainer._disc_step, steps=trainer.gen_algo.num_timesteps,
+                        buffer=trainer._gen_replay_buffer._buffer._arrays["obs"].copy())
+        return done
+
+    monkeypatch.setattr(adversarial.RoundCheckpoint, "restore", restore_and_look)
+    log = RunLog()
+    trainer = adversarial.train_adversarial(name, task, cfg, 0, log)
+    assert restored["done"] == 2 and restored["steps"] == 512 and restored["disc_step"] == saved[2]["disc_step"] > 0
+    for part in ("reward_net", "policy", "disc_opt", "gen_opt"):
+        assert restored[part].keys() == saved[2][part].keys() and restored[part]
+        assert all(torch.equal(restored[part][k], v) for k, v in saved[2][part].items()), part
+    np.testing.assert_array_equal(restored["buffer"], saved[2]["buffer"])
+    assert log.env_steps == trainer.gen_algo.num_timesteps == 768  # one more round, not three
+    assert trainer._disc_step == saved[2]["disc_step"] * 3 // 2
+
+
+def test_checkpointing_an_adversarial_run_changes_nothing_it_learns(tmp_path, cartpole_demos):
+    from methods import adversarial
+
+    def policy_after(checkpoint_rounds: int, where: str) -> dict:
+        cfg = build_config(adversarial.AdversarialConfig, {**load_budget("smoke").method_overrides("gail"),
+                                                           "total_timesteps": 768,
+                                                           "checkpoint_rounds": checkpoint_rounds}, where="gail")
+        task = Task(CART, cartpole_demos, None, torch.device("cpu"), tmp_path / where)
+        return adversarial.train_adversarial("gail", task, cfg, 0, RunLog()).gen_algo.policy.state_dict()
+
+    with_checkpoints, without = policy_after(1, "a"), policy_after(0, "b")
+    assert (tmp_path / "a" / "gail" / "checkpoint.pt").exists() and not list((tmp_path / "b" / "gail").glob("*.pt"))
+    assert all(torch.equal(v, without[k]) for k, v in with_checkpoints.items())
