@@ -133,7 +133,8 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
     )
 
     rounds = cfg.total_timesteps // trainer.gen_train_timesteps  # as imitation counts them
-    ckpt = RoundCheckpoint(workdir / "checkpoint.pt" if workdir and cfg.checkpoint_rounds else None)
+    ckpt = RoundCheckpoint(workdir / CHECKPOINT if workdir and cfg.checkpoint_rounds else None,
+                           rounds * trainer.gen_train_timesteps)
     done = ckpt.restore(trainer, log)
 
     def on_round(round_num: int) -> None:  # after the round's generator and discriminator updates
@@ -151,6 +152,10 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
     return trainer
 
 
+CHECKPOINT = "checkpoint.pt"
+"""In the method's workdir (`work/gail/`, `work/airl/`), beside imitation's own logs."""
+
+
 class RoundCheckpoint:
     """Resumable GAIL/AIRL: after every few rounds, the generator (policy and optimiser), its VecNormalize
     statistics, the discriminator (reward net, its RunningNorm, optimiser), the generator replay buffer, the global
@@ -159,8 +164,15 @@ class RoundCheckpoint:
     uninterrupted one, since the envs restart from a reset. Saving draws no random numbers. Short runs (smoke)
     are never checkpointed: rerun, they give the same result."""
 
-    def __init__(self, path: Path | None) -> None:
-        self.path = path
+    def __init__(self, path: Path | None, total_timesteps: int) -> None:
+        self.path, self.total = path, total_timesteps
+
+    @staticmethod
+    def progress(path: Path) -> tuple[str, int, int, float]:
+        """("round N", env steps done, env steps in all, wall s) of a file (`bench status`)."""
+        state = torch.load(path, weights_only=True)
+        return (f"round {state['rounds']}", int(state["num_timesteps"]), int(state["total_timesteps"]),
+                float(state["wall_s"]))
 
     def save(self, trainer, log: RunLog, rounds: int) -> None:
         assert self.path is not None
@@ -170,7 +182,7 @@ class RoundCheckpoint:
             trainer.gen_algo.save(Path(tmp) / "generator.zip")
             generator = (Path(tmp) / "generator.zip").read_bytes()
         state = {
-            "rounds": rounds, "num_timesteps": int(trainer.gen_algo.num_timesteps), "wall_s": time.monotonic() - log.started,
+            "rounds": rounds, "num_timesteps": int(trainer.gen_algo.num_timesteps), "total_timesteps": self.total, "wall_s": time.monotonic() - log.started,
             "generator": torch.frombuffer(bytearray(generator), dtype=torch.uint8),
             "normalize": _rms_state(norm) if norm is not None else {},
             "reward_net": trainer._reward_net.state_dict(), "disc_opt": trainer._disc_opt.state_dict(),

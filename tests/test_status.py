@@ -190,3 +190,27 @@ def test_a_run_path_parses_back_into_what_composed_it():
     assert RunPath.parse(path) == RunPath("solo-irl", "CartPole-v1", "quick", 12, "ab12cd34ef")
     with pytest.raises(ValueError, match="not a run directory"):
         RunPath.parse(Path("runs/solo-irl/CartPole-v1/quick/latest"))
+
+
+def test_status_shows_a_killed_gail_run_at_its_last_saved_round(tmp_path, monkeypatch, cartpole_demos):
+    from bench.core.config import build_config
+    from methods import adversarial
+
+    results = tmp_path / "results"
+    run = results / "runs" / "gail" / "CartPole-v1" / "smoke" / "seed0-abc"
+    cfg = build_config(adversarial.AdversarialConfig, {**load_budget("smoke").method_overrides("gail"),
+                                                       "total_timesteps": 768, "checkpoint_rounds": 1}, where="gail")
+    save = adversarial.RoundCheckpoint.save
+
+    def save_then_kill(self, trainer, log, rounds):
+        save(self, trainer, log, rounds)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(adversarial.RoundCheckpoint, "save", save_then_kill)
+    with pytest.raises(KeyboardInterrupt):
+        adversarial.train_adversarial("gail", Task(get_spec("CartPole-v1"), cartpole_demos, None,
+                                                   torch.device("cpu"), run / "work"), cfg, 0, RunLog())
+    [row] = unfinished(results)
+    assert (row.kind, row.where, row.stage, row.done, row.total) == (
+        "adversarial", str(run.relative_to(results)), "round 1", 256, 768)
+    assert row.wall_s > 0 and row.problem is None

@@ -1,7 +1,7 @@
 """`bench status`: the unfinished, resumable work under a results directory, read from its checkpoints.
 
-Expert training (experts/ENV/NAME/checkpoint/), reward learning (runs/.../work/*.pt, SOLO-IRL and LogReg-IRL) and
-RL on a learned reward (runs/.../work/rl/). Rerunning the command that started a piece of work continues it.
+Expert training (experts/ENV/NAME/checkpoint/), reward learning (runs/.../work/*.pt, SOLO-IRL and LogReg-IRL),
+GAIL/AIRL (runs/.../work/{gail,airl}/checkpoint.pt) and RL on a learned reward (runs/.../work/rl/). Rerunning the command that started a piece of work continues it.
 With `--diagnose`, a reward-learning checkpoint's networks are scored as a finished run's are (ROC-AUC of held-out
 expert vs random-policy states), so an hours-long fit shows early whether its f, and later r̃, rank states the
 right way round.
@@ -23,13 +23,14 @@ from bench.core.store import RunPath, read_json
 from bench.run.pipeline import ATTEMPTS, diagnostic_files
 from bench.stages import resumable
 from bench.stages.diagnostics import auc
+from methods.adversarial import CHECKPOINT, RoundCheckpoint
 from methods.lmdp import Checkpoint
 
 
 @dataclass(frozen=True)
 class Unfinished:
     kind: str
-    """"expert", "reward learning" or "RL"."""
+    """"expert", "reward learning", "adversarial" or "RL"."""
     where: str
     """The expert's or run's directory, relative to the results directory."""
     stage: str
@@ -62,6 +63,9 @@ def unfinished(results: Path) -> list[Unfinished]:
     for f in sorted(results.glob("runs/*/*/*/*/work/*.pt")):
         if not (f.parent.parent / "record.json").exists():
             rows.append(_read("reward learning", f.parent.parent, results, f, Checkpoint.progress))
+    for f in sorted(results.glob(f"runs/*/*/*/*/work/*/{CHECKPOINT}")):
+        if not (f.parent.parent.parent / "record.json").exists():
+            rows.append(_read("adversarial", f.parent.parent.parent, results, f, RoundCheckpoint.progress))
     for f in sorted(results.glob("runs/*/*/*/*/work/rl/progress.json")):
         rows.append(_read("RL", f.parent.parent.parent, results, f,
                           lambda p: ("RL", *resumable.progress(p.parent))))
