@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from torch import nn
-from toy_tasks import far_from_ring, ring, toy_spec
+from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
 from methods import get_method
 from methods.base import RunLog, Task
@@ -428,3 +428,77 @@ def test_a_solo_irl_checkpoint_rebuilds_f_with_the_fits_own_leaky_slope(tmp_path
     x = torch.as_tensor(far_from_ring(50, seed=2))
     f_saved = Checkpoint.networks(tmp_path / "solo_irl.pt")["f"](x)
     np.testing.assert_allclose(f_saved.numpy(), learned.reward.state_score(x.numpy()), rtol=1e-5, atol=1e-6)
+
+
+# ---- LogReg-IRL's stage loops: which parameters move, with which rate and weight decay -------------------------
+
+
+def _logreg(monkeypatch, steps: list, **cfg):
+    """Fit LogReg-IRL on a tiny chain, each optimiser step recorded as (optimiser type, weight decay per group,
+    parameters moved per group)."""
+    import methods.logreg_irl as logreg
+
+    real_descend = logreg.descend
+
+    def spy(opt, loss):
+        before = [[p.detach().clone() for p in g["params"]] for g in opt.param_groups]
+        real_descend(opt, loss)
+        moved = [sum(not torch.equal(a, p.detach()) for a, p in zip(b, g["params"], strict=True))
+                 for b, g in zip(before, opt.param_groups, strict=True)]
+        steps.append((type(opt), [g["weight_decay"] for g in opt.param_groups], moved))
+
+    monkeypatch.setattr(logreg, "descend", spy)
+    mdp = ChainLMDP()
+    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 20, 10, seed=0), mdp.sample(mdp.p_bar, 20, 10, seed=1), CPU,
+                None)
+    small = dict(hidden=16, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=5, epochs_stage2=1,
+                 steps_per_epoch_stage2=5, batch_size=32, lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
+    method = get_method("logreg-irl")
+    return method.fit(task, method.config_cls(**{**small, **cfg}), 0, RunLog()).reward
+
+
+def test_logreg_irl_defaults_are_section_4s():
+    cfg = get_method("logreg-irl").config_cls()
+    assert (cfg.weight_decay, cfg.batch_size, cfg.batching, cfg.optimizer) == (1e-3, 1024, "balanced", "adam")
+
+
+def test_logreg_irl_trains_f_then_r_and_v_each_at_its_own_rate(monkeypatch):
+    steps: list = []
+    reward = _logreg(monkeypatch, steps)
+    stage1, stage2 = steps[:5], steps[5:]
+    assert len(stage2) == 5 and all(len(moved) == 1 and moved[0] > 0 for *_, moved in stage1)
+    assert all(len(moved) == 2 and min(moved) > 0 for *_, moved in stage2)  # r̃'s group, then Ṽ's
+    assert not any(p.requires_grad for p in reward.f.parameters())  # f frozen in stage 2
+    for frozen, group in (("lr_r", 0), ("lr_v", 1)):
+        steps = []
+        _logreg(monkeypatch, steps, **{frozen: 0.0})
+        assert all(moved[group] == 0 and moved[1 - group] > 0 for *_, moved in steps[5:]), frozen
+    steps = []
+    _logreg(monkeypatch, steps, lr_f=0.0)
+    assert all(moved == [0] for *_, moved in steps[:5]) and all(min(m) > 0 for *_, m in steps[5:])
+
+
+@pytest.mark.parametrize("optimizer, cls", [("adam", torch.optim.Adam), ("adamw", torch.optim.AdamW)])
+def test_logreg_irl_weight_decay_reaches_every_optimiser_of_both_stages(monkeypatch, optimizer, cls):
+    steps: list = []
+    _logreg(monkeypatch, steps, weight_decay=0.05, optimizer=optimizer)
+    assert len(steps) == 10 and all(kind is cls and decay == [0.05] * len(decay) for kind, decay, _ in steps), steps
+
+
+def test_logreg_irl_pooled_fit_corrects_f_by_eq11_and_leaves_r_alone(monkeypatch):
+    """Pooled batching: state_score = f + log(N_baseline / N_expert), here 60 × 10 baseline against 20 × 10 expert
+    transitions (equal counts would give log 1 = 0 and hide a missing correction)."""
+    import methods.logreg_irl as logreg
+
+    mdp = ChainLMDP()
+    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 20, 10, seed=0), mdp.sample(mdp.p_bar, 60, 10, seed=1), CPU,
+                None)
+    cfg = logreg.LogRegIRLConfig(hidden=16, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=3,
+                                 epochs_stage2=1, steps_per_epoch_stage2=3, batch_size=32, batching="pooled")
+    log = RunLog()
+    reward = logreg.LogRegIRL().fit(task, cfg, 0, log).reward
+    x = np.eye(mdp.k, dtype=np.float32)
+    with torch.no_grad():
+        f = reward.f(torch.as_tensor(x)).squeeze(-1).numpy()
+    assert log.metrics["log_ratio_correction"] == pytest.approx(math.log(3))
+    np.testing.assert_allclose(reward.state_score(x), f + math.log(3), rtol=1e-5)
