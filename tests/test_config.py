@@ -89,3 +89,16 @@ def test_a_named_rl_setup_replaces_the_env_specs_rl_and_takes_only_its_own_algor
     assert rl.hyperparams["n_epochs"] == 5 and rl.hyperparams["batch_size"] == 64, "TD3's override is not PPO's"
     with pytest.raises(BenchError, match="unknown RL setup 'nope' \\(choose from ppo-normalized"):
         load_budget("quick", {"envs": {"Hopper-v5": {"rl_algo": "nope"}}})
+
+
+def test_an_override_outranks_what_the_budgets_env_table_sets_and_an_env_override_outranks_a_top_level_one():
+    """quick's Hopper-v5 table sets GAIL's steps and the RL steps; `--set methods.gail.total_timesteps=16384` must
+    reach Hopper too, not lose to the env table without a word."""
+    quick = load_budget("quick", parse_set(["methods.gail.total_timesteps=16384", "rl_timesteps=5000",
+                                            "envs.CartPole-v1.rl_timesteps=7"]))
+    hopper = quick.for_env("Hopper-v5")
+    assert hopper.method_overrides("gail")["total_timesteps"] == 16384
+    assert hopper.method_overrides("gail")["generator"] == "ppo-normalized"  # the rest of the env's table stays
+    assert hopper.rl_timesteps == 5000 and hopper.rl_algo == "ppo-normalized" and hopper.expert_seed == 1
+    assert quick.for_env("CartPole-v1").rl_timesteps == 7
+    assert load_budget("quick").for_env("Hopper-v5").method_overrides("gail")["total_timesteps"] == 1_000_000

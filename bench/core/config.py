@@ -144,12 +144,31 @@ def _budget_table() -> dict[str, Any]:
 
 
 def load_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Budget:
+    """The named budget with `overrides` (a `--config` file, `--set`s) on top. An override outranks the budget's
+    own value for every env: a top-level `methods.gail.total_timesteps` also replaces what the budget's env table
+    sets there (the user's value would otherwise lose to `envs.Hopper-v5.methods.gail` without a word), while an
+    override under `envs.<id>` is that env's and outranks a top-level one."""
     table = _budget_table()
     if name not in table:
         raise BenchError(f"unknown budget '{name}' (choose from {', '.join(table)})")
-    data = deep_merge(table[name], overrides or {})
+    own = dict(table[name])
+    top_level = {k: v for k, v in (overrides or {}).items() if k != "envs"}
+    if isinstance(own.get("envs"), Mapping):
+        own["envs"] = {env: _without(extra, top_level) for env, extra in own["envs"].items()}
+    data = deep_merge(own, overrides or {})
     data["name"] = name
     return build_config(Budget, data, where=f"budget '{name}'")
+
+
+def _without(table: Mapping[str, Any], keys: Mapping[str, Any]) -> dict[str, Any]:
+    """`table` less every leaf that `keys` also sets (nested tables are pruned leaf by leaf)."""
+    out = {}
+    for k, v in table.items():
+        if k not in keys:
+            out[k] = v
+        elif isinstance(v, Mapping) and isinstance(keys[k], Mapping):
+            out[k] = _without(v, keys[k])
+    return out
 
 
 def build_config(cls: type[C], values: Mapping[str, Any], where: str) -> C:
