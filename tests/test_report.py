@@ -407,3 +407,14 @@ def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation
     assert "| PPO, 4 envs, VecNormalize | 123,000 |" in rows["Hopper-v5"]
     assert "n_epochs=10" in rows["Hopper-v5"] and "SB3 PPO defaults" in rows["Hopper-v5"]
     assert "| PPO, 1 env | 100,000 |" in rows["CartPole-v1"] and "paper Table 3" in rows["CartPole-v1"]
+
+
+def test_pipeline_deviations_name_each_envs_own_overrides_and_a_runs_line_only_its_envs():
+    from bench.report.build import budget_deviations
+
+    [every_env] = budget_deviations(["quick"])
+    assert "on Hopper-v5: `rl_timesteps` = 1000000 (paper env spec), `rl_algo` = ppo-normalized" in every_env
+    assert "on CartPole-v1: `rl_timesteps` = 100000" in every_env and "{'CartPole-v1'" not in every_env
+    [cartpole] = budget_deviations(["quick"], "CartPole-v1")
+    assert "`rl_timesteps` = 100000" in cartpole and "ppo-normalized" not in cartpole and "on " not in cartpole
+    assert budget_deviations(["paper"], "Hopper-v5") == []

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spec as gym_spec
 
-from bench.core.config import config_dict, load_budget
+from bench.core.config import Budget, config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, get_spec
 from bench.core.errors import BenchError
 from bench.core.store import RECORD, atomic_write, versions
@@ -719,20 +719,35 @@ def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
             f"code; `attempts` in each record says which attempt): {', '.join(f'`{d}`' for d in dirty)}.", ""]
 
 
-def budget_deviations(budgets: list[str]) -> list[str]:
-    """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...)."""
-    paper = load_budget("paper")
+def budget_deviations(budgets: list[str], env: str | None = None) -> list[str]:
+    """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...): for
+    one env (its own overrides applied on both sides), or for every env, each env's own overrides listed by env
+    (a method's settings there show in its method config, not here)."""
     out = []
     for name in budgets:
         if name == "paper":
             continue
-        b = load_budget(name)
-        fields = [f.name for f in dataclasses.fields(b) if f.name not in ("name", "description", "methods")]
-        diffs = [f"`{f}` = {getattr(b, f)} (paper {getattr(paper, f) or 'env spec'})" for f in fields
-                 if getattr(b, f) != getattr(paper, f)]
-        if diffs:
-            out.append(f"- `{name}` pipeline: " + ", ".join(diffs))
+        parts = [", ".join(_pipeline_differences(load_budget(name), load_budget("paper"), env))]
+        if env is None:
+            for env_id in load_budget(name).envs:
+                if per_env := _pipeline_differences(load_budget(name), load_budget("paper"), env_id, only_env=True):
+                    parts.append(f"on {env_id}: " + ", ".join(per_env))
+        if diffs := "; ".join(p for p in parts if p):
+            out.append(f"- `{name}` pipeline: {diffs}")
     return out
+
+
+def _pipeline_differences(budget: Budget, paper: Budget, env: str | None, only_env: bool = False) -> list[str]:
+    """`field` = value (paper value) for each pipeline field that differs; `only_env`: only the fields that the
+    env's own table changes from the budget's top level."""
+    top = budget
+    if env is not None:
+        budget, paper = budget.for_env(env), paper.for_env(env)
+    fields = [f.name for f in dataclasses.fields(budget) if f.name not in ("name", "description", "methods", "envs")]
+    if only_env:
+        fields = [f for f in fields if getattr(budget, f) != getattr(top, f)]
+    return [f"`{f}` = {getattr(budget, f)} (paper {getattr(paper, f) or 'env spec'})" for f in fields
+            if getattr(budget, f) != getattr(paper, f)]
 
 
 REPORTED_BUDGETS = ("quick", "paper")

@@ -169,10 +169,11 @@ def survival_table(records: list[RunRecord], method: str, survival_control: str 
 
 def deviation_lines(runs: list[RunRecord]) -> list[str]:
     """Every deviation of each reported run from the paper: its method config against the paper's defaults, its
-    budget's pipeline fields against the paper budget's, and its protocol; runs that share all three are one line."""
+    budget's pipeline fields for its env against the paper budget's, and its protocol; runs that share all three
+    are one line."""
     groups = defaultdict(list)
     for r in runs:
-        pipeline = budget_deviations([r.budget])
+        pipeline = budget_deviations([r.budget], r.env)
         key = (r.method, r.budget, r.protocol, _config_changes(r), pipeline[0] if pipeline else "")
         groups[key].append(r)
     lines = []
