@@ -418,3 +418,22 @@ def test_pipeline_deviations_name_each_envs_own_overrides_and_a_runs_line_only_i
     [cartpole] = budget_deviations(["quick"], "CartPole-v1")
     assert "`rl_timesteps` = 100000" in cartpole and "ppo-normalized" not in cartpole and "on " not in cartpole
     assert budget_deviations(["paper"], "Hopper-v5") == []
+
+
+def test_ranks_under_both_protocols_say_which_methods_moved(tmp_path):
+    runs = tmp_path / "runs"
+    scores = {"paper": {"constant": 500.0, "solo-irl": 400.0, "bc": 300.0},
+              "fixed": {"constant": 8.0, "solo-irl": 9.0, "bc": 500.0}}
+    for protocol, by_method in scores.items():
+        cfg = {} if protocol == "paper" else {"protocol": "fixed"}
+        for m, score in {"expert": 500.0, "random": 0.0 if protocol == "paper" else 8.0, **by_method}.items():
+            for seed in (0, 1):
+                write_record(runs / m / "CartPole-v1" / "quick" / f"seed{seed}-{protocol}", m, seed=seed,
+                             mean=score + seed, protocol=protocol, config=cfg)
+    text = _text(tmp_path)
+    section = text.split("## Budget `quick`: ranks under `paper` and `fixed`")[1].split("\n## ")[0]
+    assert "CartPole-v1, 3 methods under both protocols: Spearman's ρ between the two orderings -1.00." in section
+    rows = {line.split(" | ")[0].strip("| "): line for line in section.splitlines() if line.startswith("| ")}
+    assert rows["bc"].endswith("| 0.60 (3) | 1.00 (1) | up 2 |")  # (300.5 − 0.5) / 500 under paper
+    assert rows["constant"].endswith("| 1.00 (1) | 0.00 (3) | down 2 |")
+    assert rows["solo-irl"].endswith("| 0.80 (2) | 0.00 (2) | – |")

@@ -817,7 +817,16 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
         figs = figures_section(got.records, b, results, figures)
         if figs:
             parts += ["### Figures", "", *[f"{f}\n" for f in figs]]
+    from bench.report.protocols import protocol_comparison
     from bench.report.reproduction import reproduction_section
+
+    for budget in budgets:
+        if comparison := protocol_comparison(got.records, budget):
+            parts += [f"## Budget `{budget}`: ranks under `paper` and `fixed`", "",
+                      "Per env, each method's normalised score (against that protocol's own expert and random rows) "
+                      "and its rank among the methods that ran under both protocols at today's settings (the same "
+                      "RL); a method that falls under `fixed` owed its `paper` rank to what termination pays.", "",
+                      *comparison]
 
     parts += reproduction_section(got.records, [r for r in got.reward_only if r.budget in budgets],
                                   _control("survival"),

@@ -1,0 +1,55 @@
+"""Which methods change rank between the protocols: per env, each method's normalised score and its rank among
+the methods under `paper` (episodes end when the agent fails) and under `fixed` (full horizon, no termination),
+at one budget and at the same RL (runs at other settings never reach here), with Spearman's ρ between the two
+orderings. A method that climbs under `fixed` earned its `paper` rank by something termination paid for."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.report.build import REFERENCE_ROWS, _env_order, _main_runs, _ordered
+from bench.report.stats import normalise, reference_scores, seed_means
+from bench.run.record import RunRecord
+
+PROTOCOLS = ("paper", "fixed")
+
+
+def _scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, float]:
+    """method → normalised score (mean over its seeds) on `env` under `protocol`, against that protocol's own
+    expert and random rows (the same expert; the random policy's return depends on the protocol)."""
+    recs = [r for r in records if r.protocol == protocol and r.env == env]
+    ends, _ = reference_scores(recs)
+    if env not in ends:
+        return {}
+    return {m: normalise(float(np.mean(list(by_seed.values()))), ends[env])
+            for (m, _), by_seed in seed_means(recs).items() if m not in REFERENCE_ROWS}
+
+
+def _ranks(scores: dict[str, float]) -> dict[str, int]:
+    """1 = best; ties share the better rank."""
+    return {m: 1 + sum(other > s for other in scores.values()) for m, s in scores.items()}
+
+
+def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
+    """The section's lines for `budget` (empty unless some env has three methods under both protocols)."""
+    from scipy import stats as sps
+
+    recs = _main_runs([r for r in records if r.budget == budget])
+    lines = []
+    for env in _env_order({r.env for r in recs}):
+        paper, fixed = (_scores(recs, p, env) for p in PROTOCOLS)
+        both = _ordered(paper.keys() & fixed.keys())
+        if len(both) < 3:
+            continue
+        rank_paper, rank_fixed = _ranks({m: paper[m] for m in both}), _ranks({m: fixed[m] for m in both})
+        rho = sps.spearmanr([paper[m] for m in both], [fixed[m] for m in both]).statistic
+        lines += [f"{env}, {len(both)} methods under both protocols: Spearman's ρ between the two orderings "
+                  f"{'–' if np.isnan(rho) else f'{rho:.2f}'}.", "",
+                  "| method | `paper`: normalised (rank) | `fixed`: normalised (rank) | rank change |",
+                  "|---|---|---|---|"]
+        for m in sorted(both, key=lambda m: (rank_fixed[m], rank_paper[m])):
+            change = rank_paper[m] - rank_fixed[m]
+            moved = "–" if change == 0 else (f"up {change}" if change > 0 else f"down {-change}")
+            lines.append(f"| {m} | {paper[m]:.2f} ({rank_paper[m]}) | {fixed[m]:.2f} ({rank_fixed[m]}) | {moved} |")
+        lines.append("")
+    return lines
