@@ -48,7 +48,8 @@ mutants: setup
 
 # The reward-only ablations of the reproduction (REPORT.md, "Does SOLO-IRL reproduce?"): one variant per line,
 # a method and the options it sets away from the faithful config. Each `bench run --stages reward` skips what is
-# finished, so a rerun continues. `make ablations ABLATION_SEEDS=1,2 ABLATIONS='"solo-irl"'` adds seeds.
+# finished, so a rerun continues. `make ablations ABLATION_SEEDS=1,2 ABLATIONS='"solo-irl"'` adds seeds. The noise
+# levels ask only how f ranks states, so they stop after stage 1 (epochs_stage2=0; the report shows no r̃ for them).
 ABLATION_ENVS  ?= all
 ABLATION_SEEDS ?= 0
 SOLO := methods.solo-irl
@@ -57,10 +58,10 @@ ABLATIONS ?= \
   "solo-irl --set $(SOLO).leaky_slope=0.2 --set $(SOLO).init=lecun_normal --set $(SOLO).f_dropout_in_stage2=true" \
   "solo-irl --set $(SOLO).adv_weight=0" \
   "solo-irl --set $(SOLO).reward_rule=refined" \
-  "solo-irl --set $(SOLO).noise_std=0.001" \
-  "solo-irl --set $(SOLO).noise_std=0.0316" \
-  "solo-irl --set $(SOLO).noise_std=0.1" \
-  "solo-irl --set $(SOLO).noise_std=0.3" \
+  "solo-irl --set $(SOLO).noise_std=0.001 --set $(SOLO).epochs_stage2=0" \
+  "solo-irl --set $(SOLO).noise_std=0.0316 --set $(SOLO).epochs_stage2=0" \
+  "solo-irl --set $(SOLO).noise_std=0.1 --set $(SOLO).epochs_stage2=0" \
+  "solo-irl --set $(SOLO).noise_std=0.3 --set $(SOLO).epochs_stage2=0" \
   "logreg-irl --set methods.logreg-irl.weight_decay=0" \
   "logreg-irl --set methods.logreg-irl.optimizer=adamw" \
   "solo-irl" \

@@ -160,3 +160,24 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
     (learned.dir / REWARD_FILE).unlink()
     with pytest.raises(BenchError, match="not on this machine"):
         run_on_saved_reward(learned.dir, 4096, tmp_path)
+
+
+def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_path):
+    """`epochs_stage2 = 0` (the noise-level ablations): stage 1 runs, stage 2 makes no step, and the report gives
+    the AUC of f with "–" for the untrained r̃, in the per-run table and in the ablation table."""
+    from fakes import write_record
+
+    reward, log = _solo(epochs_stage2=0)
+    assert log.curves["stage1_loss_d"] and not any(k.startswith("stage2") for k in log.curves)
+    assert np.isfinite(reward.state_score(PROBE)).all()
+    runs = tmp_path / "runs"
+    diag = {"auc_f_expert_vs_random": 0.91, "auc_reward_expert_vs_random": 0.37}
+    write_record(runs / "solo-irl/CartPole-v1/quick/seed0-a", "solo-irl", stages="reward", diagnostics=diag,
+                 config={"method": {"noise_std": 0.3, "epochs_stage2": 0}})
+    write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
+    text = (tmp_path / "REPORT.md").read_text()
+    row = next(line for line in text.split("## Reward-only runs")[1].splitlines() if "noise_std=0.3" in line)
+    assert "| 0.91 | – (stage 1 only) |" in row and "0.37" not in row
+    ablation = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
+                    if "noise_std=0.3" in line)
+    assert "0.91 / – (stage 1 only) (0)" in ablation and "0.37" not in ablation

@@ -22,6 +22,7 @@ from bench.report.build import (
     budget_deviations,
     one_record_per_run,
     run_identity,
+    stage1_only,
 )
 from bench.report.build import _fmt as _f
 from bench.report.build import _mean_of as _mean
@@ -131,8 +132,9 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
         for e in envs:
             recs = by[(m, v, e)]
             d = [r.diagnostics for r in recs]
+            r_learned = [r.diagnostics.auc_reward_expert_vs_random for r in recs if not stage1_only(r)]
             cells.append("–" if not recs else f"{_f(_mean([x.auc_f_expert_vs_random for x in d]))} / "
-                         f"{_f(_mean([x.auc_reward_expert_vs_random for x in d]))} "
+                         f"{_f(_mean(r_learned)) if r_learned else '– (stage 1 only)'} "
                          f"({', '.join(str(r.seed) for r in sorted(recs, key=lambda r: r.seed))})")
         lines.append(f"| {m} | {v} | " + " | ".join(cells) + " |")
     return lines
