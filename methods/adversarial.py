@@ -67,15 +67,22 @@ class AdversarialConfig:
     takes in place of the PPO fields above (n_envs … ent_coef, which must then stay at their defaults)."""
 
     def __post_init__(self) -> None:
-        if self.generator is None:
-            return
-        setup = rl_setup(self.generator)
-        if setup.algo != "PPO":
-            raise ValueError(f"generator '{self.generator}' is {setup.algo}; the generator here is PPO")
-        defaults = AdversarialConfig()
-        clash = [f for f in _GENERATOR_FIELDS if getattr(self, f) != getattr(defaults, f)]
-        if clash:
-            raise ValueError(f"generator '{self.generator}' sets the generator's PPO; drop {', '.join(clash)}")
+        if self.generator is not None:
+            setup = rl_setup(self.generator)
+            if setup.algo != "PPO":
+                raise ValueError(f"generator '{self.generator}' is {setup.algo}; the generator here is PPO")
+            defaults = AdversarialConfig()
+            clash = [f for f in _GENERATOR_FIELDS if getattr(self, f) != getattr(defaults, f)]
+            if clash:
+                raise ValueError(f"generator '{self.generator}' sets the generator's PPO; drop {', '.join(clash)}")
+        if self.total_timesteps < (round_steps := self.round_steps()):
+            raise ValueError(f"total_timesteps {self.total_timesteps} is less than one round of the generator "
+                             f"({round_steps} env steps: envs × rollout length), so nothing would train")
+
+    def round_steps(self) -> int:
+        """Env steps of one GAIL/AIRL round: one PPO rollout of every env."""
+        setup = self.generator_setup()
+        return setup.n_envs * int(setup.hyperparams["n_steps"])
 
     def generator_setup(self) -> AlgoSpec:
         """The generator's PPO: the named setup, or this config's own fields (no normalisation)."""
@@ -132,7 +139,7 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
         custom_logger=imit_logger.configure(str(workdir) if workdir else None, ["csv"]),
     )
 
-    rounds = cfg.total_timesteps // trainer.gen_train_timesteps  # as imitation counts them
+    rounds = cfg.total_timesteps // trainer.gen_train_timesteps  # as imitation counts them; ≥ 1 (the config)
     ckpt = RoundCheckpoint(workdir / CHECKPOINT if workdir and cfg.checkpoint_rounds else None,
                            rounds * trainer.gen_train_timesteps)
     done = ckpt.restore(trainer, log)

@@ -257,3 +257,14 @@ def test_checkpointing_an_adversarial_run_changes_nothing_it_learns(tmp_path, ca
     with_checkpoints, without = policy_after(1, "a"), policy_after(0, "b")
     assert (tmp_path / "a" / "gail" / "checkpoint.pt").exists() and not list((tmp_path / "b" / "gail").glob("*.pt"))
     assert all(torch.equal(v, without[k]) for k, v in with_checkpoints.items())
+
+
+def test_a_generator_budget_shorter_than_one_round_is_refused_in_one_line():
+    from bench.core.errors import BenchError
+    from methods.adversarial import AdversarialConfig
+
+    with pytest.raises(BenchError, match="total_timesteps 4096 is less than one round of the generator .8192"):
+        build_config(AdversarialConfig, {"generator": "ppo-normalized", "total_timesteps": 4096}, "gail")
+    with pytest.raises(BenchError, match="less than one round of the generator .256"):
+        build_config(AdversarialConfig, {"n_envs": 2, "n_steps": 128, "total_timesteps": 255}, "gail")
+    assert AdversarialConfig(n_envs=2, n_steps=128, total_timesteps=256).round_steps() == 256
