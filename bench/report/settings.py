@@ -11,7 +11,7 @@ from functools import cache
 from bench.core.config import Budget, config_dict, load_budget
 from bench.core.errors import BenchError
 from bench.core.store import as_written
-from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
+from bench.run.pipeline import SHARED_SETTINGS, budget_method_overrides, method_config, shared_settings
 from bench.run.record import RunRecord
 from methods import available
 
@@ -58,8 +58,7 @@ def _method_differences(record: RunRecord, budget: Budget) -> list[str]:
     if method is None or not isinstance(ran, dict):
         return []
     swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
-    set_today = {**budget.method_overrides(getattr(method, "config_from", record.method)),
-                 **budget.method_overrides(record.method)}.keys() - swept.keys()
+    set_today = budget_method_overrides(record.method, budget).keys() - swept.keys()
     today = config_dict(method_config(record.method, budget, swept))
     defaults = config_dict(method.config_cls())
     return [f"methods.{record.method}.{k}: {_text(ran.get(k, defaults[k]))} → {_text(today[k])}"

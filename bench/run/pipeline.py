@@ -279,10 +279,15 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
 def method_config(name: str, budget: Budget, extra: dict | None = None):
     """The method's config under a budget: paper defaults, then the budget's table for the method it derives
     from (`config_from`, for variants), then its own table, then `extra` (a sweep point)."""
+    overrides = {**budget_method_overrides(name, budget), **(extra or {})}
+    return build_config(get_method(name).config_cls, overrides, where=f"method '{name}'")
+
+
+def budget_method_overrides(name: str, budget: Budget) -> dict:
+    """The fields a budget sets for a method: its table for the method the method derives from (`config_from`, for
+    variants), then the method's own table, which wins."""
     method = get_method(name)
-    overrides = {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name),
-                 **(extra or {})}
-    return build_config(method.config_cls, overrides, where=f"method '{name}'")
+    return {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name)}
 
 
 def _protocol_key(budget: Budget) -> dict:
