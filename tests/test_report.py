@@ -6,6 +6,7 @@ from fakes import write_record
 
 from bench.report.build import (
     beyond_survival,
+    beyond_survival_table,
     build,
     collect,
     reward_quality,
@@ -222,6 +223,9 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
     write_record(tmp_path / "runs" / "solo-irl" / "Hopper-v5" / "quick" / "seed0-x", "solo-irl", "Hopper-v5",
                  eval=still)
     assert "| solo-irl | 3.00 (n=1×2) | 1000 |" in _text(tmp_path)
+    assert beyond_survival(typed("solo-irl", "Hopper-v5", protocol="fixed", eval=still)) is None  # uncounted bonus
+    assert beyond_survival_table({("solo-irl", "Hopper-v5"): [typed("solo-irl", "Hopper-v5", protocol="fixed",
+                                                                    eval=still)]}, ["Hopper-v5"]) == ""  # no header
 
 
 def test_two_records_of_one_run_count_once_the_later_one(tmp_path):

@@ -254,7 +254,7 @@ def beyond_survival_table(by: dict, envs: list[str]) -> str:
             cells += [_cell(recs, beyond_survival), length]
         if any(c != "–" for c in cells):
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return "\n".join(lines) if len(lines) > 2 else ""  # no run to show (e.g. under `fixed`): no empty table
 
 
 def _with_ci(point_low_high: np.ndarray, seeds: int) -> str:
