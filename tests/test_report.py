@@ -413,11 +413,20 @@ def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation
     assert "| PPO, 1 env | 100,000 |" in rows["CartPole-v1"] and "paper Table 3" in rows["CartPole-v1"]
 
 
-def test_pipeline_deviations_name_each_envs_own_overrides_and_a_runs_line_only_its_envs():
+def test_pipeline_deviations_name_each_envs_own_overrides_and_a_runs_line_only_its_envs(monkeypatch):
+    from bench.core import config
+    from bench.report import build
     from bench.report.build import budget_deviations
 
     [every_env] = budget_deviations(["quick"])
-    assert "on Hopper-v5: `rl_timesteps` = 1000000 (paper env spec), `rl_algo` = ppo-normalized" in every_env
+    assert "on Hopper-v5: `rl_timesteps` = 1000000 (paper: the env spec), `rl_algo` = ppo-normalized" in every_env
+    [hopper] = budget_deviations(["quick"], "Hopper-v5")
+    assert "`rl_algo` = ppo-normalized" in hopper and "rl_hyperparams" not in hopper  # TD3's, inert under PPO
+    assert "rl_hyperparams" not in budget_deviations(["quick"], "CartPole-v1")[0]  # TD3's, and CartPole runs PPO
+    tuned = config.load_budget("quick", {"rl_hyperparams": {"PPO": {"n_epochs": 4}}})
+    monkeypatch.setattr(build, "load_budget", lambda name, overrides=None: tuned if name == "quick"
+                        else config.load_budget(name, overrides))
+    assert "`rl_hyperparams` = " in budget_deviations(["quick"], "CartPole-v1")[0]  # PPO's: what CartPole runs
     assert "on CartPole-v1: `rl_timesteps` = 100000" in every_env and "{'CartPole-v1'" not in every_env
     [cartpole] = budget_deviations(["quick"], "CartPole-v1")
     assert "`rl_timesteps` = 100000" in cartpole and "ppo-normalized" not in cartpole and "on " not in cartpole

@@ -754,8 +754,15 @@ def _pipeline_differences(budget: Budget, paper: Budget, env: str | None, only_e
     fields = [f.name for f in dataclasses.fields(budget) if f.name not in ("name", "description", "methods", "envs")]
     if only_env:
         fields = [f for f in fields if getattr(budget, f) != getattr(top, f)]
-    return [f"`{f}` = {getattr(budget, f)} (paper {getattr(paper, f) or 'env spec'})" for f in fields
+    if env is not None and _used_hyperparams(budget, env) == _used_hyperparams(paper, env):
+        fields = [f for f in fields if f != "rl_hyperparams"]  # overrides of an algorithm RL does not use there
+    return [f"`{f}` = {getattr(budget, f)} (paper: {getattr(paper, f) or 'the env spec'})" for f in fields
             if getattr(budget, f) != getattr(paper, f)]
+
+
+def _used_hyperparams(budget: Budget, env: str) -> dict:
+    """The budget's hyperparameter overrides for the algorithm its RL uses on `env` (already `for_env`)."""
+    return dict(budget.rl_hyperparams.get(budget.rl_for(get_spec(env)).algo, {}))
 
 
 REPORTED_BUDGETS = ("quick", "paper")
