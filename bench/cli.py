@@ -272,6 +272,8 @@ def rl_length(
     run: Annotated[Path, typer.Argument(help="A finished run's directory (with its reward.pt).")],
     timesteps: Annotated[str, typer.Option(help="Comma-separated RL step counts, e.g. 10000,30000,100000.")],
     results: Results = Path("results"),
+    relearn: Annotated[bool, typer.Option("--relearn", help="Where reward.pt is not on this machine, learn it "
+                                          "again first (kept only if it matches the record's AUCs).")] = False,
 ) -> None:
     """RL (and evaluation) on the reward a finished run learned, for other numbers of steps, without relearning
     it: does a low score come from the reward or from RL's length? Each length is its own run, out of Table 1."""
@@ -286,7 +288,7 @@ def rl_length(
     if not (run / "record.json").exists():
         raise BenchError(f"{run} is not a finished run (no record.json)")
     for n in steps:
-        rec = run_on_saved_reward(run.resolve(), n, _writable(results).resolve())
+        rec = run_on_saved_reward(run.resolve(), n, _writable(results).resolve(), relearn=relearn)
         console.print(f"{rec.method} {rec.env} seed {rec.seed}, RL {n:,} steps on {rec.reward_from}: {rec.score:.2f}")
 
 

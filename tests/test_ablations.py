@@ -3,6 +3,8 @@ the defaults are the faithful method, and a reward-only grid stays out of Table 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -160,6 +162,41 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
     (learned.dir / REWARD_FILE).unlink()
     with pytest.raises(BenchError, match="not on this machine"):
         run_on_saved_reward(learned.dir, 4096, tmp_path)
+    assert not (learned.dir / "work").exists()
+
+
+def _weights(path) -> list[torch.Tensor]:
+    from methods.lmdp import StateReward
+
+    reward = StateReward.load(path)
+    return [t for net in (reward.f, reward.r, reward.v) for t in net.state_dict().values()]
+
+
+def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
+    """`bench rl-length --relearn`: a finished run's reward.pt (git-ignored, gone on a fresh machine) is learned again
+    from the record's config and kept only if the record's AUCs come out the same; a record it does not reproduce
+    is refused in one line and keeps no reward and no checkpoint."""
+    from bench.core.errors import BenchError
+    from bench.core.store import REWARD_FILE
+    from bench.run.pipeline import run_on_saved_reward
+
+    learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward")[0]
+    saved = _weights(learned.dir / REWARD_FILE)
+    (learned.dir / REWARD_FILE).unlink()
+    record_before = (learned.dir / "record.json").read_text()
+    rl = run_on_saved_reward(learned.dir, 1024, tmp_path, relearn=True)
+    again = _weights(learned.dir / REWARD_FILE)
+    assert len(again) == len(saved) and all(torch.equal(a, b) for a, b in zip(again, saved))  # weight for weight
+    assert (learned.dir / "record.json").read_text() == record_before and not (learned.dir / "work").exists()
+    assert rl.diagnostics.auc_reward_expert_vs_random == learned.diagnostics.auc_reward_expert_vs_random
+
+    (learned.dir / REWARD_FILE).unlink()
+    tampered = json.loads(record_before)
+    tampered["diagnostics"]["auc_f_expert_vs_random"] += 0.01  # a record the relearned reward does not match
+    (learned.dir / "record.json").write_text(json.dumps(tampered))
+    with pytest.raises(BenchError, match="not the same reward"):
+        run_on_saved_reward(learned.dir, 2048, tmp_path, relearn=True)
+    assert not (learned.dir / REWARD_FILE).exists() and not (learned.dir / "work").exists()
 
 
 def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_path):

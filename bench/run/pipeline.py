@@ -525,20 +525,48 @@ def saved_reward_dir(source: RunRecord, rl_timesteps: int, inputs: Inputs, resul
     return key_data, run_dir(results, source.method, source.env, source.budget, source.seed, config_hash(key_data))
 
 
-def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_stage: StageHook = _no_stage
-                        ) -> RunRecord:
+REPRODUCED_DIAGNOSTICS = ("auc_reward_expert_vs_random", "auc_f_expert_vs_random")
+"""What a relearned reward must match in its run's record to count as the same reward."""
+
+
+def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: StageHook = _no_stage) -> None:
+    """Learn a finished run's reward again where this machine lacks its `reward.pt` (git-ignored, so lost with the
+    machine): the record's own method config, inputs and seed, in the run's work/ (resumable). Kept only if its
+    diagnostics equal the record's (`REPRODUCED_DIAGNOSTICS`): the same reward, or none. The record is untouched."""
+    if source.config.get("demos") != inputs.demos_source:
+        raise BenchError(f"{source.dir.name} learned from {source.config.get('demos')}, the budget now gives "
+                         f"{inputs.demos_source}: its reward cannot be learned again")
+    method = get_method(source.method)
+    cfg = build_config(method.config_cls, source.config.get("method", {}), where=f"method '{source.method}'")
+    scratch = source.dir / "work" / "relearn"
+    learned, _ = _learn(Job(source.method, source.env, source.seed), inputs, results, method, cfg, scratch, on_stage)
+    found = _diagnose(learned, inputs, results, scratch, gamma=0.99).values  # the AUCs do not depend on γ
+    for name in REPRODUCED_DIAGNOSTICS:
+        was, now = getattr(source.diagnostics, name), found.get(name)
+        if was is not None and (now is None or abs(now - was) > 1e-9):
+            shutil.rmtree(source.dir / "work", ignore_errors=True)
+            raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
+                             f"not the same reward (another commit or machine?); nothing kept")
+    (scratch / REWARD_FILE).replace(source.dir / REWARD_FILE)
+    shutil.rmtree(source.dir / "work", ignore_errors=True)
+
+
+def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_stage: StageHook = _no_stage,
+                        relearn: bool = False) -> RunRecord:
     """RL and evaluation on the reward a finished run learned (its `reward.pt`), for `rl_timesteps` steps,
     without relearning it: how the score on one reward depends on RL's length. The run's record has
-    stages "rl" and names the source run (`reward_from`); it stays out of Table 1."""
+    stages "rl" and names the source run (`reward_from`); it stays out of Table 1. `relearn`: where `reward.pt`
+    is not on this machine, learn it again first (`relearn_reward`)."""
     from methods.lmdp import StateReward
 
     source = RunRecord.load(source_dir)
     reward_file = source_dir / REWARD_FILE
-    if not reward_file.exists():
-        raise BenchError(f"{reward_file} is not on this machine (git-ignored): a run of the same config "
-                         f"(`bench run --methods {source.method} --envs {source.env} --budget {source.budget} "
-                         f"--seeds {source.seed} --stages reward`) learns it again")
+    if not reward_file.exists() and not relearn:
+        raise BenchError(f"{reward_file} is not on this machine (git-ignored): `bench rl-length {source_dir} "
+                         f"--relearn …` learns it again (checked against the record's AUCs) before RL")
     inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
+    if not reward_file.exists():
+        relearn_reward(source, inputs, results, on_stage)
     key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
     # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
     inputs = dataclasses.replace(inputs, budget=dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps))
