@@ -186,7 +186,7 @@ def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
     record_before = (learned.dir / "record.json").read_text()
     rl = run_on_saved_reward(learned.dir, 1024, tmp_path, relearn=True)
     again = _weights(learned.dir / REWARD_FILE)
-    assert len(again) == len(saved) and all(torch.equal(a, b) for a, b in zip(again, saved))  # weight for weight
+    assert len(again) == len(saved) and all(torch.equal(a, b) for a, b in zip(again, saved, strict=True))
     assert (learned.dir / "record.json").read_text() == record_before and not (learned.dir / "work").exists()
     assert rl.diagnostics.auc_reward_expert_vs_random == learned.diagnostics.auc_reward_expert_vs_random
 
