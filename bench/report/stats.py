@@ -97,8 +97,10 @@ def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -
     def agg(x: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_mean(x), metrics.aggregate_iqm(x)])
 
-    np.random.seed(seed)  # rliable resamples with numpy's global RNG; its random_state does not control that
-    points, cis = rly.get_interval_estimates(scores, agg, reps=reps, random_state=np.random.RandomState(seed))
+    # rliable resamples with numpy's global RNG: its `random_state` argument changes nothing (checked: None and
+    # RandomState(0) give the same CIs after one np.random.seed), so the seed goes there and nowhere else.
+    np.random.seed(seed)
+    points, cis = rly.get_interval_estimates(scores, agg, reps=reps)
     return {m: {"mean": (points[m][0], *cis[m][:, 0]), "iqm": (points[m][1], *cis[m][:, 1])} for m in scores}
 
 
