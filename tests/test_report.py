@@ -276,9 +276,14 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
     runs = tmp_path / "runs"
     diag = {"auc_reward_expert_vs_random": 0.1, "auc_f_expert_vs_random": 0.05, "f_lift_by_dim": [0.1, 2.0, 0.0, 0.5],
             "f_std_expert_and_random": 1.0, "fake_std_over_expert_std_stage1": [1.0, 0.8, 1.0, 1.0]}
+    # seed 0's policy falls early and earns more under r̃ than the expert; seed 1's survives and earns less
+    returns = ({"discounted_return_policy": 64.0, "discounted_return_expert": 3.0, "discounted_return_random": 33.0},
+               {"discounted_return_policy": 2.0, "discounted_return_expert": 3.0, "discounted_return_random": 33.0})
+    ends = ({"lengths": [9, 11], "terminated": [True, True], "n_episodes": 2}, {"terminated": [False] * 10})
     for seed in (0, 1):  # seed 1 ran a speed option: still the faithful method
         write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / f"seed{seed}-a", "solo-irl", seed=seed,
-                     mean=400.0, diagnostics=diag, config={"method": {**quick, "amp": "bf16"}} if seed else {})
+                     mean=400.0, diagnostics={**diag, **returns[seed]}, eval=ends[seed],
+                     config={"method": {**quick, "amp": "bf16"}} if seed else {})
     write_record(runs / "constant" / "CartPole-v1" / "quick" / "seed0-a", "constant", mean=500.0)
     write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / "seed0-b", "solo-irl", stages="reward",
                  config={"method": {"fakes": "noisy_input"}},
@@ -296,6 +301,11 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
     assert "needs more than survival: 84.46" in hopper
     assert "needs real signal" in next(line for line in section.splitlines() if line.startswith("| BipedalWalker"))
     assert "fakes=noisy_input" in text.split("## Reward-only runs")[1]  # the per-run table stays
+    verdicts = {line.split(" | ")[3]: line for line in section.splitlines() if line.startswith("| quick | paper | "
+                                                                                               "CartPole-v1 |")}
+    assert "| 100% (10) | 64.00 / 3.00 / 33.00 | pays the policy more than the expert: by ending its episodes early |" \
+        in verdicts["0"]
+    assert "| 0% (500) | 2.00 / 3.00 / 33.00 | below the expert's" in verdicts["1"]
 
 
 def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_difference(tmp_path):

@@ -23,6 +23,7 @@ from bench.report.build import (
     one_record_per_run,
     run_identity,
     stage1_only,
+    terminated_fraction,
 )
 from bench.report.build import _fmt as _f
 from bench.report.build import _mean_of as _mean
@@ -79,6 +80,30 @@ def quality_table(runs: list[RunRecord], scored: set[int]) -> list[str]:
     lines = ["| budget | protocol | " + " | ".join(envs) + " |", "|---|---|" + "---|" * len(envs)]
     for b, p in rows:
         lines.append(f"| {b} | {p} | " + " | ".join(_quality_cell(by[(b, p, e)], scored) for e in envs) + " |")
+    return lines
+
+
+def rl_verdict_table(runs: list[RunRecord]) -> list[str]:
+    """Per scored run (budget, protocol, env, seed): what RL made of the learned reward — the score, how the
+    policy's episodes ended, and the γ-return of its evaluation episodes under r̃ beside a held-out expert episode's
+    and a random one's. A policy above the expert's γ-return found behaviour the reward pays more for than the
+    expert's: the reward's optimum is not the expert, whatever the score."""
+    rows = [r for r in runs if r.eval is not None and r.diagnostics.discounted_return_policy is not None
+            and r.diagnostics.discounted_return_expert is not None]
+    if not rows:
+        return []
+    lines = ["| budget | protocol | env | seed | score | policy: episodes ended early (mean length) | γ-return "
+             "under r̃: policy / expert / random | RL on r̃ |", "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r.budget, r.protocol, r.env, r.seed)):
+        d, ended = r.diagnostics, terminated_fraction(r)
+        if d.discounted_return_policy > d.discounted_return_expert:
+            verdict = ("pays the policy more than the expert: " + ("by ending its episodes early" if ended > 0.5
+                                                                      else "by other behaviour than the expert's"))
+        else:
+            verdict = "below the expert's: RL did not reach the reward's expert-level return"
+        lines.append(f"| {r.budget} | {r.protocol} | {r.env} | {r.seed} | {r.score:.2f} | {ended:.0%} "
+                     f"({np.mean(r.eval.lengths):.0f}) | {_f(d.discounted_return_policy)} / "
+                     f"{_f(d.discounted_return_expert)} / {_f(d.discounted_return_random)} | {verdict} |")
     return lines
 
 
@@ -213,6 +238,10 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
            "f between held-out expert and random-policy states (0.5 = chance, below 0.5 = inverted: random states "
            "scored above the expert's), mean over seeds, then the run's Table 1 score.", "",
            *quality_table(ours, scored), ""]
+    if verdicts := rl_verdict_table([r for r in ours if id(r) in scored]):
+        out += ["What RL made of the faithful reward, run by run: RL maximises the γ-return under r̃, so where the "
+                "policy's exceeds a held-out expert episode's, the reward's optimum is not the expert's behaviour "
+                "— a low score is then RL doing its job on a wrong reward, not RL failing.", "", *verdicts, ""]
     if info.reproduction:
         out += [info.reproduction, ""]
     if info.dispersion_metric:
