@@ -548,6 +548,8 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
             raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
                              f"not the same reward (another commit or machine?); nothing kept")
     (scratch / REWARD_FILE).replace(source.dir / REWARD_FILE)
+    if (scratch / KEPT_REWARD_FILE).exists() and not (source.dir / KEPT_REWARD_FILE).exists():
+        (scratch / KEPT_REWARD_FILE).replace(source.dir / KEPT_REWARD_FILE)  # a paper run's, made before it was kept
     shutil.rmtree(source.dir / "work", ignore_errors=True)
 
 
