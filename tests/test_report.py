@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 from fakes import record as typed
 from fakes import write_record
@@ -87,6 +88,26 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
             "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png",
             "sweep-solo-irl-CartPole-v1-smoke.png", "lifts-smoke-CartPole-v1.png"} <= figures
     assert "](figures/dynamics-smoke-CartPole-v1.png)" in text
+    # the reward map again over the range the trained policy reaches, with its states (issue: rewards off the data)
+    with np.load(solo.dir / "reward_map.npz") as z:
+        grid = {k: z[k] for k in z.files}
+    states = grid["policy_states"]
+    assert 0 < len(states) <= 2000 and states.shape[1] == 2
+    for axis, key in ((0, "x"), (1, "y")):
+        data_lo, data_hi = grid[key][0], grid[key][-1]
+        lo, hi = grid[f"policy_{key}"][0], grid[f"policy_{key}"][-1]
+        assert lo <= data_lo + 1e-6 and hi >= data_hi - 1e-6  # the data's range, widened to the policy's
+        assert lo <= np.percentile(states[:, axis], 0.5) and hi >= np.percentile(states[:, axis], 99.5)
+    assert grid["policy_reward"].shape == grid["reward"].shape
+
+
+def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):
+    from bench.core.config import load_budget
+    from bench.run.runner import run_grid
+
+    rec = run_grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward")[0]
+    with np.load(rec.dir / "reward_map.npz") as z:
+        assert "reward" in z.files and not any(k.startswith("policy_") for k in z.files)  # no policy: no RL
 
 
 def test_smoke_runs_stay_out_of_the_report_unless_asked(tmp_path):

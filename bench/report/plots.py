@@ -54,12 +54,32 @@ def state_distribution(expert: np.ndarray, baseline: np.ndarray, labels: tuple[s
 
 
 def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path: Path) -> Path:
-    """Figs. 4–5: each method's learned reward over the two dimensions at a start state."""
-    fig, axes = plt.subplots(1, len(maps), figsize=(4.6 * len(maps), 4), squeeze=False)
-    for ax, (method, grid) in zip(axes[0], maps.items(), strict=True):
+    """Figs. 4–5: each method's learned reward over the two dimensions at a start state, over the data's range;
+    where a run recorded them (`policy_*`), a second row over the range its trained policy reaches too, with the
+    policy's states drawn on it: where they leave the data's range, the reward RL followed is extrapolation."""
+    policy_row = any("policy_reward" in grid for grid in maps.values())
+    rows = 2 if policy_row else 1
+    fig, axes = plt.subplots(rows, len(maps), figsize=(4.6 * len(maps), 4 * rows), squeeze=False)
+    for col, (method, grid) in enumerate(maps.items()):
+        ax = axes[0, col]
         mesh = ax.pcolormesh(grid["x"], grid["y"], grid["reward"], shading="auto", cmap="viridis")
         fig.colorbar(mesh, ax=ax)
         ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{method}: learned reward")
+        if not policy_row:
+            continue
+        ax = axes[1, col]
+        if "policy_reward" not in grid:
+            ax.set_axis_off()
+            continue
+        mesh = ax.pcolormesh(grid["policy_x"], grid["policy_y"], grid["policy_reward"], shading="auto",
+                             cmap="viridis")
+        fig.colorbar(mesh, ax=ax)
+        ax.scatter(grid["policy_states"][:, 0], grid["policy_states"][:, 1], s=2, c="white", alpha=0.5,
+                   label="trained policy's states")
+        ax.add_patch(plt.Rectangle((grid["x"][0], grid["y"][0]), grid["x"][-1] - grid["x"][0],
+                                   grid["y"][-1] - grid["y"][0], fill=False, ec="red", lw=1, label="data's range"))
+        ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{method}: over its policy's range")
+        ax.legend(loc="upper right", fontsize=7, markerscale=4)
     fig.suptitle(title)
     return _save(fig, path)
 

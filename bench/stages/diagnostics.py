@@ -43,12 +43,14 @@ def _correlations(model, sets: list[Demonstrations]) -> dict:
             "spearman_true_reward": float(stats.spearmanr(learned, true).statistic)}
 
 
-def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, states: np.ndarray, n: int = 41) -> dict:
+def reward_map(model, spec: EnvSpec, start: np.ndarray, expert: Policy, *state_sets: np.ndarray, n: int = 41
+               ) -> dict:
     """The learned reward over a grid of the env's two map dimensions, all others fixed at a start state
-    (the paper's Figs. 4–5); actions, where the reward needs them, are the expert's at each grid state."""
+    (the paper's Figs. 4–5); actions, where the reward needs them, are the expert's at each grid state. The grid
+    covers the 0.5–99.5 percentile box of each set of states (the union of the boxes, padded by 10%)."""
     i, j = spec.map_dims
-    lo = np.percentile(states[:, [i, j]], 0.5, axis=0)
-    hi = np.percentile(states[:, [i, j]], 99.5, axis=0)
+    lo = np.min([np.percentile(s[:, [i, j]], 0.5, axis=0) for s in state_sets], axis=0)
+    hi = np.max([np.percentile(s[:, [i, j]], 99.5, axis=0) for s in state_sets], axis=0)
     pad = 0.1 * np.maximum(hi - lo, 1e-3)
     xs, ys = np.linspace(lo[0] - pad[0], hi[0] + pad[0], n), np.linspace(lo[1] - pad[1], hi[1] + pad[1], n)
     grid = np.tile(start.astype(np.float32), (n * n, 1))

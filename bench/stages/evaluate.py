@@ -28,6 +28,8 @@ class EvalResult:
     seeds: tuple[int, ...]
     terminated: np.ndarray
     learned_returns: np.ndarray | None = None
+    visited: np.ndarray | None = None
+    """Every state the policy's episodes visited, where a learned reward was given (its map's range; not recorded)."""
 
     @property
     def mean(self) -> float:
@@ -69,4 +71,5 @@ def evaluate(
         seeds=tuple(seeds),
         terminated=np.array([e.terminated for e in episodes]),
         learned_returns=learned,
+        visited=np.concatenate([np.array(e.obs) for e in episodes]) if reward is not None else None,
     )
