@@ -181,6 +181,17 @@ def test_each_stage_trains_only_its_own_networks(monkeypatch):
     assert not any(p.requires_grad for p in reward.f.parameters())
 
 
+def test_both_stages_log_every_log_every_steps_and_their_last_step(monkeypatch):
+    """The curves Figs 6–7 draw: a point at step 0, every `log_every` steps and at each stage's last step."""
+    _, log = _solo(monkeypatch, {}, log_every=7)
+    for name in ("stage1_d_true", "stage1_loss_g", "stage2_d_fake", "stage2_rec"):
+        assert [step for step, _ in log.curves[name]] == [0, 7, 14, 21, 28, 29], name
+    logreg_log = RunLog()
+    _logreg(monkeypatch, [], log_every=3, run_log=logreg_log)
+    stage_curves = {name: [step for step, _ in points] for name, points in logreg_log.curves.items()}
+    assert stage_curves and all(steps == [0, 3, 4] for steps in stage_curves.values()), stage_curves
+
+
 def test_each_learning_rate_reaches_its_own_optimiser(monkeypatch):
     """lr 0 for one network group freezes exactly that group (Table 4's rates are per network)."""
     for frozen, index in (("lr_f", 0), ("lr_gen", 1)):
@@ -433,7 +444,7 @@ def test_a_solo_irl_checkpoint_rebuilds_f_with_the_fits_own_leaky_slope(tmp_path
 # ---- LogReg-IRL's stage loops: which parameters move, with which rate and weight decay -------------------------
 
 
-def _logreg(monkeypatch, steps: list, **cfg):
+def _logreg(monkeypatch, steps: list, run_log: RunLog | None = None, **cfg):
     """Fit LogReg-IRL on a tiny chain, each optimiser step recorded as (optimiser type, weight decay per group,
     parameters moved per group)."""
     import methods.logreg_irl as logreg
@@ -454,7 +465,7 @@ def _logreg(monkeypatch, steps: list, **cfg):
     small = dict(hidden=16, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=5, epochs_stage2=1,
                  steps_per_epoch_stage2=5, batch_size=32, lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
     method = get_method("logreg-irl")
-    return method.fit(task, method.config_cls(**{**small, **cfg}), 0, RunLog()).reward
+    return method.fit(task, method.config_cls(**{**small, **cfg}), 0, run_log or RunLog()).reward
 
 
 def test_logreg_irl_defaults_are_section_4s():
