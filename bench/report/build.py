@@ -205,9 +205,21 @@ def table1(records: list[RunRecord], budget: str) -> str:
     survival = [f"{e}: {_cell(by[(survival_control, e)])}" for e in envs
                 if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
     if survival and fixed:
+        from bench.report.stats import normalise, reference_scores
+
+        ends, _ = reference_scores(recs)
+
+        def verdict(e: str) -> str:
+            if e not in ends:
+                return ""
+            score = float(np.mean([r.eval.mean for r in by[(survival_control, e)]]))
+            value = normalise(score, ends[e])
+            return f", normalised {value:.2f}: " + ("holds" if value <= CONTROL_CEILING else "FAILS")
+
+        survival = [f"{e}: {_cell(by[(survival_control, e)])}{verdict(e)}" for e in envs if by[(survival_control, e)]]
         lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
                       "episode ends early: a reward that ranks no state above another gives RL nothing to learn, so "
-                      "this row at or below Random (normalised ≤ 0.15) is the protocol's acceptance test: "
+                      f"this row near Random (normalised ≤ {CONTROL_CEILING}) is the protocol's acceptance test: "
                       + "; ".join(survival) + "."]
     elif survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
@@ -223,6 +235,10 @@ def table1(records: list[RunRecord], budget: str) -> str:
                       "control cost), mean ± std over seeds as above. A score near the episode length with ~0 here "
                       "is a policy that stands still until the time limit.", "", beyond]
     return "\n".join(lines)
+
+
+CONTROL_CEILING = 0.15
+"""The most the survival control may score, normalised, under a protocol where survival pays nothing."""
 
 
 def beyond_survival(record: RunRecord) -> float | None:
