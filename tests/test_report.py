@@ -278,6 +278,18 @@ def test_runs_from_a_dirty_tree_are_named(tmp_path):
     assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line
 
 
+def test_runs_resumed_on_another_kind_of_machine_are_named(tmp_path):
+    def attempts(*cpus):
+        return [{"git_commit": "0" * 40, "git_dirty": False, "started_at": f"2026-12-1{i}T00:00:00+00:00",
+                 **({"cpu": cpu} if cpu else {})} for i, cpu in enumerate(cpus)]
+
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, attempts=attempts("AMD EPYC, AVX512", "AMD EPYC, AVX2"))
+    _record(tmp_path, "bc", "CartPole-v1", 1, 480.0, attempts=attempts("AMD EPYC, AVX2", "AMD EPYC, AVX2"))
+    _record(tmp_path, "bc", "CartPole-v1", 2, 480.0, attempts=attempts(None, "AMD EPYC, AVX2"))  # before it was logged
+    line = next(line for line in _text(tmp_path).splitlines() if "another kind of machine" in line)
+    assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line and "seed2-x" not in line
+
+
 def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):
     import dataclasses
 

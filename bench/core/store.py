@@ -3,6 +3,7 @@ file or the new one, never half of one; a run counts as finished only when its r
 
 from __future__ import annotations
 
+
 import fcntl
 import hashlib
 import json
@@ -145,7 +146,25 @@ def attempt() -> dict[str, Any]:
     commit and dirty flag are read once per process, at its first attempt: the code a process runs is what it
     imported then, whatever is edited in the tree while it runs."""
     commit, dirty = _code_provenance()
-    return {"git_commit": commit, "git_dirty": dirty, "started_at": utc_now()}
+    return {"git_commit": commit, "git_dirty": dirty, "started_at": utc_now(), "cpu": cpu_name()}
+
+
+@cache
+def cpu_name() -> str:
+    """The CPU an attempt ran on and the vector kernels torch picks there ("AMD EPYC, AVX2"): the same code and
+    seed reproduce a run bit for bit on one kind of machine, not across kinds (float kernels differ), so a run
+    resumed on another machine learns another, equally valid, network."""
+    import platform
+
+    import torch
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            model = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), model)
+    except OSError:
+        pass
+    return f"{model}, {torch.backends.cpu.get_cpu_capability()}"
 
 
 def run_dir(results: Path, method: str, env_id: str, budget: str, seed: int, cfg_hash: str) -> Path:

@@ -743,6 +743,18 @@ def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
             f"code; `attempts` in each record says which attempt): {', '.join(f'`{d}`' for d in dirty)}.", ""]
 
 
+def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
+    """Runs whose attempts ran on more than one kind of CPU (`Attempt.cpu`): resumed elsewhere, such a run is not
+    bit-identical to an uninterrupted one (float kernels differ between machines), only equally valid."""
+    mixed = sorted(str(r.dir.relative_to(results)) for r in records
+                   if len({a.cpu for a in r.attempts if a.cpu is not None}) > 1)
+    if not mixed:
+        return []
+    return ["**Runs resumed on another kind of machine** (a seed reproduces a run bit for bit on one kind of CPU, "
+            "not across kinds; `attempts` in each record names each attempt's CPU): "
+            f"{', '.join(f'`{d}`' for d in mixed)}.", ""]
+
+
 def budget_deviations(budgets: list[str], env: str | None = None) -> list[str]:
     """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...): for
     one env (its own overrides applied on both sides), or for every env, each env's own overrides listed by env
@@ -876,6 +888,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
               *(deviations(got.records) or ["- none"]), "",
               *dirty_runs(got.records, results),
+              *mixed_machine_runs([*got.records, *got.reward_only, *got.on_saved_reward], results),
               *ambiguities(),
               "RL on learned rewards (and on the env's reward, the `env-reward` row), by budget and env: the paper's "
               "PPO/TD3 settings (Tables 2–3) unless a budget names another setup (`rl_algo`) or overrides steps or "

@@ -116,6 +116,8 @@ class Attempt(_Part):
     git_dirty: bool
     started_at: str
     protocol: str | None = None
+    cpu: str | None = None
+    """The machine (`bench.core.store.cpu_name`); None for attempts made before it was logged."""
 
 
 class RunRecord(_Part):
