@@ -3,7 +3,6 @@ file or the new one, never half of one; a run counts as finished only when its r
 
 from __future__ import annotations
 
-
 import fcntl
 import hashlib
 import json
