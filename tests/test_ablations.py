@@ -193,8 +193,9 @@ def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
     (learned.dir / REWARD_FILE).unlink()
     tampered = json.loads(record_before)
     tampered["diagnostics"]["auc_f_expert_vs_random"] += 0.01  # a record the relearned reward does not match
+    tampered["attempts"][0]["cpu"] = "another CPU, AVX512"
     (learned.dir / "record.json").write_text(json.dumps(tampered))
-    with pytest.raises(BenchError, match="not the same reward"):
+    with pytest.raises(BenchError, match="not the same reward .it was learned on another CPU, AVX512, this is "):
         run_on_saved_reward(learned.dir, 2048, tmp_path, relearn=True)
     assert not (learned.dir / REWARD_FILE).exists() and not (learned.dir / "work").exists()
 

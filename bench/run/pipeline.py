@@ -34,6 +34,7 @@ from bench.core.store import (
     as_written,
     attempt,
     config_hash,
+    cpu_name,
     locked,
     read_json,
     run_dir,
@@ -568,8 +569,11 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
         was, now = getattr(source.diagnostics, name), found.get(name)
         if was is not None and (now is None or abs(now - was) > 1e-9):
             shutil.rmtree(source.dir / "work", ignore_errors=True)
+            machines = sorted({a.cpu for a in source.attempts if a.cpu is not None})
+            where = (f"it was learned on {', '.join(machines)}, this is {cpu_name()}" if machines
+                     and machines != [cpu_name()] else "another commit or machine?")
             raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
-                             f"not the same reward (another commit or machine?); nothing kept")
+                             f"not the same reward ({where}); nothing kept")
     (scratch / REWARD_FILE).replace(source.dir / REWARD_FILE)
     if (scratch / KEPT_REWARD_FILE).exists() and not (source.dir / KEPT_REWARD_FILE).exists():
         (scratch / KEPT_REWARD_FILE).replace(source.dir / KEPT_REWARD_FILE)  # a paper run's, made before it was kept
