@@ -8,7 +8,7 @@ SEEDS  ?= 0
 PROTOCOL ?= paper
 export BENCH_THREADS ?= 0
 
-.PHONY: setup bench test test-fast mutants ablations smoke report lint clean
+.PHONY: setup bench test test-fast mutants keep-mutants ablations smoke report lint clean
 
 setup: $(STAMP)
 
@@ -38,13 +38,22 @@ test-fast: setup
 # Mutation testing ([tool.mutmut] in pyproject.toml names the files and the tests); prints the killed share and
 # the surviving mutants. Long: hours on 2 cores for the whole set; `make mutants MUTANTS='bench.report.stats*'` for one
 # module.
+# mutmut's per-mutant results (mutants/**/*.meta) are committed under results/mutants/ so that a run on a fresh
+# machine continues where the last one stopped: mutmut keeps a mutant's result while its function is unchanged.
 MUTANTS ?=
+MUTANT_RESULTS := results/mutants
 mutants: setup
+	@test ! -d $(MUTANT_RESULTS) || (cd $(MUTANT_RESULTS) && for f in $$(find . -name '*.meta'); do \
+	  test -f ../../mutants/$$f || install -D -m 644 $$f ../../mutants/$$f; done)
 	BENCH_THREADS=1 $(BIN)/mutmut run --max-children 2 $(MUTANTS) || true
+	$(MAKE) --no-print-directory keep-mutants
 	$(BIN)/mutmut results --all true | awk -F': ' '/: /{n[$$NF]++} END{for (s in n) print s, n[s]; \
 	  t = 0; for (s in n) if (s != "not checked") t += n[s]; \
 	  if (t) printf "killed %d of %d checked (%.1f%%; no tests and timeouts count as survivors)\n", n["killed"], t, 100 * n["killed"] / t}'
 	$(BIN)/mutmut results
+
+keep-mutants:
+	cd mutants && for f in $$(find . -name '*.meta'); do install -D -m 644 $$f ../$(MUTANT_RESULTS)/$$f; done
 
 # The reward-only ablations of the reproduction (REPORT.md, "Does SOLO-IRL reproduce?"): one variant per line,
 # a method and the options it sets away from the faithful config. Each `bench run --stages reward` skips what is
