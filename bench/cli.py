@@ -432,13 +432,17 @@ def perf(
     hidden: Annotated[int, typer.Option(help="Network width (Table 4: 1024).")] = 1024,
     batch: Annotated[int, typer.Option(help="Batch size (Table 4: 1024).")] = 1024,
     steps: Annotated[int, typer.Option(help="Timed training steps per stage.")] = 10,
+    peak_size: Annotated[int, typer.Option(help="n of the n×n matmuls that measure the peak (bf16 is emulated, "
+                                                "and slow, on a CPU without bf16 instructions).")] = 2048,
 ) -> None:
     """SOLO-IRL's (or LogReg-IRL's) training FLOP/s against this machine's matmul peak, fp32 and bf16, in one run."""
     from bench import perf as perf_mod
 
     if method not in perf_mod.METHODS:
         raise BenchError(f"perf measures {' or '.join(perf_mod.METHODS)}, not '{method}'")
-    res = perf_mod.run(method=method, hidden=hidden, batch=batch, steps=steps)
+    if peak_size < 1:
+        raise BenchError(f"--peak-size must be a positive matrix size, got {peak_size}")
+    res = perf_mod.run(method=method, hidden=hidden, batch=batch, steps=steps, peak_size=peak_size)
     console.print(f"device {res['device']}, {res['threads']} threads; |S| = {res['obs_dim']}, width {hidden}, "
                   f"batch {batch}")
     table = Table("", "matmul peak", f"{method} step", "achieved", "÷ own peak", "÷ bf16 peak")

@@ -139,14 +139,14 @@ def _config(method: str, hidden: int, batch: int):
 
 
 def run(method: str = "solo-irl", obs_dim: int = 24, hidden: int = 1024, batch: int = 1024, steps: int = 10,
-        agreement_steps: int = 200, device: torch.device | None = None) -> dict:
+        agreement_steps: int = 200, device: torch.device | None = None, peak_size: int = 2048) -> dict:
     device = device or pick_device()
     task = _synthetic_task(obs_dim, 20_000, device)
     base = _config(method, hidden, batch)
     out: dict = {"method": method, "device": str(device), "threads": torch.get_num_threads(), "obs_dim": obs_dim,
                  "hidden": hidden, "batch": batch}
     for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
-        out[f"peak_{name}"] = matmul_peak(dtype, device)
+        out[f"peak_{name}"] = matmul_peak(dtype, device, n=peak_size)
     for name, (amp, _, _) in VARIANTS.items():
         tp = throughput(task, method, variant(base, name), steps)
         out[f"step_{name}"] = {"flops_per_step": tp.flops_per_step, "seconds_per_step": tp.seconds_per_step,

@@ -183,10 +183,15 @@ def test_smoke_run_end_to_end_and_deterministic(tmp_path):
 @pytest.mark.parametrize("method", ["solo-irl", "logreg-irl"])
 def test_perf_prints_every_variant_against_the_peak(method):
     out = runner.invoke(app, ["--threads", "1", "perf", "--method", method, "--hidden", "32", "--batch", "32",
-                              "--steps", "3"])
+                              "--steps", "3", "--peak-size", "128"])  # a small peak: bf16 is emulated on AVX2
     assert out.exit_code == 0, out.output
     for name in ("fp32", "bf16", "bf16+bits16", "bf16+bits16+fused", "÷ bf16 peak", "fp32 seed 1", f"{method} step"):
         assert name in out.output
+
+
+def test_perf_refuses_a_peak_size_that_is_no_matrix():
+    out = runner.invoke(app, ["perf", "--peak-size", "0"])
+    assert out.exit_code == 2 and "--peak-size must be a positive matrix size" in out.stderr
 
 
 def test_perf_refuses_a_method_it_does_not_measure():
