@@ -44,7 +44,15 @@ def _faults_per_step(mode: str) -> float:
     return _run(_FAULTS_PER_STEP, mode)[0]
 
 
+def _bf16_is_emulated() -> bool:
+    import torch
+
+    return torch.backends.cpu.get_cpu_capability() in ("DEFAULT", "AVX2")
+
+
 @pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc only")
+@pytest.mark.skipif(_bf16_is_emulated(), reason="bf16 is emulated on this CPU: a step takes seconds, its allocations "
+                    "differ, and the default's faults vary from 0 to thousands between runs (seen on AVX2)")
 def test_paper_size_steps_reuse_freed_activations():
     default, kept = _faults_per_step("default"), _faults_per_step("keep")
     assert kept < default / 10, (default, kept)
