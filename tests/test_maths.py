@@ -192,6 +192,22 @@ def test_both_stages_log_every_log_every_steps_and_their_last_step(monkeypatch):
     assert stage_curves and all(steps == [0, 3, 4] for steps in stage_curves.values()), stage_curves
 
 
+def test_the_init_option_reaches_all_three_generators(monkeypatch):
+    """`init = "lecun_normal"` (the Chainer-style ablation) builds R1, R2 and R3 with it, not only the discriminators."""
+    import methods.solo_irl as solo
+
+    inits = []
+    real = solo.encoder_decoder
+
+    def spy(*args, **kwargs):
+        inits.append(args[4] if len(args) > 4 else kwargs.get("init"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(solo, "encoder_decoder", spy)
+    _solo(monkeypatch, {}, init="lecun_normal", steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    assert inits == ["lecun_normal"] * 3
+
+
 def test_each_learning_rate_reaches_its_own_optimiser(monkeypatch):
     """lr 0 for one network group freezes exactly that group (Table 4's rates are per network)."""
     for frozen, index in (("lr_f", 0), ("lr_gen", 1)):
