@@ -202,21 +202,20 @@ def table1(records: list[RunRecord], budget: str) -> str:
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     fixed = any(r.protocol == "fixed" for r in recs)
     survival_control, ceiling_control = _control("survival"), _control("ceiling")
-    survival = [f"{e}: {_cell(by[(survival_control, e)])}" for e in envs
+    from bench.report.stats import normalise, reference_scores
+
+    ends, _ = reference_scores(recs) if fixed else ({}, {})
+
+    def verdict(e: str) -> str:
+        """Under `fixed`, the control's normalised score against the acceptance ceiling."""
+        if e not in ends:
+            return ""
+        value = normalise(float(np.mean([r.eval.mean for r in by[(survival_control, e)]])), ends[e])
+        return f", normalised {value:.2f}: " + ("holds" if value <= CONTROL_CEILING else "FAILS")
+
+    survival = [f"{e}: {_cell(by[(survival_control, e)])}{verdict(e)}" for e in envs
                 if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
     if survival and fixed:
-        from bench.report.stats import normalise, reference_scores
-
-        ends, _ = reference_scores(recs)
-
-        def verdict(e: str) -> str:
-            if e not in ends:
-                return ""
-            score = float(np.mean([r.eval.mean for r in by[(survival_control, e)]]))
-            value = normalise(score, ends[e])
-            return f", normalised {value:.2f}: " + ("holds" if value <= CONTROL_CEILING else "FAILS")
-
-        survival = [f"{e}: {_cell(by[(survival_control, e)])}{verdict(e)}" for e in envs if by[(survival_control, e)]]
         lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
                       "episode ends early: a reward that ranks no state above another gives RL nothing to learn, so "
                       f"this row near Random (normalised ≤ {CONTROL_CEILING}) is the protocol's acceptance test: "

@@ -391,9 +391,9 @@ class Diagnosis:
     reward: AsTrained | None = None
     values: dict = field(default_factory=dict)
     baseline_source: str | None = None
-    map_start: np.ndarray | None = None
-    """The start state the reward map fixes every other dimension at, and the states (held-out expert and
-    baseline) whose range it covers."""
+    reward_map: dict | None = None
+    """What reward_map.npz holds (the map over the data's range, its start state included), and the states
+    (held-out expert and baseline) whose range it covers."""
     map_states: np.ndarray | None = None
 
 
@@ -441,8 +441,9 @@ def _diagnose(learned: Learned, inputs: Inputs, results: Path, out: Path, gamma:
                                 gamma=gamma)
     start = held_out.obs[0]  # an initial state the methods never saw
     data = np.concatenate([held_out.obs, base.obs])
-    write_npz(out / "reward_map.npz", reward_map(reward, inputs.spec, start, inputs.expert, data))
-    return Diagnosis(reward, values, str(baseline_path(inputs, results).relative_to(results)), start, data)
+    grid = reward_map(reward, inputs.spec, start, inputs.expert, data)
+    write_npz(out / "reward_map.npz", grid)
+    return Diagnosis(reward, values, str(baseline_path(inputs, results).relative_to(results)), grid, data)
 
 
 POLICY_MAP_POINTS = 2000
@@ -453,13 +454,11 @@ def _map_policy_range(diagnosis: Diagnosis, inputs: Inputs, visited: np.ndarray,
     """The reward map again over the range the trained policy reaches as well as the data's (a policy can leave
     every demonstration behind, and there the learned reward is extrapolation), with the policy's states in the
     map's two dimensions, as `policy_*` keys of reward_map.npz."""
-    grid = reward_map(diagnosis.reward, inputs.spec, diagnosis.map_start, inputs.expert, diagnosis.map_states, visited)
+    data_map = diagnosis.reward_map
+    grid = reward_map(diagnosis.reward, inputs.spec, data_map["start"], inputs.expert, diagnosis.map_states, visited)
     keep = np.linspace(0, len(visited) - 1, min(len(visited), POLICY_MAP_POINTS)).astype(int)
-    with np.load(out / "reward_map.npz", allow_pickle=False) as z:
-        maps = {k: z[k] for k in z.files}
-    maps |= {f"policy_{k}": grid[k] for k in ("x", "y", "reward")}
-    maps["policy_states"] = visited[keep][:, list(inputs.spec.map_dims)]
-    write_npz(out / "reward_map.npz", maps)
+    write_npz(out / "reward_map.npz", {**data_map, **{f"policy_{k}": grid[k] for k in ("x", "y", "reward")},
+                                       "policy_states": visited[keep][:, list(inputs.spec.map_dims)]})
 
 
 def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_stage: StageHook) -> Trained:
@@ -496,7 +495,7 @@ def _run(
     on_stage(f"{job.method}: evaluation", None, 0)
     result = evaluate(trained.policy, inputs.spec, config["eval_episodes"], job.seed, reward=diagnosis.reward,
                       gamma=gamma)
-    if result.visited is not None and diagnosis.map_states is not None:
+    if result.visited is not None and diagnosis.reward_map is not None:
         _map_policy_range(diagnosis, inputs, result.visited, out)
     return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep, trained, result,
                    eval_wall_s=time.monotonic() - t0, reward_from=reward_from)
