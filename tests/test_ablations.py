@@ -218,4 +218,23 @@ def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_
     assert "| 0.91 | – (stage 1 only) |" in row and "0.37" not in row
     ablation = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
                     if "noise_std=0.3" in line)
-    assert "0.91 / – (stage 1 only) (0)" in ablation and "0.37" not in ablation
+    assert "0.91 / – (stage 1 only) / – (0)" in ablation and "0.37" not in ablation
+
+
+def test_the_ablation_table_gives_the_fakes_std_ratio_where_fs_lift_is_largest(tmp_path):
+    """Issue 33's third number: per run, the fakes' std ÷ the expert's in the dimension where |f's lift| is
+    largest (a negative lift counts by its size), averaged over seeds; not the mean over dims, not dim 0."""
+    from fakes import write_record
+
+    runs = tmp_path / "runs"
+    for seed, lifts, ratios in ((0, [0.1, -0.9, 0.3], [0.5, 0.80, 0.7]),    # dim 1 by |lift|
+                                (1, [0.1, 0.2, 0.6], [0.5, 0.99, 0.90])):  # dim 2
+        diag = {"auc_f_expert_vs_random": 0.2, "auc_reward_expert_vs_random": 0.3, "f_lift_by_dim": lifts,
+                "f_std_expert_and_random": 2.0, "fake_std_over_expert_std_stage1": ratios}
+        write_record(runs / f"solo-irl/CartPole-v1/quick/seed{seed}-a", "solo-irl", seed=seed, stages="reward",
+                     diagnostics=diag, config={"method": {"noise_std": 0.3}})
+    write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
+    section = (tmp_path / "REPORT.md").read_text().split("## Does solo-irl reproduce?")[1]
+    assert "fake÷expert std at f's top dim" in section
+    row = next(line for line in section.splitlines() if "noise_std=0.3" in line and line.startswith("| solo-irl"))
+    assert "0.20 / 0.30 / 0.85 (0, 1)" in row  # (0.80 + 0.90) / 2

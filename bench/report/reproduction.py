@@ -111,6 +111,27 @@ UNDER_DISPERSED = 0.95
 """A fake std ÷ expert std below this counts as under-dispersed (5% less spread than the expert's states)."""
 
 
+def _lifts(record: RunRecord) -> np.ndarray:
+    """f's lift per state dimension in units of f's std over expert and random states."""
+    d = record.diagnostics
+    return np.asarray(d.f_lift_by_dim) / d.f_std_expert_and_random
+
+
+def _ratios(record: RunRecord, metric: str) -> np.ndarray:
+    """The fakes' std ÷ the expert's per dimension (NaN where a dimension has no spread to compare)."""
+    return np.array([np.nan if v is None else v for v in record.diagnostics.metric(metric)], dtype=float)
+
+
+def top_lift_ratio(record: RunRecord, metric: str | None) -> float | None:
+    """The fakes' std ÷ the expert's in the dimension where f's lift is largest: below 1 there, f's ranking is
+    what under-dispersed fakes teach it; None where the record lacks either."""
+    d = record.diagnostics
+    if not (metric and d.f_lift_by_dim and d.f_std_expert_and_random and d.metric(metric)):
+        return None
+    value = _ratios(record, metric)[int(np.argmax(np.abs(_lifts(record))))]
+    return None if np.isnan(value) else float(value)
+
+
 def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
     """Per budget, protocol and env: the two state dimensions where f's lift (the change of f when that dimension
     alone takes random-policy values, in units of f's std) is largest on average over seeds, and the generator's
@@ -127,10 +148,8 @@ def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
     under = 0
     for (b, p, e), recs in sorted(by.items(), key=lambda kv: (kv[0][0], kv[0][1], BENCHMARK_ENVS.index(kv[0][2])
                                                                 if kv[0][2] in BENCHMARK_ENVS else 99)):
-        lifts = np.mean([np.asarray(r.diagnostics.f_lift_by_dim) / r.diagnostics.f_std_expert_and_random
-                         for r in recs], axis=0)
-        ratios = np.array([[np.nan if v is None else v for v in r.diagnostics.metric(metric)] for r in recs])
-        ratio = np.nanmean(ratios, axis=0)
+        lifts = np.mean([_lifts(r) for r in recs], axis=0)
+        ratio = np.nanmean([_ratios(r, metric) for r in recs], axis=0)
         top = np.argsort(-np.abs(lifts))[:2]
         cells = ", ".join(f"dim {i}: {lifts[i]:+.2f} → {ratio[i]:.2f}" for i in top)
         under += bool(ratio[top[0]] < UNDER_DISPERSED)
@@ -141,25 +160,28 @@ def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
 
 
 def ablation_table(runs: list[RunRecord]) -> list[str]:
-    """Rows: method and what the run changed (faithful first); columns: envs; cells: AUC of f and of r̃, mean over
-    seeds. Full grid runs of the faithful config count as its row: their reward is the one a reward-only run of
-    the same config learns."""
+    """Rows: method and what the run changed (faithful first); columns: envs; cells: AUC of f and of r̃ and the
+    fakes' std ÷ the expert's in the dimension of f's largest lift (each run's own), mean over seeds. Full grid runs
+    of the faithful config count as its row: their reward is the one a reward-only run of the same config learns."""
     envs = _envs(runs)
     by = defaultdict(list)
     for r in runs:
         by[(r.method, variant(r), r.env)].append(r)
     rows = sorted({(m, v) for m, v, _ in by}, key=lambda mv: ((_info(mv[0]).order if _info(mv[0]) else 999),
                                                               mv[0], mv[1] != "faithful", mv[1]))
-    lines = ["| method | changed | " + " | ".join(f"{e}: AUC f / r̃ (seeds)" for e in envs) + " |",
+    lines = ["| method | changed | " + " | ".join(f"{e}: AUC f / r̃ / fake÷expert std at f's top dim (seeds)"
+                                                  for e in envs) + " |",
              "|---|---|" + "---|" * len(envs)]
     for m, v in rows:
+        metric = _info(m).dispersion_metric if _info(m) else None
         cells = []
         for e in envs:
             recs = by[(m, v, e)]
             d = [r.diagnostics for r in recs]
             r_learned = [r.diagnostics.auc_reward_expert_vs_random for r in recs if not stage1_only(r)]
             cells.append("–" if not recs else f"{_f(_mean([x.auc_f_expert_vs_random for x in d]))} / "
-                         f"{_f(_mean(r_learned)) if r_learned else '– (stage 1 only)'} "
+                         f"{_f(_mean(r_learned)) if r_learned else '– (stage 1 only)'} / "
+                         f"{_f(_mean([top_lift_ratio(r, metric) for r in recs]))} "
                          f"({', '.join(str(r.seed) for r in sorted(recs, key=lambda r: r.seed))})")
         lines.append(f"| {m} | {v} | " + " | ".join(cells) + " |")
     return lines
