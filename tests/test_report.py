@@ -337,7 +337,7 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
     assert "r̃ 0.10, f 0.05; score 400.00 (n=2)" in quality  # reward quality, then the score
     assert "dim 1: +2.00 → 0.80" in section and "1 of 1 rows" in section  # f decides where the fakes contract
     rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| solo-irl |")}
-    assert "0.05 / 0.10 (0, 1)" in rows["faithful"] and "0.99 / 0.70 (0)" in rows["fakes=noisy_input"]
+    assert "0.05 / 0.10 / 0.80 (0, 1)" in rows["faithful"] and "0.99 / 0.70 / – (0)" in rows["fakes=noisy_input"]
     cart = next(line for line in section.splitlines() if line.startswith("| CartPole-v1 | 449.11 |"))
     assert "| 500.00 |" in cart and "`quick` 500.00 (n=1)" in cart and "consistent with survival alone" in cart
     hopper = next(line for line in section.splitlines() if line.startswith("| Hopper-v5 | 1084.46 |"))
