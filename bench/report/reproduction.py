@@ -8,6 +8,7 @@ the paper's Table 1 cells survival alone can explain; and lists every deviation 
 from __future__ import annotations
 
 import functools
+import json
 from collections import defaultdict
 
 import numpy as np
@@ -187,6 +188,45 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
     return lines
 
 
+WEIGHT_NORM_CURVE = "stage2_r_weight_norm_layer"
+"""LogReg-IRL's stage-2 log of r̃'s weight norm per Linear layer (methods/logreg_irl.py)."""
+
+
+def _weight_norms(record: RunRecord) -> list[tuple[float, float]] | None:
+    """r̃'s weight norm per layer at stage 2's first and last logged step, from the run's curves.json."""
+    path = record.dir / "curves.json" if record.dir else None
+    if path is None or not path.exists():
+        return None
+    curves = json.loads(path.read_text())
+    layers = sorted((k for k in curves if k.startswith(WEIGHT_NORM_CURVE) and curves[k]),
+                    key=lambda k: int(k.removeprefix(WEIGHT_NORM_CURVE)))
+    return [(curves[k][0][1], curves[k][-1][1]) for k in layers] or None
+
+
+def weight_decay_table(runs: list[RunRecord]) -> list[str]:
+    """Per method that logs r̃'s weight norms (LogReg-IRL), variant and env: r̃'s std over held-out expert and
+    random states (0: a constant reward) and its weight norm per layer, first → last stage-2 step, mean over the
+    seeds that logged it. Weight decay pulling every layer to 0 leaves r̃ its last bias: the constant reward of
+    the paper-budget run."""
+    norms = {id(r): n for r in runs if (n := _weight_norms(r))}
+    logging = {r.method for r in runs if id(r) in norms}
+    rows = defaultdict(list)
+    for r in runs:
+        if r.method in logging:
+            rows[(r.method, variant(r), r.env)].append(r)
+    if not rows:
+        return []
+    lines = ["| method | changed | env | seeds | std of r̃ over expert and random states | r̃'s weight norm per "
+             "layer, first → last stage-2 step |", "|---|---|---|---|---|---|"]
+    for (m, v, env), recs in sorted(rows.items(), key=lambda kv: (kv[0][0], kv[0][1] != "faithful", kv[0][1:])):
+        logged = [norms[id(r)] for r in recs if id(r) in norms]
+        cell = "; ".join(f"{a:.2f} → {b:.2f}" for a, b in np.mean(logged, axis=0)) if logged else (
+            "– (not logged: made before the log existed)")
+        lines.append(f"| {m} | {v} | {env} | {', '.join(str(r.seed) for r in sorted(recs, key=lambda r: r.seed))} | "
+                     f"{_f(_mean([r.diagnostics.reward_std_expert_and_random for r in recs]))} | {cell} |")
+    return lines
+
+
 def survival_table(records: list[RunRecord], method: str, survival_control: str | None) -> list[str]:
     """Per env: the paper's score of the method, what survival alone can earn in the true reward, what our
     survival control (a constant +1 reward) scored under the `paper` protocol, and whether the paper's number
@@ -279,6 +319,9 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
                 "faithful grid runs of the same budget and protocol. A variant that lifts the AUC of f above 0.5 "
                 "un-inverts the reward where the faithful method inverts it.", "",
                 *ablation_table(ablations + faithful_beside), ""]
+        if decay := weight_decay_table(ablations + faithful_beside):
+            out += ["The reward under weight decay (Adam's L2 term at the paper's 1e-3, decoupled AdamW, or none): "
+                    "does the decay, not the data, make r̃ constant?", "", *decay, ""]
     out += [f"Which of the paper's Table 1 cells for {method} survival alone can explain: under the paper's "
             "protocol an episode ends when the agent fails, so a reward that is positive everywhere — inverted or "
             "not — pays for staying alive.", "", *survival_table(records, method, survival_control), ""]
