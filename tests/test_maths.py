@@ -208,6 +208,23 @@ def test_the_init_option_reaches_all_three_generators(monkeypatch):
     assert inits == ["lecun_normal"] * 3
 
 
+def test_the_rec_norm_option_reaches_every_reconstruction_term_of_both_stages(monkeypatch):
+    """`rec_norm = "squared"` reaches Eq. (24)'s term in stage 1 and both of Eq. (25)'s in stage 2 (the default "l2"
+    would hide a term that dropped the option: mutmut's fit_189 survived)."""
+    import methods.solo_irl as solo
+
+    norms = []
+    real = solo.reconstruction
+
+    def spy(target, fake, norm):
+        norms.append(norm)
+        return real(target, fake, norm)
+
+    monkeypatch.setattr(solo, "reconstruction", spy)
+    _solo(monkeypatch, {}, rec_norm="squared", steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    assert norms == ["squared"] * 3  # one stage-1 step (Eq. 24), then Eq. (25)'s two terms in one stage-2 step
+
+
 def test_each_learning_rate_reaches_its_own_optimiser(monkeypatch):
     """lr 0 for one network group freezes exactly that group (Table 4's rates are per network)."""
     for frozen, index in (("lr_f", 0), ("lr_gen", 1)):
