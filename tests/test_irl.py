@@ -47,39 +47,36 @@ def test_logreg_irl_recovers_the_lmdp_reward():
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
 
 
-@pytest.fixture(scope="module")
-def ring_rewards():
+def _ring_fit(**cfg):
+    """SOLO-IRL on the ring's demos, scored on held-out ring states and far-away ones. Each test fits in its own
+    body, not in a shared fixture: mutmut orders a mutant's tests by their call time alone, so a fixture's fits
+    would run first for every mutant, behind a test that looks instant."""
     demos = ring(50, 60, seed=0)
-    faithful = _fit("solo-irl", demos, None, toy_spec(0.3), **SOLO_SMALL)
-    variant = _fit("solo-irl", demos, None, toy_spec(0.3), noisy_negatives=True, **SOLO_SMALL)
-    held_out, far = ring(10, 60, seed=1).obs, far_from_ring(600, seed=2)
-    return faithful, variant, held_out, far
+    reward, log = _fit("solo-irl", demos, None, toy_spec(0.3), **SOLO_SMALL, **cfg)
+    return reward, log, ring(10, 60, seed=1).obs, far_from_ring(600, seed=2)
 
 
-def test_solo_irl_variant_ranks_expert_states_above_far_ones(ring_rewards):
+def test_solo_irl_variant_ranks_expert_states_above_far_ones():
     """With the generator's noisy inputs as extra negatives, f + r̃ separates the expert ring (no baseline)."""
-    _, (reward, _), held_out, far = ring_rewards
+    reward, _, held_out, far = _ring_fit(noisy_negatives=True)
     score = lambda x: reward.state_score(x) + reward.reward(x, None, x)  # noqa: E731
     assert auc(score(held_out), score(far)) >= 0.9
     assert auc(reward.state_score(held_out), reward.state_score(far)) >= 0.9
 
 
-def test_faithful_solo_irl_reward_is_inverted_on_the_ring(ring_rewards):
-    """A finding, kept as a test so a change to it is noticed: the faithful reading's fakes R1(s + ν) are
-    shrunk toward the data's centre, so D learns "further out is more real" and r̃ ranks the ring *below*
-    far-away states (the planning prototype saw the same on CartPole, AUC 0.18)."""
-    (reward, _), _, held_out, far = ring_rewards
-    assert auc(reward.reward(held_out, None, held_out), reward.reward(far, None, far)) < 0.5
-
-
-def test_solo_irl_losses_fall_and_generator_approaches_expert(ring_rewards):
-    (_, log), _, _, _ = ring_rewards
+def test_faithful_solo_irl_learns_on_the_ring_and_its_reward_comes_out_inverted():
+    """Its losses fall and the fakes approach the expert (stage 2's D on them moves toward 0.5), and yet — a
+    finding, kept as a test so a change to it is noticed — the faithful reading's fakes R1(s + ν) are shrunk
+    toward the data's centre, so D learns "further out is more real" and r̃ ranks the ring *below* far-away
+    states (the planning prototype saw the same on CartPole, AUC 0.18)."""
+    reward, log, held_out, far = _ring_fit()
     for key in ("stage1_rec", "stage2_rec"):
         values = [v for _, v in log.curves[key]]
         assert np.mean(values[-5:]) < 0.5 * values[0]
     d_fake = [v for _, v in log.curves["stage2_d_fake"]]
     assert abs(d_fake[-1] - 0.5) < abs(d_fake[0] - 0.5)  # the fakes move toward the 0.5 equilibrium
     assert len(log.metrics["fake_std_over_expert_std_stage1"]) == 2
+    assert auc(reward.reward(held_out, None, held_out), reward.reward(far, None, far)) < 0.5
 
 
 def test_std_ratio_is_undefined_where_the_expert_is_constant():
