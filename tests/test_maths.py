@@ -459,27 +459,33 @@ def test_fakes_without_a_generator_are_the_noisy_states_themselves():
     np.testing.assert_allclose(log.metrics["fake_std_over_expert_std_stage1"], np.sqrt(1 + 0.09 / var), rtol=0.04)
 
 
-def test_a_solo_irl_checkpoint_rebuilds_f_with_the_fits_own_leaky_slope(tmp_path):
+@pytest.mark.parametrize("name", ["solo-irl", "logreg-irl"])
+def test_a_checkpoint_rebuilds_f_with_the_fits_own_leaky_slope(tmp_path, name):
     """`bench status --diagnose` scores a running fit from its checkpoint alone: the networks must come back with
     the slope the fit used (an ablation runs 0.2), not the default."""
     from methods.lmdp import Checkpoint
 
-    method = get_method("solo-irl")
-    cfg = method.config_cls(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
-                            steps_per_epoch_stage1=4, epochs_stage2=1, steps_per_epoch_stage2=4, batch_size=16,
-                            leaky_slope=0.9, normalize_obs=False)
-    learned = method.fit(Task(toy_spec(0.3), ring(2, 10, seed=0), None, CPU, tmp_path), cfg, 0, RunLog())
+    method = get_method(name)
+    sizes = dict(hidden=8, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=4, epochs_stage2=1,
+                 steps_per_epoch_stage2=4, batch_size=16, leaky_slope=0.9)
+    if name == "solo-irl":
+        cfg = method.config_cls(**sizes, gen_hidden=8, gen_latent=2, normalize_obs=False)
+        task = Task(toy_spec(0.3), ring(2, 10, seed=0), None, CPU, tmp_path)
+    else:  # balanced batching: f's score carries no Eq. (11) correction
+        cfg = method.config_cls(**sizes)
+        task = Task(toy_spec(0.3), ring(2, 10, seed=0), ring(2, 10, seed=3), CPU, tmp_path)
+    learned = method.fit(task, cfg, 0, RunLog())
     x = torch.as_tensor(far_from_ring(50, seed=2))
-    f_saved = Checkpoint.networks(tmp_path / "solo_irl.pt")["f"](x)
+    f_saved = Checkpoint.networks(tmp_path / f"{name.replace('-', '_')}.pt")["f"](x)
     np.testing.assert_allclose(f_saved.numpy(), learned.reward.state_score(x.numpy()), rtol=1e-5, atol=1e-6)
 
 
 # ---- LogReg-IRL's stage loops: which parameters move, with which rate and weight decay -------------------------
 
 
-def _logreg(monkeypatch, steps: list, run_log: RunLog | None = None, **cfg):
-    """Fit LogReg-IRL on a tiny chain, each optimiser step recorded as (optimiser type, weight decay per group,
-    parameters moved per group)."""
+def _logreg(monkeypatch, steps: list, run_log: RunLog | None = None, baseline_episodes: int = 20, **cfg):
+    """Fit LogReg-IRL on a tiny chain (20 expert episodes of 10 steps), each optimiser step recorded as (optimiser
+    type, weight decay per group, learning rate per group, parameters moved per group)."""
     import methods.logreg_irl as logreg
 
     real_descend = logreg.descend
@@ -489,12 +495,13 @@ def _logreg(monkeypatch, steps: list, run_log: RunLog | None = None, **cfg):
         real_descend(opt, loss)
         moved = [sum(not torch.equal(a, p.detach()) for a, p in zip(b, g["params"], strict=True))
                  for b, g in zip(before, opt.param_groups, strict=True)]
-        steps.append((type(opt), [g["weight_decay"] for g in opt.param_groups], moved))
+        steps.append((type(opt), [g["weight_decay"] for g in opt.param_groups], [g["lr"] for g in opt.param_groups],
+                      moved))
 
     monkeypatch.setattr(logreg, "descend", spy)
     mdp = ChainLMDP()
-    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 20, 10, seed=0), mdp.sample(mdp.p_bar, 20, 10, seed=1), CPU,
-                None)
+    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 20, 10, seed=0), mdp.sample(mdp.p_bar, baseline_episodes, 10, seed=1),
+                CPU, None)
     small = dict(hidden=16, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=5, epochs_stage2=1,
                  steps_per_epoch_stage2=5, batch_size=32, lr_f=1e-3, lr_r=1e-3, lr_v=1e-3)
     method = get_method("logreg-irl")
@@ -525,8 +532,34 @@ def test_logreg_irl_trains_f_then_r_and_v_each_at_its_own_rate(monkeypatch):
 @pytest.mark.parametrize("optimizer, cls", [("adam", torch.optim.Adam), ("adamw", torch.optim.AdamW)])
 def test_logreg_irl_weight_decay_reaches_every_optimiser_of_both_stages(monkeypatch, optimizer, cls):
     steps: list = []
-    _logreg(monkeypatch, steps, weight_decay=0.05, optimizer=optimizer)
-    assert len(steps) == 10 and all(kind is cls and decay == [0.05] * len(decay) for kind, decay, _ in steps), steps
+    _logreg(monkeypatch, steps, weight_decay=0.05, optimizer=optimizer, lr_f=4e-3, lr_r=2e-3, lr_v=3e-3)
+    assert len(steps) == 10 and all(kind is cls and decay == [0.05] * len(decay) for kind, decay, *_ in steps), steps
+    # and each network keeps its own rate with either optimiser (none falls back to the optimiser's default 1e-3)
+    assert [lrs for _, _, lrs, _ in steps] == [[4e-3]] * 5 + [[2e-3, 3e-3]] * 5
+
+
+@pytest.mark.parametrize("batching", ["balanced", "pooled"])
+def test_logreg_irl_batching_reaches_the_sampler_and_both_stages_losses(monkeypatch, batching):
+    """`batching` decides how a batch is filled (balanced: half expert whatever the counts; pooled: the counts'
+    prior, here 20 expert against 60 baseline episodes) and which form of Eqs. (15)/(18) each stage's loss takes
+    (dropping it from the sampler or from stage 1's loss, mutmut's fit_9 and fit_72, ran the other form)."""
+    import methods.logreg_irl as logreg
+
+    calls = []
+    real = logreg.cross_entropy
+
+    def spy(logit, label, how):
+        calls.append((how, float(label.float().mean())))
+        return real(logit, label, how)
+
+    monkeypatch.setattr(logreg, "cross_entropy", spy)
+    _logreg(monkeypatch, [], baseline_episodes=60, batching=batching)
+    assert [how for how, _ in calls] == [batching] * 10
+    expert_share = [share for _, share in calls]
+    if batching == "balanced":
+        assert expert_share == [0.5] * 10
+    else:
+        assert abs(np.mean(expert_share) - 0.25) < 0.1  # 200 of 800 transitions are the expert's
 
 
 def test_logreg_irl_pooled_fit_corrects_f_by_eq11_and_leaves_r_alone(monkeypatch):
