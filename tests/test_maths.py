@@ -538,6 +538,27 @@ def test_logreg_irl_weight_decay_reaches_every_optimiser_of_both_stages(monkeypa
     assert [lrs for _, _, lrs, _ in steps] == [[4e-3]] * 5 + [[2e-3, 3e-3]] * 5
 
 
+def test_logreg_irl_logs_the_mean_d_on_each_class_of_the_batch_it_trained_on(monkeypatch):
+    """Figs. 6–7's curves: at a stage's first step the logged D on "true" and "fake" samples is σ(logit)'s mean over
+    that batch's expert and baseline samples (mutmut's fit_92 and fit_188 logged them without the labels: NaN)."""
+    import methods.logreg_irl as logreg
+
+    batches = []
+    real = logreg.cross_entropy
+
+    def spy(logit, label, how):
+        batches.append((torch.sigmoid(logit.detach()), label))
+        return real(logit, label, how)
+
+    monkeypatch.setattr(logreg, "cross_entropy", spy)
+    log = RunLog()
+    _logreg(monkeypatch, [], run_log=log)
+    for stage, first in (("stage1", 0), ("stage2", 5)):  # 5 steps per stage
+        d, label = batches[first]
+        assert log.curves[f"{stage}_d_true"][0] == (0, pytest.approx(d[label == 1].mean().item()))
+        assert log.curves[f"{stage}_d_fake"][0] == (0, pytest.approx(d[label == 0].mean().item()))
+
+
 @pytest.mark.parametrize("batching", ["balanced", "pooled"])
 def test_logreg_irl_batching_reaches_the_sampler_and_both_stages_losses(monkeypatch, batching):
     """`batching` decides how a batch is filled (balanced: half expert whatever the counts; pooled: the counts'
