@@ -559,6 +559,24 @@ def test_logreg_irl_logs_the_mean_d_on_each_class_of_the_batch_it_trained_on(mon
         assert log.curves[f"{stage}_d_fake"][0] == (0, pytest.approx(d[label == 0].mean().item()))
 
 
+def test_logreg_irl_hands_rl_the_reward_source_and_gamma_it_was_configured_with():
+    """`reward_source = "shaped"` makes RL train on r̃(s) + γṼ(s′) − Ṽ(s) with the config's γ (mutmut's fit_211 and
+    fit_223, dropping γ or the source, survived under the default "r", which uses neither)."""
+    mdp = ChainLMDP()
+    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 5, 10, seed=0), mdp.sample(mdp.p_bar, 5, 10, seed=1), CPU,
+                None)
+    method = get_method("logreg-irl")
+    cfg = method.config_cls(hidden=8, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=2,
+                            epochs_stage2=1, steps_per_epoch_stage2=2, batch_size=16, gamma=0.5,
+                            reward_source="shaped")
+    learned = method.fit(task, cfg, 0, RunLog())
+    s, s_next = np.eye(mdp.k, dtype=np.float32), np.roll(np.eye(mdp.k, dtype=np.float32), 1, axis=0)
+    reward = learned.reward
+    assert learned.reward_source == "shaped"
+    np.testing.assert_allclose(reward.shaped(s, None, s_next),
+                               reward.reward(s, None, s) + 0.5 * reward.value(s_next) - reward.value(s), rtol=1e-5)
+
+
 @pytest.mark.parametrize("batching", ["balanced", "pooled"])
 def test_logreg_irl_batching_reaches_the_sampler_and_both_stages_losses(monkeypatch, batching):
     """`batching` decides how a batch is filled (balanced: half expert whatever the counts; pooled: the counts'
