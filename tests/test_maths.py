@@ -226,13 +226,16 @@ def test_the_rec_norm_option_reaches_every_reconstruction_term_of_both_stages(mo
 
 
 def test_each_learning_rate_reaches_its_own_optimiser(monkeypatch):
-    """lr 0 for one network group freezes exactly that group (Table 4's rates are per network)."""
-    for frozen, index in (("lr_f", 0), ("lr_gen", 1)):
+    """lr 0 for one network group freezes exactly that group (Table 4's rates are per network): f's in stage 1,
+    the generators' in both stages (R1; R2 and R3), nothing else. Optimisers in the order they first step:
+    stage 1's D and G, stage 2's D2 and G2."""
+    for frozen, still in (("lr_f", {0}), ("lr_gen", {1, 3})):
         steps: dict = {}
         _solo(monkeypatch, steps, **{frozen: 0.0})
         moved = list(steps.values())
-        assert set(moved[index]) == {0}, f"{frozen} = 0 left its optimiser moving"
-        assert all(m > 0 for m in moved[1 - index])
+        assert len(moved) == 4
+        for i, counts in enumerate(moved):
+            assert (set(counts) == {0}) == (i in still), f"{frozen} = 0: optimiser {i} moved {counts}"
 
 
 def test_frozen_f_does_not_change_during_stage_two(monkeypatch):
@@ -457,6 +460,13 @@ def test_fakes_without_a_generator_are_the_noisy_states_themselves():
     log = RunLog()
     method.fit(Task(toy_spec(0.3), demos, None, CPU, None), cfg, 0, log)
     np.testing.assert_allclose(log.metrics["fake_std_over_expert_std_stage1"], np.sqrt(1 + 0.09 / var), rtol=0.04)
+    var_next = demos.next_obs.var(0)  # stage 2's next-state fakes are s′ + ν too, in training and in the metric
+    np.testing.assert_allclose(log.metrics["fake_std_over_expert_std_stage2_next"], np.sqrt(1 + 0.09 / var_next),
+                               rtol=0.04)
+    # each reconstruction term is then E‖ν‖ = σ√(π/2) in 2-D: one term in stage 1 (Eq. 24), two in stage 2 (Eq. 25)
+    e_norm = 0.3 * np.sqrt(np.pi / 2)
+    assert [v for _, v in log.curves["stage1_rec"]] == pytest.approx([e_norm] * 2, rel=0.05)
+    assert [v for _, v in log.curves["stage2_rec"]] == pytest.approx([2 * e_norm] * 2, rel=0.05)
 
 
 @pytest.mark.parametrize("name", ["solo-irl", "logreg-irl"])
