@@ -569,22 +569,46 @@ def test_logreg_irl_logs_the_mean_d_on_each_class_of_the_batch_it_trained_on(mon
         assert log.curves[f"{stage}_d_fake"][0] == (0, pytest.approx(d[label == 0].mean().item()))
 
 
-def test_logreg_irl_hands_rl_the_reward_source_and_gamma_it_was_configured_with():
-    """`reward_source = "shaped"` makes RL train on r̃(s) + γṼ(s′) − Ṽ(s) with the config's γ (mutmut's fit_211 and
-    fit_223, dropping γ or the source, survived under the default "r", which uses neither)."""
+@pytest.mark.parametrize("name", ["solo-irl", "logreg-irl"])
+def test_a_fit_hands_rl_the_reward_source_and_gamma_it_was_configured_with(name):
+    """`reward_source = "shaped"` makes RL train on r̃(s) + γṼ(s′) − Ṽ(s) with the config's γ (mutmut's fit_211,
+    fit_223 and SOLO-IRL's fit_426, dropping γ or the source, survived under the default "r", which uses neither)."""
     mdp = ChainLMDP()
-    task = Task(toy_spec(0.3), mdp.sample(mdp.u_star, 5, 10, seed=0), mdp.sample(mdp.p_bar, 5, 10, seed=1), CPU,
-                None)
-    method = get_method("logreg-irl")
-    cfg = method.config_cls(hidden=8, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=2,
-                            epochs_stage2=1, steps_per_epoch_stage2=2, batch_size=16, gamma=0.5,
-                            reward_source="shaped")
+    demos = mdp.sample(mdp.u_star, 5, 10, seed=0)
+    method = get_method(name)
+    sizes = dict(hidden=8, disc_dropout=(0, 0, 0, 0), epochs_stage1=1, steps_per_epoch_stage1=2, epochs_stage2=1,
+                 steps_per_epoch_stage2=2, batch_size=16, gamma=0.5, reward_source="shaped")
+    if name == "solo-irl":
+        task, cfg = Task(toy_spec(0.3), demos, None, CPU, None), method.config_cls(**sizes, gen_hidden=8, gen_latent=2)
+    else:
+        task = Task(toy_spec(0.3), demos, mdp.sample(mdp.p_bar, 5, 10, seed=1), CPU, None)
+        cfg = method.config_cls(**sizes)
     learned = method.fit(task, cfg, 0, RunLog())
     s, s_next = np.eye(mdp.k, dtype=np.float32), np.roll(np.eye(mdp.k, dtype=np.float32), 1, axis=0)
     reward = learned.reward
     assert learned.reward_source == "shaped"
     np.testing.assert_allclose(reward.shaped(s, None, s_next),
-                               reward.reward(s, None, s) + 0.5 * reward.value(s_next) - reward.value(s), rtol=1e-5)
+                               reward.reward(s, None, s) + 0.5 * reward.value(s_next) - reward.value(s), rtol=1e-5,
+                               atol=1e-6)
+
+
+def test_the_refined_rule_scores_the_generators_output_not_the_state():
+    """`reward_rule = "refined"` (ALOCC's test-time rule): f scores R1(s), r̃ and Ṽ score R2(s); the networks are the
+    direct rule's, trained alike (same seed), so the refined reward equals the direct one at the generators'
+    outputs (mutmut's fit_410–422, each breaking the composition, survived: nothing in the fast suite ran it)."""
+    method = get_method("solo-irl")
+    sizes = dict(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                 steps_per_epoch_stage1=3, epochs_stage2=1, steps_per_epoch_stage2=3, batch_size=16)
+    demos, x = ring(3, 10, seed=0), far_from_ring(20, seed=2)
+    direct = method.fit(Task(toy_spec(0.3), demos, None, CPU, None), method.config_cls(**sizes), 0, RunLog()).reward
+    refined = method.fit(Task(toy_spec(0.3), demos, None, CPU, None),
+                         method.config_cls(**sizes, reward_rule="refined"), 0, RunLog()).reward
+    with torch.no_grad():
+        r1_x, r2_x = (refined.f[0](torch.as_tensor(x)).numpy(), refined.r[0](torch.as_tensor(x)).numpy())
+    assert not np.allclose(r1_x, x) and not np.allclose(r1_x, r2_x)  # two generators, neither the identity
+    np.testing.assert_allclose(refined.state_score(x), direct.state_score(r1_x), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(refined.reward(x, None, x), direct.reward(r2_x, None, r2_x), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(refined.value(x), direct.value(r2_x), rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("batching", ["balanced", "pooled"])
