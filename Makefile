@@ -39,7 +39,10 @@ test-fast: setup
 # the surviving mutants. Long: hours on 2 cores for the whole set; `make mutants MUTANTS='bench.report.stats*'` for one
 # module.
 # mutmut's per-mutant results (mutants/**/*.meta) are committed under results/mutants/ so that a run on a fresh
-# machine continues where the last one stopped: mutmut keeps a mutant's result while its function is unchanged.
+# machine continues where the last one stopped: mutmut keeps a mutant's result while its function and the tests
+# that cover it are unchanged (edit a selected test and its functions' mutants start over). Its tests run in order
+# of their call time, setup not counted: a slow shared fixture would run first for every mutant, so the selected
+# tests fit in their own bodies.
 MUTANTS ?=
 MUTANT_RESULTS := results/mutants
 mutants: setup
