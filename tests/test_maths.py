@@ -449,6 +449,14 @@ def test_the_generators_reconstruction_term_is_minimised():
     assert rec[-1] < 0.5 * rec[0]
 
 
+def test_a_noise_std_of_zero_is_allowed_and_a_negative_one_is_not():
+    """σ = 0 is a point of Fig. 8's sweep (no noise at all); only σ < 0 is refused (mutmut's __post_init___4 refused 0)."""
+    cfg_cls = get_method("solo-irl").config_cls
+    assert cfg_cls(noise_std=0.0).noise_std == 0.0
+    with pytest.raises(ValueError, match="noise_std must be ≥ 0"):
+        cfg_cls(noise_std=-1e-9)
+
+
 def test_fakes_without_a_generator_are_the_noisy_states_themselves():
     """`fakes = noisy_input`: x̃ = s + ν, so each dimension's std grows to √(var + σ²), a known ratio to the data's."""
     demos = ring(20, 100, seed=1)
