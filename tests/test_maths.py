@@ -387,7 +387,8 @@ def test_generator_is_table_4s_encoder_decoder_with_leaky_relu_after_every_layer
     net = encoder_decoder(3, 8, 2, slope=0.3)
     linears = [m for m in net if isinstance(m, nn.Linear)]
     assert [(m.in_features, m.out_features) for m in linears] == [(3, 8), (8, 8), (8, 2), (2, 8), (8, 8), (8, 3)]
-    x = torch.randn(5, 3)
+    assert [type(m) for m in net] == [nn.Linear, nn.LeakyReLU] * 5 + [nn.Linear]
+    x = 3 * torch.randn(200, 3)  # enough inputs that every layer sees negative pre-activations (5 did not, at the latent)
     expected = x
     for i, layer in enumerate(linears):
         expected = layer(expected)
