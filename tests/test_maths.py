@@ -450,6 +450,19 @@ def test_the_generators_reconstruction_term_is_minimised():
     assert rec[-1] < 0.5 * rec[0]
 
 
+@pytest.mark.parametrize("masks", ["torch", "bits16"])
+def test_the_dropout_masks_option_reaches_f_r_and_v(masks):
+    """`dropout_masks` builds every dropout of an LMDP network (f, r̃, Ṽ) as it says: torch's, or the faster 16-bit
+    masks (mutmut's lmdp_net_4, dropping the option, built the 16-bit ones under the default and survived: the same
+    dropout, another random stream)."""
+    from methods.lmdp import lmdp_net
+    from methods.nets import Bits16Dropout
+
+    cfg = get_method("solo-irl").config_cls(hidden=8, disc_dropout=(0.0, 0.5, 0.5, 0.0), dropout_masks=masks)
+    drops = [type(m) for m in lmdp_net(3, cfg).modules() if isinstance(m, nn.Dropout | Bits16Dropout)]
+    assert drops and set(drops) == {nn.Dropout if masks == "torch" else Bits16Dropout}
+
+
 def test_a_noise_std_of_zero_is_allowed_and_a_negative_one_is_not():
     """σ = 0 is a point of Fig. 8's sweep (no noise at all); only σ < 0 is refused (mutmut's __post_init___4 refused 0)."""
     cfg_cls = get_method("solo-irl").config_cls
