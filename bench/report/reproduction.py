@@ -209,10 +209,10 @@ def weight_decay_table(runs: list[RunRecord]) -> list[str]:
     seeds that logged it. Weight decay pulling every layer to 0 leaves r̃ its last bias: the constant reward of
     the paper-budget run."""
     norms = {id(r): n for r in runs if (n := _weight_norms(r))}
-    logging = {r.method for r in runs if id(r) in norms}
+    logged_methods = {r.method for r in runs if id(r) in norms}
     rows = defaultdict(list)
     for r in runs:
-        if r.method in logging:
+        if r.method in logged_methods:
             rows[(r.method, variant(r), r.env)].append(r)
     if not rows:
         return []
