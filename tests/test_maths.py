@@ -463,6 +463,29 @@ def test_the_dropout_masks_option_reaches_f_r_and_v(masks):
     assert drops and set(drops) == {nn.Dropout if masks == "torch" else Bits16Dropout}
 
 
+def test_amp_off_is_fp32_and_bf16_is_bf16_autocast():
+    """`amp = "off"` (the default) runs the fits in fp32: no autocast (mutmut's autocast_6 enabled bf16 whatever
+    the option said)."""
+    from methods.lmdp import autocast
+
+    x, w = torch.randn(4, 8), torch.randn(8, 3)
+    with autocast(CPU, "off"):
+        assert (x @ w).dtype == torch.float32
+    with autocast(CPU, "bf16"):
+        assert (x @ w).dtype == torch.bfloat16
+
+
+def test_the_init_option_reaches_f_r_and_v():
+    """`init = "lecun_normal"` builds f, r̃ and Ṽ with zero biases, the default with torch's (mutmut's lmdp_net_6
+    and lmdp_net_12 dropped it)."""
+    from methods.lmdp import lmdp_net
+
+    cfg_cls = get_method("logreg-irl").config_cls
+    for init, zero in (("lecun_normal", True), ("torch", False)):
+        biases = [m.bias for m in lmdp_net(3, cfg_cls(hidden=8, init=init)).modules() if isinstance(m, nn.Linear)]
+        assert biases and all((torch.count_nonzero(b) == 0) == zero for b in biases), init
+
+
 def test_a_noise_std_of_zero_is_allowed_and_a_negative_one_is_not():
     """σ = 0 is a point of Fig. 8's sweep (no noise at all); only σ < 0 is refused (mutmut's __post_init___4 refused 0)."""
     cfg_cls = get_method("solo-irl").config_cls
