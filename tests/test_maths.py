@@ -125,6 +125,18 @@ def test_pooled_batches_draw_classes_by_their_counts_and_eq11_corrects_for_it():
     assert balanced.sample(64)[2].tolist() == [1.0] * 64 + [0.0] * 64
 
 
+def _calls(monkeypatch, module, name: str) -> list[tuple[tuple, dict]]:
+    """Every call of `module.<name>` while the test runs, as (args, kwargs); the real function still runs."""
+    calls, real = [], getattr(module, name)
+
+    def spy(*args, **kwargs):
+        calls.append((args, kwargs))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, spy)
+    return calls
+
+
 # ---- SOLO-IRL's stage loops: which parameters move under which loss ---------------------------------------------
 
 
@@ -196,16 +208,9 @@ def test_the_init_option_reaches_all_three_generators(monkeypatch):
     """`init = "lecun_normal"` (the Chainer-style ablation) builds R1, R2 and R3 with it, not only the discriminators."""
     import methods.solo_irl as solo
 
-    inits = []
-    real = solo.encoder_decoder
-
-    def spy(*args, **kwargs):
-        inits.append(args[4] if len(args) > 4 else kwargs.get("init"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(solo, "encoder_decoder", spy)
+    calls = _calls(monkeypatch, solo, "encoder_decoder")
     _solo(monkeypatch, {}, init="lecun_normal", steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
-    assert inits == ["lecun_normal"] * 3
+    assert [args[4] if len(args) > 4 else kwargs.get("init") for args, kwargs in calls] == ["lecun_normal"] * 3
 
 
 def test_the_rec_norm_option_reaches_every_reconstruction_term_of_both_stages(monkeypatch):
@@ -213,15 +218,9 @@ def test_the_rec_norm_option_reaches_every_reconstruction_term_of_both_stages(mo
     would hide a term that dropped the option: mutmut's fit_189 survived)."""
     import methods.solo_irl as solo
 
-    norms = []
-    real = solo.reconstruction
-
-    def spy(target, fake, norm):
-        norms.append(norm)
-        return real(target, fake, norm)
-
-    monkeypatch.setattr(solo, "reconstruction", spy)
+    calls = _calls(monkeypatch, solo, "reconstruction")
     _solo(monkeypatch, {}, rec_norm="squared", steps_per_epoch_stage1=1, steps_per_epoch_stage2=1)
+    norms = [args[2] if len(args) > 2 else kwargs.get("norm") for args, kwargs in calls]
     assert norms == ["squared"] * 3  # one stage-1 step (Eq. 24), then Eq. (25)'s two terms in one stage-2 step
 
 
@@ -598,18 +597,12 @@ def test_logreg_irl_logs_the_mean_d_on_each_class_of_the_batch_it_trained_on(mon
     that batch's expert and baseline samples (mutmut's fit_92 and fit_188 logged them without the labels: NaN)."""
     import methods.logreg_irl as logreg
 
-    batches = []
-    real = logreg.cross_entropy
-
-    def spy(logit, label, how):
-        batches.append((torch.sigmoid(logit.detach()), label))
-        return real(logit, label, how)
-
-    monkeypatch.setattr(logreg, "cross_entropy", spy)
+    calls = _calls(monkeypatch, logreg, "cross_entropy")
     log = RunLog()
     _logreg(monkeypatch, [], run_log=log)
     for stage, first in (("stage1", 0), ("stage2", 5)):  # 5 steps per stage
-        d, label = batches[first]
+        (logit, label, _), _ = calls[first]
+        d = torch.sigmoid(logit.detach())
         assert log.curves[f"{stage}_d_true"][0] == (0, pytest.approx(d[label == 1].mean().item()))
         assert log.curves[f"{stage}_d_fake"][0] == (0, pytest.approx(d[label == 0].mean().item()))
 
@@ -663,17 +656,10 @@ def test_logreg_irl_batching_reaches_the_sampler_and_both_stages_losses(monkeypa
     (dropping it from the sampler or from stage 1's loss, mutmut's fit_9 and fit_72, ran the other form)."""
     import methods.logreg_irl as logreg
 
-    calls = []
-    real = logreg.cross_entropy
-
-    def spy(logit, label, how):
-        calls.append((how, float(label.float().mean())))
-        return real(logit, label, how)
-
-    monkeypatch.setattr(logreg, "cross_entropy", spy)
+    calls = _calls(monkeypatch, logreg, "cross_entropy")
     _logreg(monkeypatch, [], baseline_episodes=60, batching=batching)
-    assert [how for how, _ in calls] == [batching] * 10
-    expert_share = [share for _, share in calls]
+    assert [args[2] for args, _ in calls] == [batching] * 10
+    expert_share = [float(args[1].float().mean()) for args, _ in calls]
     if batching == "balanced":
         assert expert_share == [0.5] * 10
     else:
