@@ -242,22 +242,25 @@ def test_the_ablation_table_gives_the_fakes_std_ratio_where_fs_lift_is_largest(t
 
 def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(tmp_path):
     """LogReg-IRL's ablation rows: r̃'s weight norm per layer at stage 2's first and last logged step, read from
-    the run's curves (layer 10 sorts after layer 2 by number), and r̃'s std, per variant; a seed without the log
-    (seed 2) counts for the std only."""
+    the run's curves (layer 10 sorts after layer 2 by number), and r̃'s std, per variant, mean over seeds; a seed
+    without the log (seed 2) counts for the std only."""
     from fakes import write_record
 
     runs = tmp_path / "runs"
-    for seed, decay, norms in ((0, 0.0, {0: [(0, 3.0), (10, 4.0)], 2: [(0, 1.0), (10, 2.0)], 10: [(0, 5.0), (10, 6.0)]}),
-                               (1, 1e-3, {0: [(0, 3.0), (10, 0.1)], 2: [(0, 1.0), (10, 0.2)], 10: [(0, 5.0), (10, 0.3)]})):
+    mid = (5, 9.0)  # a middle log point: "last" is the last one, not the second
+    for seed, decay, std, norms in (
+            (0, 0.0, 0.5, {0: [(0, 3.0), mid, (10, 4.0)], 2: [(0, 1.0), mid, (10, 2.0)], 10: [(0, 5.0), mid, (10, 6.0)]}),
+            (3, 0.0, 0.1, {0: [(0, 6.0), mid, (10, 8.0)], 2: [(0, 2.0), mid, (10, 4.0)], 10: [(0, 10.0), mid, (10, 12.0)]}),
+            (1, 1e-3, 0.0, {0: [(0, 3.0), (10, 0.1)], 2: [(0, 1.0), (10, 0.2)], 10: [(0, 5.0), (10, 0.3)]})):
         run = write_record(runs / f"logreg-irl/CartPole-v1/quick/seed{seed}-a", "logreg-irl", seed=seed,
                            stages="reward", config={"method": {"weight_decay": decay}},
                            diagnostics={"auc_f_expert_vs_random": 0.9, "auc_reward_expert_vs_random": 0.6,
-                                        "reward_std_expert_and_random": 0.5 - 0.5 * seed}).parent
+                                        "reward_std_expert_and_random": std}).parent
         (run / "curves.json").write_text(json.dumps({f"stage2_r_weight_norm_layer{i}": v for i, v in norms.items()}))
     write_record(runs / "logreg-irl/CartPole-v1/quick/seed2-a", "logreg-irl", seed=2, stages="reward",
                  config={"method": {"weight_decay": 0.0}}, diagnostics={"auc_f_expert_vs_random": 0.9})
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
     section = (tmp_path / "REPORT.md").read_text().split("does the decay, not the data, make r̃ constant?")[1]
     rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| logreg-irl |")}
-    assert "| 0, 2 | 0.50 | 3.00 → 4.00; 1.00 → 2.00; 5.00 → 6.00 |" in rows["weight_decay=0.0"]
+    assert "| 0, 2, 3 | 0.30 | 4.50 → 6.00; 1.50 → 3.00; 7.50 → 9.00 |" in rows["weight_decay=0.0"]  # seeds' means
     assert "| 1 | 0.00 | 3.00 → 0.10; 1.00 → 0.20; 5.00 → 0.30 |" in rows["faithful"]
