@@ -493,6 +493,59 @@ def test_a_noise_std_of_zero_is_allowed_and_a_negative_one_is_not():
         cfg_cls(noise_std=-1e-9)
 
 
+def test_the_stage2_fake_std_metric_is_of_the_next_state_generators_fakes(monkeypatch):
+    """Under `fakes = generator` the stage-2 metric is R3's fakes' std over the expert's next states', not that of
+    s′ + ν (mutmut's fit_403 reported the noisy states there). Recomputed from the fit's own R3 on its own inputs."""
+    import methods.solo_irl as solo
+
+    generators, real = [], solo.encoder_decoder
+
+    def keep(*args, **kwargs):
+        generators.append(real(*args, **kwargs))
+        return generators[-1]
+
+    monkeypatch.setattr(solo, "encoder_decoder", keep)
+    demos = ring(20, 100, seed=1)
+    method = get_method("solo-irl")
+    cfg = method.config_cls(hidden=8, gen_hidden=8, gen_latent=2, disc_dropout=(0, 0, 0, 0), epochs_stage1=1,
+                            steps_per_epoch_stage1=2, epochs_stage2=1, steps_per_epoch_stage2=2, batch_size=2000)
+    log = RunLog()
+    method.fit(Task(toy_spec(0.3), demos, None, CPU, None), cfg, 0, log)
+    r3 = generators[2]  # R1 in stage 1, then R2 and R3
+    noise = torch.randn(demos.obs.shape, generator=torch.Generator().manual_seed(5)) * 0.3
+    with torch.no_grad():
+        fakes = r3(torch.as_tensor(demos.obs, dtype=torch.float32) + noise).numpy()
+    expected = fakes.std(0) / demos.next_obs.std(0)
+    got = np.asarray(log.metrics["fake_std_over_expert_std_stage2_next"])
+    np.testing.assert_allclose(got, expected, rtol=0.08)
+    noisy_next = np.sqrt(1 + 0.09 / demos.next_obs.var(0))  # what s′ + ν would give: a 2-step R3 is far from it
+    assert np.all(np.abs(got - noisy_next) > 0.2), (got, noisy_next)
+
+
+def test_a_resumed_fit_records_the_wall_time_of_every_attempt(tmp_path, monkeypatch):
+    """A checkpoint stores the seconds spent so far; a resumed attempt counts on from them (known answers on a fake
+    clock: 10 s before the kill, 3 s after the resume → 13 s, whatever the clock reads at each start)."""
+    import methods.lmdp as lmdp
+
+    clock = [1000.0]
+    monkeypatch.setattr(lmdp.time, "monotonic", lambda: clock[0])
+    nets = _nets(0.2)
+    totals = {"stage1": 30, "stage2": 50}
+    path = tmp_path / "fit.pt"
+    first = RunLog(started=990.0)
+    lmdp.Checkpoint(path, every=10, generators={}).step("stage1", 30, totals, {"f": nets["f"]}, first)
+    assert lmdp.Checkpoint.progress(path)[3] == pytest.approx(10.0)
+    clock[0] = 5000.0  # a new process, another clock origin
+    again = RunLog(started=5000.0)
+    ckpt = lmdp.Checkpoint(path, every=10, generators={})
+    assert ckpt.resume("stage1", {"f": nets["f"]}, again) == 30  # as a fit resumes: stage 1 is done
+    assert again.started == pytest.approx(4990.0)
+    assert ckpt.resume("stage2", nets, again) == 0  # and stage 2 starts from its beginning
+    clock[0] = 5003.0
+    ckpt.step("stage2", 20, totals, nets, again)
+    assert lmdp.Checkpoint.progress(path)[3] == pytest.approx(13.0)
+
+
 def test_fakes_without_a_generator_are_the_noisy_states_themselves():
     """`fakes = noisy_input`: x̃ = s + ν, so each dimension's std grows to √(var + σ²), a known ratio to the data's."""
     demos = ring(20, 100, seed=1)
