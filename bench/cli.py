@@ -186,16 +186,9 @@ def run(
         console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
         return
 
-    def line(rec: RunRecord) -> str:
-        head = f"{rec.method:>13} {rec.env:<18} seed {rec.seed}: "
-        if rec.eval is None:
-            d = rec.diagnostics
-            return head + f"reward only, AUC r̃ {_num(d.auc_reward_expert_vs_random)}, AUC f {_num(d.auc_f_expert_vs_random)}"
-        return head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
-
     grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
     if quiet():
-        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(line(r)),
+        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(summary_line(r)),
                  on_phase=lambda name, n: console.print(f"-- {name}: {n}"), stages=stages, **grid_args)
         return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -209,7 +202,7 @@ def run(
             tasks[name] = progress.add_task(name, total=total)
 
         def record(rec: RunRecord) -> None:
-            progress.console.print(line(rec))
+            progress.console.print(summary_line(rec))
             progress.advance(tasks["runs"])
 
         stage = progress.add_task("stage", total=None, visible=False)
@@ -220,6 +213,16 @@ def run(
 
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
                  on_stage=on_stage, stages=stages, **grid_args)
+
+
+def summary_line(rec: RunRecord) -> str:
+    """A finished run in one line: its score, or a reward-only run's AUCs (r̃'s "–" where stage 2 never ran)."""
+    head = f"{rec.method:>13} {rec.env:<18} seed {rec.seed}: "
+    if rec.eval is None:
+        d = rec.diagnostics
+        r_auc = "– (stage 1 only)" if rec.stage1_only else _num(d.auc_reward_expert_vs_random)
+        return head + f"reward only, AUC r̃ {r_auc}, AUC f {_num(d.auc_f_expert_vs_random)}"
+    return head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
 
 
 def _num(x: float | None) -> str:

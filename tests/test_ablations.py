@@ -219,6 +219,11 @@ def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_
     ablation = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
                     if "noise_std=0.3" in line)
     assert "0.91 / – (stage 1 only) / – (0)" in ablation and "0.37" not in ablation
+    from bench.cli import summary_line
+    from bench.run.record import RunRecord
+
+    line = summary_line(RunRecord.load(runs / "solo-irl/CartPole-v1/quick/seed0-a"))  # what `bench run` prints
+    assert "AUC r̃ – (stage 1 only), AUC f 0.910" in line and "0.37" not in line
 
 
 def test_the_ablation_table_gives_the_fakes_std_ratio_where_fs_lift_is_largest(tmp_path):

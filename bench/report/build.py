@@ -674,13 +674,6 @@ def _top_lift_std_ratios(d: Diagnostics, k: int = 2) -> str:
     return ", ".join(f"dim {i}: {ratios[i]:.2f}" if ratios[i] is not None else f"dim {i}: –" for i in top)
 
 
-def stage1_only(record: RunRecord) -> bool:
-    """A run that stopped after stage 1 (`epochs_stage2 = 0`: an ablation whose question is f's AUC, Issue's
-    "variants that only touch stage 1 may stop after stage 1"): its r̃ is untrained and its AUC means nothing."""
-    method = record.config.get("method")
-    return isinstance(method, dict) and method.get("epochs_stage2") == 0
-
-
 def reward_only_section(records: list[RunRecord]) -> list[str]:
     """Reward-only runs (ablations of a learned reward), one row each: what the run changed, AUC of f and r̃
     (held-out expert vs random states), and the fakes' dispersion where f decides."""
@@ -694,7 +687,7 @@ def reward_only_section(records: list[RunRecord]) -> list[str]:
         d = r.diagnostics
         lines.append(f"| {r.method} | {r.env} | {r.budget} | {r.protocol} | {r.seed} | "
                      f"{_config_changes(r)} | {_fmt(d.auc_f_expert_vs_random)} | "
-                     f"{'– (stage 1 only)' if stage1_only(r) else _fmt(d.auc_reward_expert_vs_random)} | "
+                     f"{'– (stage 1 only)' if r.stage1_only else _fmt(d.auc_reward_expert_vs_random)} | "
                      f"{_top_lift_std_ratios(d)} |")
     return lines
 

@@ -23,7 +23,6 @@ from bench.report.build import (
     budget_deviations,
     one_record_per_run,
     run_identity,
-    stage1_only,
     terminated_fraction,
 )
 from bench.report.build import _fmt as _f
@@ -179,7 +178,7 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
         for e in envs:
             recs = by[(m, v, e)]
             d = [r.diagnostics for r in recs]
-            r_learned = [r.diagnostics.auc_reward_expert_vs_random for r in recs if not stage1_only(r)]
+            r_learned = [r.diagnostics.auc_reward_expert_vs_random for r in recs if not r.stage1_only]
             cells.append("–" if not recs else f"{_f(_mean([x.auc_f_expert_vs_random for x in d]))} / "
                          f"{_f(_mean(r_learned)) if r_learned else '– (stage 1 only)'} / "
                          f"{_f(_mean([top_lift_ratio(r, metric) for r in recs]))} "

@@ -166,6 +166,13 @@ class RunRecord(_Part):
         return self.stages == "rl"
 
     @property
+    def stage1_only(self) -> bool:
+        """A run that stopped after stage 1 (`epochs_stage2 = 0`: an ablation that asks only for f's AUC): its r̃ is
+        untrained and its AUC means nothing."""
+        method = self.config.get("method")
+        return isinstance(method, dict) and method.get("epochs_stage2") == 0
+
+    @property
     def score(self) -> float:
         """The mean true return over the evaluation episodes (Table 1's number)."""
         if self.eval is None:
