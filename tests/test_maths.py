@@ -474,6 +474,25 @@ def test_amp_off_is_fp32_and_bf16_is_bf16_autocast():
         assert (x @ w).dtype == torch.bfloat16
 
 
+@pytest.mark.parametrize("name", ["solo-irl", "logreg-irl"])
+def test_amp_reaches_every_autocast_of_both_stages_and_bf16_casts_the_frozen_f_once(monkeypatch, name):
+    """Every forward of a fit runs under the configured amp, and bf16 casts the frozen f once where stage 2 starts
+    (mutmut's fit mutants that passed `None` to one stage's autocast, or skipped `cast_once`, survived: no fast test
+    ran a bf16 fit)."""
+    import methods.logreg_irl as logreg
+    import methods.solo_irl as solo
+
+    module = solo if name == "solo-irl" else logreg
+    autocasts, casts = _calls(monkeypatch, module, "autocast"), _calls(monkeypatch, module, "cast_once")
+    if name == "solo-irl":
+        _solo(monkeypatch, {}, amp="bf16")
+    else:
+        _logreg(monkeypatch, [], amp="bf16")
+    amps = [args[1] for args, _ in autocasts]
+    assert amps and set(amps) == {"bf16"}
+    assert len(casts) == 1
+
+
 def test_the_init_option_reaches_f_r_and_v():
     """`init = "lecun_normal"` builds f, r̃ and Ṽ with zero biases, the default with torch's (mutmut's lmdp_net_6
     and lmdp_net_12 dropped it)."""
