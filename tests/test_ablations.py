@@ -219,6 +219,8 @@ def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_
     ablation = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
                     if "noise_std=0.3" in line)
     assert "0.91 / – (stage 1 only) / – (0)" in ablation and "0.37" not in ablation
+    # where the ablation's σ stands: the faithful σ of each env in the table, √ of paper B.1's variance
+    assert "the faithful σ (paper B.1's N(0, v) read as variance v, so σ = √v): CartPole-v1 0.0316." in text
     from bench.cli import summary_line
     from bench.run.record import RunRecord
 
@@ -269,3 +271,13 @@ def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(t
     rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| logreg-irl |")}
     assert "| 0, 2, 3 | 0.30 | 4.50 → 6.00; 1.50 → 3.00; 7.50 → 9.00 |" in rows["weight_decay=0.0"]  # seeds' means
     assert "| 1 | 0.00 | 3.00 → 0.10; 1.00 → 0.20; 5.00 → 0.30 |" in rows["faithful"]
+
+
+def test_the_faithful_noise_line_reads_each_envs_spec_as_variances():
+    """Paper B.1 gives N(0, v): σ = √v (CartPole 0.001 → 0.0316, Hopper 1e-5 → 0.00316); BipedalWalker's Table 5
+    has σ by dimension and two label-noise flags, which a `noise_std` ablation leaves as they are."""
+    from bench.report.reproduction import faithful_noise
+
+    line = faithful_noise(["Hopper-v5", "BipedalWalker-v3", "CartPole-v1"])
+    assert ("CartPole-v1 0.0316, BipedalWalker-v3 0.01–0.1 by dimension (and label noise on 2 flags, which "
+            "`noise_std` leaves as it is), Hopper-v5 0.00316.") in line

@@ -14,7 +14,7 @@ from collections import defaultdict
 import numpy as np
 
 from bench.core.config import config_dict, load_budget
-from bench.core.envs import BENCHMARK_ENVS, SPECS
+from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
 from bench.core.store import as_written
 from bench.report.build import (
     _config_changes,
@@ -187,6 +187,19 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
     return lines
 
 
+def faithful_noise(envs: list[str]) -> str:
+    """Each env's faithful noise σ (its spec, paper B.1 / Table 5): where the `noise_std` ablations' σ, which
+    replaces every Gaussian dimension's, stands against the paper's own."""
+    cells = []
+    for e in sorted(envs, key=lambda e: BENCHMARK_ENVS.index(e) if e in BENCHMARK_ENVS else 99):
+        sigmas = sorted({round(d.std, 6) for d in SPECS[e].noise.dims if isinstance(d, NormalNoise)})
+        labels = sum(isinstance(d, LabelNoise) for d in SPECS[e].noise.dims)
+        cell = f"{e} {sigmas[0]:.3g}" if len(sigmas) == 1 else f"{e} {sigmas[0]:.3g}–{sigmas[-1]:.3g} by dimension"
+        cells.append(cell + (f" (and label noise on {labels} flags, which `noise_std` leaves as it is)" if labels else ""))
+    return ("A `noise_std` row sets σ of every Gaussian dimension of ν; the faithful σ (paper B.1's N(0, v) read as "
+            "variance v, so σ = √v): " + ", ".join(cells) + ".") if cells else ""
+
+
 WEIGHT_NORM_CURVE = "stage2_r_weight_norm_layer"
 """LogReg-IRL's stage-2 log of r̃'s weight norm per Linear layer (methods/logreg_irl.py)."""
 
@@ -318,6 +331,8 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
                 "faithful grid runs of the same budget and protocol. A variant that lifts the AUC of f above 0.5 "
                 "un-inverts the reward where the faithful method inverts it.", "",
                 *ablation_table(ablations + faithful_beside), ""]
+        if any("noise_std=" in variant(r) for r in ablations):
+            out += [faithful_noise(sorted({r.env for r in ablations + faithful_beside if r.env in SPECS})), ""]
         if decay := weight_decay_table(ablations + faithful_beside):
             out += ["The reward under weight decay (Adam's L2 term at the paper's 1e-3, decoupled AdamW, or none): "
                     "does the decay, not the data, make r̃ constant?", "", *decay, ""]
