@@ -278,6 +278,6 @@ def test_the_faithful_noise_line_reads_each_envs_spec_as_variances():
     has σ by dimension and two label-noise flags, which a `noise_std` ablation leaves as they are."""
     from bench.report.reproduction import faithful_noise
 
-    line = faithful_noise(["Hopper-v5", "BipedalWalker-v3", "CartPole-v1"])
+    line = faithful_noise(["CartPole-v1", "BipedalWalker-v3", "Hopper-v5"])
     assert ("CartPole-v1 0.0316, BipedalWalker-v3 0.01–0.1 by dimension (and label noise on 2 flags, which "
             "`noise_std` leaves as it is), Hopper-v5 0.00316.") in line

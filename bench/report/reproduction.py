@@ -188,10 +188,10 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
 
 
 def faithful_noise(envs: list[str]) -> str:
-    """Each env's faithful noise σ (its spec, paper B.1 / Table 5): where the `noise_std` ablations' σ, which
-    replaces every Gaussian dimension's, stands against the paper's own."""
+    """Each env's faithful noise σ (its spec, paper B.1 / Table 5), in the order given: where the `noise_std`
+    ablations' σ, which replaces every Gaussian dimension's, stands against the paper's own."""
     cells = []
-    for e in sorted(envs, key=lambda e: BENCHMARK_ENVS.index(e) if e in BENCHMARK_ENVS else 99):
+    for e in envs:
         sigmas = sorted({round(d.std, 6) for d in SPECS[e].noise.dims if isinstance(d, NormalNoise)})
         labels = sum(isinstance(d, LabelNoise) for d in SPECS[e].noise.dims)
         cell = f"{e} {sigmas[0]:.3g}" if len(sigmas) == 1 else f"{e} {sigmas[0]:.3g}–{sigmas[-1]:.3g} by dimension"
@@ -332,7 +332,7 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
                 "un-inverts the reward where the faithful method inverts it.", "",
                 *ablation_table(ablations + faithful_beside), ""]
         if any("noise_std=" in variant(r) for r in ablations):
-            out += [faithful_noise(sorted({r.env for r in ablations + faithful_beside if r.env in SPECS})), ""]
+            out += [faithful_noise([e for e in _envs(ablations + faithful_beside) if e in SPECS]), ""]
         if decay := weight_decay_table(ablations + faithful_beside):
             out += ["The reward under weight decay (Adam's L2 term at the paper's 1e-3, decoupled AdamW, or none): "
                     "does the decay, not the data, make r̃ constant?", "", *decay, ""]
