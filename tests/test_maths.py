@@ -489,7 +489,10 @@ def test_amp_reaches_every_autocast_of_both_stages_and_bf16_casts_the_frozen_f_o
     else:
         _logreg(monkeypatch, [], amp="bf16")
     amps = [args[1] for args, _ in autocasts]
-    assert amps and set(amps) == {"bf16"}
+    # one autocast per forward site and step, so a site left out (stage 2's, say) shows in the count: SOLO-IRL's D
+    # and G steps of each stage, 30 steps each (_solo); LogReg-IRL's one forward per step, 5 steps each (_logreg)
+    assert len(amps) == (2 * 30 + 2 * 30 if name == "solo-irl" else 5 + 5)
+    assert set(amps) == {"bf16"}
     assert len(casts) == 1
 
 
