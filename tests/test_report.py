@@ -291,11 +291,10 @@ def test_runs_resumed_on_another_kind_of_machine_are_named(tmp_path):
 
 
 def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):
-    import dataclasses
-
+    from bench.core.config import config_dict
     from methods.solo_irl import SoloIRLConfig
 
-    cfg = {**dataclasses.asdict(SoloIRLConfig()), "amp": "bf16", "dropout_masks": "bits16"}
+    cfg = {**config_dict(SoloIRLConfig()), "amp": "bf16", "dropout_masks": "bits16"}  # as records hold it
     cfg = {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}
     _record(tmp_path, "solo-irl", "CartPole-v1", 0, 9.34, budget="paper", config={"method": cfg})
     line = next(line for line in _text(tmp_path).splitlines() if line.startswith("- `paper` / solo-irl:"))
@@ -426,8 +425,9 @@ def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction
 
 def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is_at_other_settings(tmp_path):
     """quick gives GAIL on Walker2d the RL stage's PPO (`generator`) and its steps: a GAIL record made with
-    imitation's CartPole PPO for 2e5 steps leaves Table 1 and says so; a field the budget does not set (a `--set`
-    of another one) is not a change of the budget's settings."""
+    imitation's CartPole PPO for 2e5 steps leaves Table 1 and says so; so does a run with a field the budget does not
+    set changed by `--set` (an ablation through RL), which would otherwise replace that seed's faithful run as the
+    later record; a speed option (the paper run's bf16) leaves the run in Table 1."""
     from bench.core.config import config_dict, load_budget
     from bench.run.pipeline import method_config, shared_settings
 
@@ -439,15 +439,24 @@ def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is
     write_record(runs / "gail/Walker2d-v5/quick/seed0-a", "gail", "Walker2d-v5", 0, 300.0,
                  config={"expert": now["expert"], "method": before})
     write_record(runs / "gail/Walker2d-v5/quick/seed1-b", "gail", "Walker2d-v5", 1, 2000.0,
-                 config={"expert": now["expert"], "method": gail | {"demo_batch_size": 512}})
+                 config={"expert": now["expert"], "method": gail}, finished_at="2026-01-01T00:00:00")
+    write_record(runs / "gail/Walker2d-v5/quick/seed1-c", "gail", "Walker2d-v5", 1, 50.0,
+                 config={"expert": now["expert"], "method": gail | {"demo_batch_size": 512}},
+                 finished_at="2026-01-02T00:00:00")
     got = collect(tmp_path)
-    assert [(r.seed, r.score) for r in got.records] == [(1, 2000.0)]
-    [(record, change)] = got.other_settings
-    assert record.seed == 0 and not change.rl_only
-    assert change.text == ("methods.gail.generator: – → ppo-normalized; "
-                           "methods.gail.total_timesteps: 200000 → 1000000")
+    assert [(r.seed, r.score) for r in got.records] == [(1, 2000.0)], "the later --set run must not replace it"
+    change = {record.dir.name: change for record, change in got.other_settings}
+    assert sorted(change) == ["seed0-a", "seed1-c"] and not any(c.rl_only for c in change.values())
+    assert change["seed0-a"].text == ("methods.gail.generator: – → ppo-normalized; "
+                                      "methods.gail.total_timesteps: 200000 → 1000000")
+    assert change["seed1-c"].text == f"methods.gail.demo_batch_size: 512 → {gail['demo_batch_size']}"
     listed = _text(tmp_path).split("## Records at other settings")[1].split("##")[0]
-    assert "methods.gail.generator: – → ppo-normalized" in listed and "300.00" in listed
+    assert "methods.gail.generator: – → ppo-normalized" in listed and "300.00" in listed and "50.00" in listed
+
+    solo = config_dict(method_config("solo-irl", budget))
+    write_record(runs / "solo-irl/Walker2d-v5/quick/seed0-d", "solo-irl", "Walker2d-v5", 0, 10.0,
+                 config={**now, "method": solo | {"amp": "bf16"}})
+    assert "solo-irl" in {r.method for r in collect(tmp_path).records}, "a speed option is not another setting"
 
 
 def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation(monkeypatch):

@@ -67,8 +67,8 @@ class Collected:
     superseded: list[str] = field(default_factory=list)
     """Records left out because a later one of the same run counts (`one_record_per_run`)."""
     other_settings: list[tuple[RunRecord, OtherSettings]] = field(default_factory=list)
-    """Records made at other shared settings (expert, RL) than their budget gives today, with how they differ
-    (`settings_changes`): kept and listed, never in a table beside today's runs."""
+    """Records made at other settings (expert, RL, the method's config) than their budget gives today, with how
+    they differ (`settings_changes`): kept and listed, never in a table beside today's runs."""
     reward_only: list[RunRecord] = field(default_factory=list)
     """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
     on_saved_reward: list[RunRecord] = field(default_factory=list)
@@ -117,7 +117,7 @@ def other_settings_section(other: list[tuple[RunRecord, OtherSettings]]) -> list
     by: dict[tuple, list[RunRecord]] = defaultdict(list)
     for rec, change in other:
         by[(rec.budget, rec.protocol, rec.env, change.text, rec.method)].append(rec)
-    lines = ["Finished runs whose expert or RL settings are not the ones their budget gives today (made before "
+    lines = ["Finished runs whose expert, RL or method settings are not the ones their budget gives today (made before "
              "the budget changed, or with `--set`/`--config` overrides): kept, and left out of every table above, "
              "since a score at other settings is not comparable with the others'. A run at the budget's settings "
              "has its own run key and never overwrites them.", "",

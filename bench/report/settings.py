@@ -5,13 +5,14 @@ not depend on the RL settings, so they still count."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cache
 
 from bench.core.config import Budget, config_dict, load_budget
 from bench.core.errors import BenchError
 from bench.core.store import as_written
-from bench.run.pipeline import SHARED_SETTINGS, budget_method_overrides, method_config, shared_settings
+from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
 from bench.run.record import RunRecord
 from methods import available
 
@@ -50,19 +51,23 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
 
 
 def _method_differences(record: RunRecord, budget: Budget) -> list[str]:
-    """`methods.<name>.<field>: the run's → today's` for each method field the budget sets for this env today
-    (e.g. quick's generator for GAIL on a continuous env) that the run ran otherwise; a field absent from an older
-    record had its default then. A sweep's own field is the sweep's, not a change."""
+    """`methods.<name>.<field>: the run's → today's` for each method field the run ran otherwise than its budget
+    configures the method for this env today: a field the budget has since changed (e.g. quick's generator for GAIL
+    on a continuous env) or one set away from it by `--set`/`--config` (an ablation run through RL is not the
+    method's Table 1 run, which it would otherwise replace as the later record of the same seed). A field absent
+    from an older record had its default then. Left out: a sweep's own field (the sweep's), the method's speed
+    options (reported as deviations of the faithful method) and fields that never enter a run key."""
     method = available().get(record.method)
     ran = record.config.get("method")
     if method is None or not isinstance(ran, dict):
         return []
     swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
-    set_today = budget_method_overrides(record.method, budget).keys() - swept.keys()
-    today = config_dict(method_config(record.method, budget, swept))
-    defaults = config_dict(method.config_cls())
+    cfg = method_config(record.method, budget, swept)
+    today, defaults = config_dict(cfg), config_dict(method.config_cls())
+    ignored = {*swept, *getattr(cfg, "speed_options", ()),
+               *(f.name for f in dataclasses.fields(cfg) if f.metadata.get("run_key") == "never")}
     return [f"methods.{record.method}.{k}: {_text(ran.get(k, defaults[k]))} → {_text(today[k])}"
-            for k in sorted(set_today) if as_written(ran.get(k, defaults[k])) != as_written(today[k])]
+            for k in sorted(today.keys() - ignored) if as_written(ran.get(k, defaults[k])) != as_written(today[k])]
 
 
 def _text(value) -> str:
