@@ -101,14 +101,21 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     assert grid["policy_reward"].shape == grid["reward"].shape
 
 
-def test_the_survival_control_under_fixed_is_judged_against_the_acceptance_ceiling(tmp_path):
-    for env, constant in (("CartPole-v1", 40.0), ("Hopper-v5", 200.0)):
+def test_the_controls_under_fixed_are_judged_against_their_acceptance_bounds(tmp_path):
+    """Survival control ≤ 0.15 normalised, RL on the true reward ≥ 0.7 (issue 28's acceptance tests)."""
+    for env, constant, true_reward in (("CartPole-v1", 40.0, 700.0), ("Hopper-v5", 200.0, 690.0)):
         _record(tmp_path, "expert", env, 0, 1000.0, protocol="fixed")
         _record(tmp_path, "random", env, 0, 0.0, protocol="fixed")
         _record(tmp_path, "constant", env, 0, constant, protocol="fixed")
-    line = next(line for line in _text(tmp_path).splitlines() if line.startswith("Survival control"))
+        _record(tmp_path, "env-reward", env, 0, true_reward, protocol="fixed")
+    lines = _text(tmp_path).splitlines()
+    line = next(line for line in lines if line.startswith("Survival control"))
     assert "CartPole-v1: 40.00 (n=1×10), normalised 0.04: holds" in line
     assert "Hopper-v5: 200.00 (n=1×10), normalised 0.20: FAILS" in line
+    line = next(line for line in lines if line.startswith("RL-budget ceiling"))
+    assert "normalised ≥ 0.7" in line
+    assert "CartPole-v1: 700.00 (n=1×10), normalised 0.70: holds" in line
+    assert "Hopper-v5: 690.00 (n=1×10), normalised 0.69: FAILS" in line
 
 
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):

@@ -206,14 +206,15 @@ def table1(records: list[RunRecord], budget: str) -> str:
 
     ends, _ = reference_scores(recs) if fixed else ({}, {})
 
-    def verdict(e: str) -> str:
-        """Under `fixed`, the control's normalised score against the acceptance ceiling."""
+    def verdict(control: str, e: str, holds) -> str:
+        """Under `fixed`, a control's normalised score against its acceptance bound (`holds(value)`)."""
         if e not in ends:
             return ""
-        value = normalise(float(np.mean([r.eval.mean for r in by[(survival_control, e)]])), ends[e])
-        return f", normalised {value:.2f}: " + ("holds" if value <= CONTROL_CEILING else "FAILS")
+        value = normalise(float(np.mean([r.eval.mean for r in by[(control, e)]])), ends[e])
+        return f", normalised {value:.2f}: " + ("holds" if holds(value) else "FAILS")
 
-    survival = [f"{e}: {_cell(by[(survival_control, e)])}{verdict(e)}" for e in envs
+    survival = [f"{e}: {_cell(by[(survival_control, e)])}"
+                f"{verdict(survival_control, e, lambda v: v <= CONTROL_CEILING)}" for e in envs
                 if (fixed or get_spec(e).terminates_early) and by[(survival_control, e)]]
     if survival and fixed:
         lines += ["", "Survival control (constant +1 reward, same RL) under the fixed-horizon protocol, where no "
@@ -223,10 +224,13 @@ def table1(records: list[RunRecord], budget: str) -> str:
     elif survival:
         lines += ["", "Survival-bias control (constant +1 reward, same RL) on envs that end episodes early — "
                       "what a reward earns from termination alone: " + "; ".join(survival) + "."]
-    ceiling = [f"{e}: {_cell(by[(ceiling_control, e)])}" for e in envs if by[(ceiling_control, e)]]
+    ceiling = [f"{e}: {_cell(by[(ceiling_control, e)])}{verdict(ceiling_control, e, lambda v: v >= RL_FLOOR)}"
+               for e in envs if by[(ceiling_control, e)]]
     if ceiling:
         lines += ["", "RL-budget ceiling (env-reward: the same RL and steps on the env's true reward) — about the most "
-                      "any learned reward can earn at this budget: " + "; ".join(ceiling) + "."]
+                      "any learned reward can earn at this budget"
+                      + (f"; under `fixed` it must reach normalised ≥ {RL_FLOOR}, or the RL cannot tell a good reward "
+                         "from a mediocre one" if fixed else "") + ": " + "; ".join(ceiling) + "."]
     beyond = beyond_survival_table(by, envs)
     if beyond:
         lines += ["", "Return beyond survival, on envs whose true reward pays a bonus for every step upright: the "
@@ -238,6 +242,9 @@ def table1(records: list[RunRecord], budget: str) -> str:
 
 CONTROL_CEILING = 0.15
 """The most the survival control may score, normalised, under a protocol where survival pays nothing."""
+RL_FLOOR = 0.7
+"""The least the RL-budget ceiling (RL on the true reward) must score, normalised, under `fixed`: the RL learns the
+task at this budget, so a learned reward's score is not capped by the RL."""
 
 
 def beyond_survival(record: RunRecord) -> float | None:
