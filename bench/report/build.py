@@ -117,8 +117,8 @@ def other_settings_section(other: list[tuple[RunRecord, OtherSettings]]) -> list
     by: dict[tuple, list[RunRecord]] = defaultdict(list)
     for rec, change in other:
         by[(rec.budget, rec.protocol, rec.env, change.text, rec.method)].append(rec)
-    lines = ["Finished runs whose expert, RL or method settings are not the ones their budget gives today (made before "
-             "the budget changed, or with `--set`/`--config` overrides): kept, and left out of every table above, "
+    lines = ["Finished runs whose expert, RL or method settings are not the ones their budget gives today (made "
+             "before the budget changed, or with `--set`/`--config` overrides): kept, and left out of every table above, "
              "since a score at other settings is not comparable with the others'. A run at the budget's settings "
              "has its own run key and never overwrites them.", "",
              "| budget | protocol | env | settings (the run's → the budget's) | method | seeds | score |",
