@@ -236,6 +236,23 @@ def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
     assert "`noise_std` = 0.5 (paper/default env spec, App. B.1)" in off_spec[0]
 
 
+def test_deviations_name_the_envs_of_a_per_env_setting():
+    """quick's GAIL: 2e5 steps with imitation's PPO on CartPole, the RL stage's PPO for 1e6 on the continuous envs."""
+    from bench.report.build import deviations
+
+    def rec(env, **cfg):
+        return typed("gail", env, config={"method": {"demo_batch_size": 512, **cfg}})
+
+    [line] = [line for line in deviations([rec("CartPole-v1", total_timesteps=200_000),
+                                            rec("Hopper-v5", total_timesteps=1_000_000, generator="ppo-normalized"),
+                                            rec("Walker2d-v5", total_timesteps=1_000_000, generator="ppo-normalized")])
+              if "/ gail" in line]
+    assert line == ("- `quick` / gail: `demo_batch_size` = 512 (paper/default 1024), "
+                    "`generator` = ppo-normalized (paper/default None) on Hopper-v5, Walker2d-v5, "
+                    "`total_timesteps` = 1000000 (paper/default 800000) on Hopper-v5, Walker2d-v5, "
+                    "`total_timesteps` = 200000 (paper/default 800000) on CartPole-v1")
+
+
 def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     def record(method, seed, reward_std):
         return typed(method, "CartPole-v1", seed, 500.0, "paper", eval={"n_episodes": 1, "terminated": [False]},

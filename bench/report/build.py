@@ -636,24 +636,32 @@ DEFAULT_LABELS = {"noise_std": "env spec, App. B.1"}
 
 
 def deviations(records: list[RunRecord]) -> list[str]:
-    """Each method-config field a grid run used that differs from the method's paper default, per budget (a sweep
-    run's swept value is reported in its Fig. 8 section, not here)."""
+    """Each method-config field a grid run used that differs from the method's paper default, per budget, with the
+    envs it applies to where not all of the method's (a budget's per-env override, e.g. GAIL's generator on the
+    continuous envs); a sweep run's swept value is reported in its Fig. 8 section, not here."""
     from methods import available
 
     methods = available()
-    diffs: dict[tuple[str, str], set[str]] = defaultdict(set)
+    envs_of: dict[tuple[str, str], set[str]] = defaultdict(set)
+    diffs: dict[tuple[str, str], dict[str, set[str]]] = defaultdict(lambda: defaultdict(set))
     for r in _main_runs(records):
         cls = methods.get(r.method)
         cfg = r.config.get("method")
         if cls is None or not isinstance(cfg, dict):
             continue
+        envs_of[(r.budget, r.method)].add(r.env)
         paper_cls = methods.get(getattr(cls, "config_from", r.method), cls).config_cls  # variants vs the paper
         default = config_dict(paper_cls())
         for k, v in cfg.items():
             d = default.get(k)
             if (list(d) if isinstance(d, tuple) else d) != v:
-                diffs[(r.budget, r.method)].add(f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})")
-    lines = [f"- `{b}` / {m}: " + ", ".join(sorted(v)) for (b, m), v in sorted(diffs.items())]
+                diffs[(r.budget, r.method)][f"`{k}` = {v} (paper/default {DEFAULT_LABELS.get(k, d)})"].add(r.env)
+
+    def where(key: tuple[str, str], envs: set[str]) -> str:
+        return "" if envs == envs_of[key] else f" on {', '.join(sorted(envs, key=lambda e: _env_order({e})))}"
+
+    lines = [f"- `{b}` / {m}: " + ", ".join(text + where((b, m), envs) for text, envs in sorted(v.items()))
+             for (b, m), v in sorted(diffs.items())]
     return budget_deviations(sorted({r.budget for r in records})) + lines
 
 
