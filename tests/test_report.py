@@ -480,7 +480,15 @@ def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is
     solo = config_dict(method_config("solo-irl", budget))
     write_record(runs / "solo-irl/Walker2d-v5/quick/seed0-d", "solo-irl", "Walker2d-v5", 0, 10.0,
                  config={**now, "method": solo | {"amp": "bf16"}})
-    assert "solo-irl" in {r.method for r in collect(tmp_path).records}, "a speed option is not another setting"
+    write_record(runs / "solo-irl/Walker2d-v5/quick/seed1-e", "solo-irl", "Walker2d-v5", 1, 11.0,
+                 config={**now, "method": solo | {"checkpoint_every": 7}})  # cannot change a result
+    write_record(runs / "solo-irl/Walker2d-v5/quick/seed2-f", "solo-irl", "Walker2d-v5", 2, 12.0,
+                 config={**now, "method": solo | {"fakes": "noisy_input"}})  # an option added later, set by --set
+    got = collect(tmp_path)
+    assert sorted(r.seed for r in got.records if r.method == "solo-irl") == [0, 1], \
+        "a speed option or a field outside the run key is not another setting"
+    [fakes] = [c.text for r, c in got.other_settings if r.method == "solo-irl"]
+    assert fakes == "methods.solo-irl.fakes: noisy_input → generator"
 
 
 def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation(monkeypatch):

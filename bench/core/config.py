@@ -267,11 +267,17 @@ def option_added_later(default: Any) -> Any:
     return field(default=default, metadata={"run_key": "if_changed"})
 
 
+def fields_never_in_run_key(cfg: Any) -> set[str]:
+    """The fields declared with `not_in_run_key`: they cannot change a result."""
+    return {f.name for f in dataclasses.fields(cfg) if f.metadata.get("run_key") == "never"}
+
+
 def run_key_config(cfg: Any) -> dict[str, Any]:
     """The part of a config that identifies a run (see `not_in_run_key`, `option_added_later`)."""
     out = config_dict(cfg)
+    for name in fields_never_in_run_key(cfg):
+        del out[name]
     for f in dataclasses.fields(cfg):
-        rule = f.metadata.get("run_key")
-        if rule == "never" or (rule == "if_changed" and getattr(cfg, f.name) == f.default):
+        if f.metadata.get("run_key") == "if_changed" and getattr(cfg, f.name) == f.default:
             del out[f.name]
     return out

@@ -5,11 +5,10 @@ not depend on the RL settings, so they still count."""
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from functools import cache
 
-from bench.core.config import Budget, config_dict, load_budget
+from bench.core.config import Budget, config_dict, fields_never_in_run_key, load_budget
 from bench.core.errors import BenchError
 from bench.core.store import as_written
 from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
@@ -64,8 +63,7 @@ def _method_differences(record: RunRecord, budget: Budget) -> list[str]:
     swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
     cfg = method_config(record.method, budget, swept)
     today, defaults = config_dict(cfg), config_dict(method.config_cls())
-    ignored = {*swept, *getattr(cfg, "speed_options", ()),
-               *(f.name for f in dataclasses.fields(cfg) if f.metadata.get("run_key") == "never")}
+    ignored = {*swept, *getattr(cfg, "speed_options", ()), *fields_never_in_run_key(cfg)}
     return [f"methods.{record.method}.{k}: {_text(ran.get(k, defaults[k]))} → {_text(today[k])}"
             for k in sorted(today.keys() - ignored) if as_written(ran.get(k, defaults[k])) != as_written(today[k])]
 
