@@ -281,3 +281,42 @@ def test_the_faithful_noise_line_reads_each_envs_spec_as_variances():
     line = faithful_noise(["CartPole-v1", "BipedalWalker-v3", "Hopper-v5"])
     assert ("CartPole-v1 0.0316, BipedalWalker-v3 0.01–0.1 by dimension (and label noise on 2 flags, which "
             "`noise_std` leaves as it is), Hopper-v5 0.00316.") in line
+
+
+def test_what_holds_counts_the_envs_where_a_variant_ranks_states_one_run_per_seed_a_constant_reward_at_chance():
+    """The ablation table read out. noisy_input lifts f above chance on both envs where the faithful f is
+    inverted, and r̃ on one; a stage-1-only variant trained no r̃. LogReg-IRL's faithful r̃ on CartPole-v1 has a
+    grid run (AUC 0.9, made before r̃'s std was logged) and a reward-only run of the same seed whose r̃ is constant
+    (std 1e-7, AUC 0.9 by rounding): one run per seed, the constant at chance, so (0.5 + 0.3) / 2 = 0.4 ranks nothing
+    — counted twice (0.57) or by its AUC (0.6) it would rank."""
+    from fakes import record
+
+    from bench.report.reproduction import what_holds
+
+    def run(method, env, seed, auc_f, auc_r, std=0.5, stages="reward", **changed):
+        return record(method, env, seed, stages=stages, config={"method": changed},
+                      diagnostics={"auc_f_expert_vs_random": auc_f, "auc_reward_expert_vs_random": auc_r,
+                                   "reward_std_expert_and_random": std})
+
+    runs = [run("solo-irl", "CartPole-v1", 0, 0.2, 0.1), run("solo-irl", "Hopper-v5", 0, 0.3, 0.2),
+            run("solo-irl", "CartPole-v1", 0, 0.9, 0.7, fakes="noisy_input"),
+            run("solo-irl", "Hopper-v5", 0, 0.8, 0.4, fakes="noisy_input"),
+            run("solo-irl", "Hopper-v5", 0, 0.6, 0.9, noise_std=0.3, epochs_stage2=0),
+            run("solo-irl", "Hopper-v5", 0, 0.5, 0.5, reward_rule="refined"),  # chance is not ranking
+            run("logreg-irl", "CartPole-v1", 0, 1.0, 0.9, std=None, stages="all"),
+            run("logreg-irl", "CartPole-v1", 0, 1.0, 0.9, std=1e-7),
+            run("logreg-irl", "CartPole-v1", 1, 1.0, 0.3),
+            run("logreg-irl", "CartPole-v1", 0, 1.0, 0.8, weight_decay=0.0)]
+    lines = {line.split(":")[0]: line for line in what_holds(runs) if line}
+    assert lines["- solo-irl, faithful"].endswith("f ranks on 0 of 2 envs; r̃ ranks on 0 of 2 envs.")
+    assert lines["- solo-irl, fakes=noisy_input"].endswith(
+        "f ranks on 2 of 2 envs (CartPole-v1, Hopper-v5), un-inverts it on CartPole-v1, Hopper-v5; "
+        "r̃ ranks on 1 of 2 envs (CartPole-v1), un-inverts it on CartPole-v1.")
+    assert lines["- solo-irl, epochs_stage2=0, noise_std=0.3"].endswith(
+        "f ranks on 1 of 1 envs (Hopper-v5), un-inverts it on Hopper-v5; r̃ not trained.")
+    assert lines["- solo-irl, reward_rule=refined"].endswith("f ranks on 0 of 1 envs; r̃ ranks on 0 of 1 envs.")
+    assert lines["- logreg-irl, faithful"].endswith("f ranks on 1 of 1 envs (CartPole-v1); r̃ ranks on 0 of 1 envs.")
+    assert lines["- logreg-irl, weight_decay=0.0"].endswith(
+        "r̃ ranks on 1 of 1 envs (CartPole-v1), un-inverts it on CartPole-v1.")
+    assert lines["solo-irl"].endswith("every env they ran on: none.")
+    assert lines["logreg-irl"].endswith("every env they ran on: weight_decay=0.0 (1 envs).")

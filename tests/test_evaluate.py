@@ -46,3 +46,37 @@ def test_learned_return_scores_the_same_episodes_with_the_learned_reward(cartpol
     assert plain.learned_returns is None and plain.terminated.all()  # a random policy drops the pole
     expert = evaluate(cartpole_pd, CART, 3, seed=0)
     assert not expert.terminated.any() and "terminated" in expert.to_dict()  # 500 steps: truncated
+
+
+class _Push:
+    """Every actuator at +1: the hopper falls early and, under `fixed`, lies unhealthy until the time limit."""
+
+    def __init__(self, n_act: int) -> None:
+        self.n_act = n_act
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.ones((len(obs), self.n_act), dtype=np.float32)
+
+
+def test_evaluation_sums_the_healthy_bonus_each_episode_paid_so_the_rest_is_forward_progress_and_control():
+    """Under `fixed` a fallen hopper's episode runs on to step 1000 unpaid: the bonus summed from the step info is
+    then fewer than the episode's steps, and return − bonus is exactly what the env paid for moving forward and
+    charged for control (each step's info, summed by hand over the same seeded episodes)."""
+    spec = get_spec("Hopper-v5").under("fixed")
+    policy = _Push(spec.spaces[1].shape[0])
+    result = evaluate(policy, spec, 2, seed=0)
+    for i, seed in enumerate(result.seeds):
+        env = spec.make()
+        obs, _ = env.reset(seed=seed)
+        survive = progress = 0.0
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs[None])[0])
+            survive += info["reward_survive"]
+            progress += info["reward_forward"] + info["reward_ctrl"]
+            done = terminated or truncated
+        assert result.survival_paid[i] == np.float64(survive) and 0 < survive < result.lengths[i] == 1000
+        assert np.isclose(result.returns[i] - result.survival_paid[i], progress, rtol=0, atol=1e-9)
+    assert evaluate(RandomPolicy(CART.spaces[1], 0), CART, 2, seed=0).survival_paid is None  # no bonus to sum
+    assert "survival_paid" in result.to_dict() and "survival_paid" not in evaluate(
+        RandomPolicy(CART.spaces[1], 0), CART, 2, seed=0).to_dict()

@@ -258,11 +258,14 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
         return typed(method, "CartPole-v1", seed, 500.0, "paper", eval={"n_episodes": 1, "terminated": [False]},
                      diagnostics={"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std})
 
-    text = reward_quality([record("logreg-irl", 0, 0.0), record("logreg-irl", 1, 0.3), record("constant", 0, 0.0)],
-                          "paper")
+    # seed 2: weight decay's residue (2.3e-7, LogReg-IRL on BipedalWalker-v3); seed 3: the smallest reward that
+    # ranks states here (3e-4)
+    text = reward_quality([record("logreg-irl", 0, 0.0), record("logreg-irl", 1, 0.3), record("constant", 0, 0.0),
+                           record("logreg-irl", 2, 2.3e-7), record("logreg-irl", 3, 3e-4)], "paper")
     flagged = next(line for line in text.splitlines() if line.startswith("Learned rewards that came out constant"))
-    assert "logreg-irl on CartPole-v1 seed 0" in flagged
-    assert "seed 1" not in flagged and "constant on" not in flagged  # a varying reward; the control itself
+    assert "logreg-irl on CartPole-v1 seed 0" in flagged and "logreg-irl on CartPole-v1 seed 2" in flagged
+    assert "seed 1" not in flagged and "seed 3" not in flagged
+    assert "constant on" not in flagged  # the control itself
     assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")
 
 
@@ -277,10 +280,18 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
     assert beyond_survival(typed("solo-irl", "CartPole-v1", eval=fall)) is None  # no bonus in CartPole's reward
     write_record(tmp_path / "runs" / "solo-irl" / "Hopper-v5" / "quick" / "seed0-x", "solo-irl", "Hopper-v5",
                  eval=still)
-    assert "| solo-irl | 3.00 (n=1×2) | 1000 |" in _text(tmp_path)
+    assert "| solo-irl | 3.00 (n=1×2) | 1000 (1000) |" in _text(tmp_path)
     assert beyond_survival(typed("solo-irl", "Hopper-v5", protocol="fixed", eval=still)) is None  # uncounted bonus
     assert beyond_survival_table({("solo-irl", "Hopper-v5"): [typed("solo-irl", "Hopper-v5", protocol="fixed",
                                                                     eval=still)]}, ["Hopper-v5"]) == ""  # no header
+    # The bonus summed by the evaluation counts under either protocol, before the length: under `fixed` a policy
+    # upright for 600 and 700 of its 1000 steps earned (1002 - 600 + 1004 - 700) / 2 = 353 moving forward.
+    counted = typed("solo-irl", "Hopper-v5", protocol="fixed", eval={**still, "survival_paid": [600.0, 700.0]})
+    assert beyond_survival(counted) == pytest.approx(353.0)
+    assert beyond_survival(typed("solo-irl", "Hopper-v5", eval={**still, "survival_paid": [990.0, 1000.0]})
+                           ) == pytest.approx(8.0)  # not the length's 3.0
+    table = beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]}, ["Hopper-v5"])
+    assert "| solo-irl | 353.00 (n=1×2) | 650 (1000) |" in table
 
 
 def test_two_records_of_one_run_count_once_the_later_one(tmp_path):

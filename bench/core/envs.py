@@ -222,6 +222,10 @@ class EnvSpec:
     """The per-step bonus for staying upright inside the env's true reward (gymnasium's `healthy_reward`; not paid
     on the step that ends an episode), or None where there is none; CartPole's whole reward is survival, which the
     `constant` row measures."""
+    survival_info: str | None = None
+    """The step info entry holding the healthy bonus paid on that step (gymnasium v5's "reward_survive"): evaluation
+    sums it, so a score splits into what staying upright paid and the rest (forward progress, control cost) under
+    either protocol — under `fixed` the bonus is paid only on healthy steps, which the episode length cannot tell."""
     survival_is_the_reward: bool = False
     """The true reward is +1 for every step alive and nothing else (CartPole): survival is the task."""
 
@@ -348,6 +352,7 @@ SPECS: dict[str, EnvSpec] = {
         map_dims=(5, 1),
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Hopper-v5
+        survival_info="reward_survive",
         fixed_horizon=_NO_TERMINATION,
     ),
     "Walker2d-v5": EnvSpec(
@@ -359,6 +364,7 @@ SPECS: dict[str, EnvSpec] = {
         map_dims=(8, 1),
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Walker2d-v5
+        survival_info="reward_survive",
         fixed_horizon=_NO_TERMINATION,
     ),
 }

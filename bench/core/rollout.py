@@ -22,6 +22,8 @@ class Episode:
     next_obs: list[np.ndarray] = field(default_factory=list)
     terminated: bool = False
     truncated: bool = False
+    survival: float = 0.0
+    """The healthy bonus paid over the episode (Σ of the step info's `EnvSpec.survival_info`; 0 where none)."""
 
     @property
     def ret(self) -> float:
@@ -61,8 +63,10 @@ def rollout(
             actions = policy.act(np.stack([obs[s] for s in slots]))
             for slot, action in zip(slots, actions, strict=True):
                 ep = episodes[current[slot]]
-                nxt, reward, terminated, truncated, _ = envs[slot].step(action)
+                nxt, reward, terminated, truncated, info = envs[slot].step(action)
                 ep.rewards.append(float(reward))
+                if spec.survival_info is not None:
+                    ep.survival += float(info[spec.survival_info])
                 if record:
                     ep.obs.append(obs[slot])
                     ep.acts.append(np.asarray(action))

@@ -248,14 +248,29 @@ task at this budget, so a learned reward's score is not capped by the RL."""
 
 
 def beyond_survival(record: RunRecord) -> float | None:
-    """Mean over evaluation episodes of return − healthy_reward × steps paid the bonus (every step but the one that
-    ended the episode); None where the env has no such bonus or the record has no per-episode returns."""
+    """Mean over evaluation episodes of return − the healthy bonus it paid: the bonus the evaluation summed where
+    the record has it (either protocol), else healthy_reward × steps paid the bonus (under `paper`: every step but
+    the one that ended the episode); None where the env has no such bonus, or under `fixed` without the sum (the
+    bonus is then paid only on healthy steps, which the length does not count)."""
     bonus = _healthy_reward(record.env)
     ev = record.eval
-    if bonus is None or record.protocol != "paper":
-        return None  # under `fixed` the bonus is paid only on the healthy steps, which the record does not count
+    if bonus is None:
+        return None
+    if ev.survival_paid is not None:
+        return float(np.mean(np.array(ev.returns) - np.array(ev.survival_paid)))
+    if record.protocol != "paper":
+        return None
     paid = np.array(ev.lengths) - _terminated(record)
     return float(np.mean(np.array(ev.returns) - bonus * paid))
+
+
+def _upright_steps(record: RunRecord) -> float:
+    """Mean number of evaluation steps the healthy bonus was paid on: the bonus summed ÷ its size where the record
+    has the sum, else (under `paper`) every step but the one that ended the episode."""
+    ev = record.eval
+    if ev.survival_paid is not None:
+        return float(np.mean(ev.survival_paid)) / _healthy_reward(record.env)
+    return float(np.mean(np.array(ev.lengths) - _terminated(record)))
 
 
 def _healthy_reward(env: str) -> float | None:
@@ -266,14 +281,14 @@ def beyond_survival_table(by: dict, envs: list[str]) -> str:
     envs = [e for e in envs if _healthy_reward(e) is not None]
     if not envs:
         return ""
-    lines = ["| method | " + " | ".join(f"{e} beyond survival | mean length" for e in envs) + " |",
+    lines = ["| method | " + " | ".join(f"{e} beyond survival | steps upright (length)" for e in envs) + " |",
              "|---|" + "---|---|" * len(envs)]
     for m in _ordered(k[0] for k in by):
         cells = []
         for e in envs:
             recs = [r for r in by[(m, e)] if beyond_survival(r) is not None]
-            length = f"{_mean_length(recs):.0f}" if recs else "–"
-            cells += [_cell(recs, beyond_survival), length]
+            steps = f"{np.mean([_upright_steps(r) for r in recs]):.0f} ({_mean_length(recs):.0f})" if recs else "–"
+            cells += [_cell(recs, beyond_survival), steps]
         if any(c != "–" for c in cells):
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return "\n".join(lines) if len(lines) > 2 else ""  # no run to show (e.g. under `fixed`): no empty table
@@ -403,12 +418,18 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
     return "\n".join(lines)
 
 
+CONSTANT_REWARD_STD = 1e-6
+"""A learned reward whose std over the diagnostic states is below this is constant: what varies is float rounding
+or weight decay's residue (LogReg-IRL on BipedalWalker-v3: 2.3e-7), where the smallest learned reward that ranks
+states here varies by 3e-4."""
+
+
 def constant_reward(record: RunRecord) -> bool:
     """A learned reward with no spread over the diagnostic states (the controls excepted: `constant` is one by
     design, `env-reward` is CartPole's +1): a network that collapsed to its output bias."""
     std = record.diagnostics.reward_std_expert_and_random
     info = _info(record.method)
-    return (info is None or info.control is None) and std is not None and std <= 1e-9
+    return (info is None or info.control is None) and std is not None and std < CONSTANT_REWARD_STD
 
 
 FIGDIR = "{FIGDIR}"

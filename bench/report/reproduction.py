@@ -2,14 +2,16 @@
 
 It leads with the learned reward's quality (AUC between held-out expert and random-policy states), not with the
 score; gives the method's own account of the result (`ReportInfo.reproduction`) beside the numbers that test it
-(the fakes' dispersion where f decides); shows the reward-only ablations beside the faithful runs; says which of
-the paper's Table 1 cells survival alone can explain; and lists every deviation of the runs it reports."""
+(the fakes' dispersion where f decides); shows the reward-only ablations beside the faithful runs and reads out on
+how many envs each variant ranks states (`what_holds`); says which of the paper's Table 1 cells survival alone can
+explain; and lists every deviation of the runs it reports."""
 
 from __future__ import annotations
 
 import functools
 import json
 from collections import defaultdict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,10 +19,13 @@ from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
 from bench.core.store import as_written
 from bench.report.build import (
+    CONSTANT_REWARD_STD,
     _config_changes,
+    _env_order,
     _envs,
     _info,
     budget_deviations,
+    constant_reward,
     one_record_per_run,
     run_identity,
     terminated_fraction,
@@ -187,6 +192,79 @@ def ablation_table(runs: list[RunRecord]) -> list[str]:
     return lines
 
 
+CHANCE = 0.5
+"""An AUC above this ranks held-out expert states above random ones: the reward is not inverted there."""
+
+
+@dataclass(frozen=True)
+class _Quality:
+    """One variant's reward on one env, mean over seeds: the AUC of f, and of r̃ (None where no run trained r̃),
+    a constant r̃ counting as chance whatever order float rounding gives its values."""
+
+    auc_f: float | None
+    auc_r: float | None
+
+    def ranks(self, part: str) -> bool | None:
+        """Whether f or r̃ ranks expert states above random ones here; None where it was not measured."""
+        auc = self.auc_f if part == "f" else self.auc_r
+        return None if auc is None else auc > CHANCE
+
+
+def _quality_by_variant(runs: list[RunRecord]) -> dict[tuple[str, str], dict[str, _Quality]]:
+    """(method, variant) → env → its reward's quality over seeds, one run per seed: a grid run and a reward-only
+    run of one seed learned the same reward, and the reward-only one, the later, has the fuller diagnostics (a
+    grid record made before r̃'s std was logged cannot show that its reward is constant)."""
+    by = defaultdict(dict)
+    for r in sorted(runs, key=lambda r: r.reward_only):  # reward-only last: it replaces the seed's grid run
+        by[(r.method, variant(r), r.env)][r.seed] = r
+    out = defaultdict(dict)
+    for (m, v, e), per_seed in by.items():
+        recs = list(per_seed.values())
+        out[(m, v)][e] = _Quality(
+            _mean([r.diagnostics.auc_f_expert_vs_random for r in recs]),
+            _mean([CHANCE if constant_reward(r) else r.diagnostics.auc_reward_expert_vs_random
+                   for r in recs if not r.stage1_only]))
+    return out
+
+
+def what_holds(runs: list[RunRecord]) -> list[str]:
+    """The ablation table read out: per method and variant, on how many of the envs it ran on f and r̃ rank expert
+    states above random ones (mean AUC over seeds above chance; a constant r̃ ranks nothing), and where a
+    variant does so while the faithful config does not (it un-inverts the reward there); then, per method, the
+    variants whose r̃ ranks on every env they ran on. Made from the table's runs: it cannot say more than they show."""
+    quality = _quality_by_variant(runs)
+    if not quality:
+        return []
+    order = sorted(quality, key=lambda mv: ((_info(mv[0]).order if _info(mv[0]) else 999), mv[0],
+                                            mv[1] != "faithful", mv[1]))
+    lines = [f"What holds, read from the table: a reward ranks an env's states where its mean AUC over seeds is "
+             f"above {CHANCE}, a constant r̃ (std below {CONSTANT_REWARD_STD:g}) counting as {CHANCE}; a variant "
+             "\"un-inverts\" it where the faithful config's does not rank.", ""]
+    everywhere = defaultdict(list)
+    for m, v in order:
+        envs, faithful = quality[(m, v)], quality.get((m, "faithful"), {})
+        parts = []
+        for part in ("f", "r̃"):
+            measured = [e for e in _env_order(set(envs)) if envs[e].ranks(part) is not None]
+            if not measured:
+                parts.append(f"{part} not trained")
+                continue
+            on = [e for e in measured if envs[e].ranks(part)]
+            text = f"{part} ranks on {len(on)} of {len(measured)} envs" + (f" ({', '.join(on)})" if on else "")
+            flipped = [e for e in on if e in faithful and faithful[e].ranks(part) is False]
+            if v != "faithful" and flipped:
+                text += f", un-inverts it on {', '.join(flipped)}"
+            parts.append(text)
+            if part == "r̃" and on == measured:
+                everywhere[m].append(f"{v} ({len(measured)} envs)")
+        lines.append(f"- {m}, {v}: " + "; ".join(parts) + ".")
+    lines.append("")
+    for m in dict.fromkeys(m for m, _ in order):
+        lines.append(f"{m}: the variants whose r̃ ranks states on every env they ran on: "
+                     f"{', '.join(everywhere[m]) or 'none'}.")
+    return lines
+
+
 def faithful_noise(envs: list[str]) -> str:
     """Each env's faithful noise σ (its spec, paper B.1 / Table 5), in the order given: where the `noise_std`
     ablations' σ, which replaces every Gaussian dimension's, stands against the paper's own."""
@@ -330,7 +408,7 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
                 f"{', '.join(f'`{b}` protocol `{p}`' for b, p in sorted(budgets_of_ablations))}), beside the "
                 "faithful grid runs of the same budget and protocol. A variant that lifts the AUC of f above 0.5 "
                 "un-inverts the reward where the faithful method inverts it.", "",
-                *ablation_table(ablations + faithful_beside), ""]
+                *ablation_table(ablations + faithful_beside), "", *what_holds(ablations + faithful_beside), ""]
         if any("noise_std=" in variant(r) for r in ablations):
             out += [faithful_noise([e for e in _envs(ablations + faithful_beside) if e in SPECS]), ""]
         if decay := weight_decay_table(ablations + faithful_beside):

@@ -33,6 +33,8 @@ class Evaluation(_Part):
     """Per episode: the env ended it (a fall, the cart off the track) rather than its time limit."""
     learned_returns: list[float] | None = None
     """Per episode: Σ γ^t r̃_t under the learned reward RL trained on (runs with such a reward)."""
+    survival_paid: list[float] | None = None
+    """Per episode: the healthy bonus inside its return (Hopper, Walker2d; records from before it was kept: None)."""
     first_seed: int
 
     @classmethod

@@ -28,6 +28,8 @@ class EvalResult:
     seeds: tuple[int, ...]
     terminated: np.ndarray
     learned_returns: np.ndarray | None = None
+    survival_paid: np.ndarray | None = None
+    """Per episode: the healthy bonus the true return holds (`EnvSpec.survival_info`), where the env pays one."""
     visited: np.ndarray | None = None
     """Every state the policy's episodes visited, where a learned reward was given (its map's range; not recorded)."""
 
@@ -48,6 +50,7 @@ class EvalResult:
             "lengths": self.lengths.tolist(),
             "terminated": self.terminated.tolist(),
             **({"learned_returns": self.learned_returns.tolist()} if self.learned_returns is not None else {}),
+            **({"survival_paid": self.survival_paid.tolist()} if self.survival_paid is not None else {}),
             "first_seed": self.seeds[0],
         }
 
@@ -71,5 +74,6 @@ def evaluate(
         seeds=tuple(seeds),
         terminated=np.array([e.terminated for e in episodes]),
         learned_returns=learned,
+        survival_paid=np.array([e.survival for e in episodes]) if spec.survival_info is not None else None,
         visited=np.concatenate([np.array(e.obs) for e in episodes]) if reward is not None else None,
     )
