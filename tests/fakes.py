@@ -35,3 +35,13 @@ def write_record(run_dir: Path, *args, **kwargs) -> Path:
     path = run_dir / "record.json"
     path.write_text(json.dumps(record_data(*args, **kwargs)))
     return path
+
+
+def method_config_of(method: str, budget: str = "quick", env: str = "CartPole-v1", **changes) -> dict:
+    """The whole method config a record of `budget` on `env` holds (a real record has every field), with
+    `changes`: what an ablation's `--set` would make of it."""
+    from bench.core.config import config_dict, load_budget
+    from bench.core.store import as_written
+    from bench.run.pipeline import method_config
+
+    return as_written(config_dict(method_config(method, load_budget(budget).for_env(env)))) | changes

@@ -251,7 +251,7 @@ def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(t
     """LogReg-IRL's ablation rows: r̃'s weight norm per layer at stage 2's first and last logged step, read from
     the run's curves (layer 10 sorts after layer 2 by number), and r̃'s std, per variant, mean over seeds; a seed
     without the log (seed 2) counts for the std only."""
-    from fakes import write_record
+    from fakes import method_config_of, write_record
 
     runs = tmp_path / "runs"
     mid = (5, 9.0)  # a middle log point: "last" is the last one, not the second
@@ -260,12 +260,13 @@ def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(t
             (3, 0.0, 0.1, {0: [(0, 6.0), mid, (10, 8.0)], 2: [(0, 2.0), mid, (10, 4.0)], 10: [(0, 10.0), mid, (10, 12.0)]}),
             (1, 1e-3, 0.0, {0: [(0, 3.0), (10, 0.1)], 2: [(0, 1.0), (10, 0.2)], 10: [(0, 5.0), (10, 0.3)]})):
         run = write_record(runs / f"logreg-irl/CartPole-v1/quick/seed{seed}-a", "logreg-irl", seed=seed,
-                           stages="reward", config={"method": {"weight_decay": decay}},
+                           stages="reward", config={"method": method_config_of("logreg-irl", weight_decay=decay)},
                            diagnostics={"auc_f_expert_vs_random": 0.9, "auc_reward_expert_vs_random": 0.6,
                                         "reward_std_expert_and_random": std}).parent
         (run / "curves.json").write_text(json.dumps({f"stage2_r_weight_norm_layer{i}": v for i, v in norms.items()}))
     write_record(runs / "logreg-irl/CartPole-v1/quick/seed2-a", "logreg-irl", seed=2, stages="reward",
-                 config={"method": {"weight_decay": 0.0}}, diagnostics={"auc_f_expert_vs_random": 0.9})
+                 config={"method": method_config_of("logreg-irl", weight_decay=0.0)},
+                 diagnostics={"auc_f_expert_vs_random": 0.9})
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
     section = (tmp_path / "REPORT.md").read_text().split("does the decay, not the data, make r̃ constant?")[1]
     rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| logreg-irl |")}
@@ -289,12 +290,12 @@ def test_what_holds_counts_the_envs_where_a_variant_ranks_states_one_run_per_see
     grid run (AUC 0.9, made before r̃'s std was logged) and a reward-only run of the same seed whose r̃ is constant
     (std 1e-7, AUC 0.9 by rounding): one run per seed, the constant at chance, so (0.5 + 0.3) / 2 = 0.4 ranks nothing
     — counted twice (0.57) or by its AUC (0.6) it would rank."""
-    from fakes import record
+    from fakes import method_config_of, record
 
     from bench.report.reproduction import what_holds
 
     def run(method, env, seed, auc_f, auc_r, std=0.5, stages="reward", **changed):
-        return record(method, env, seed, stages=stages, config={"method": changed},
+        return record(method, env, seed, stages=stages, config={"method": method_config_of(method, **changed)},
                       diagnostics={"auc_f_expert_vs_random": auc_f, "auc_reward_expert_vs_random": auc_r,
                                    "reward_std_expert_and_random": std})
 

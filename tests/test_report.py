@@ -363,7 +363,7 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
                      config={"method": {**quick, "amp": "bf16"}} if seed else {})
     write_record(runs / "constant" / "CartPole-v1" / "quick" / "seed0-a", "constant", mean=500.0)
     write_record(runs / "solo-irl" / "CartPole-v1" / "quick" / "seed0-b", "solo-irl", stages="reward",
-                 config={"method": {"fakes": "noisy_input"}},
+                 config={"method": {**quick, "fakes": "noisy_input"}},
                  diagnostics={"auc_reward_expert_vs_random": 0.7, "auc_f_expert_vs_random": 0.99})
     text = _text(tmp_path)
     section = text.split("## Does solo-irl reproduce?")[1].split("\n## ")[0]

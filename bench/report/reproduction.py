@@ -8,16 +8,13 @@ explain; and lists every deviation of the runs it reports."""
 
 from __future__ import annotations
 
-import functools
 import json
 from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
 
-from bench.core.config import config_dict, load_budget
 from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
-from bench.core.store import as_written
 from bench.report.build import (
     CONSTANT_REWARD_STD,
     _config_changes,
@@ -32,6 +29,7 @@ from bench.report.build import (
 )
 from bench.report.build import _fmt as _f
 from bench.report.build import _mean_of as _mean
+from bench.report.settings import method_changes
 from bench.run.record import RunRecord
 
 
@@ -42,23 +40,9 @@ def proposed_method() -> str | None:
 
 
 def variant(record: RunRecord) -> str:
-    """What a run changed against its budget's config of the method ("faithful" where nothing): an ablation's
-    own options, without the budget's sizes that every run at that budget shares."""
-    budget_cfg, speed_options = _budget_config(record.method, record.budget)
-    ran = record.config.get("method", {})
-    changed = [f"{k}={v}" for k, v in sorted(ran.items())
-               if k in budget_cfg and budget_cfg[k] != v and k not in speed_options]
-    return ", ".join(changed) or "faithful"
-
-
-@functools.cache
-def _budget_config(method: str, budget: str) -> tuple[dict, tuple[str, ...]]:
-    """A method's config under a budget, as a record holds it (tuples are lists), and its speed options: read
-    once per (method, budget), not once per record and table."""
-    from bench.run.pipeline import method_config
-
-    cfg = method_config(method, load_budget(budget))
-    return as_written(config_dict(cfg)), tuple(getattr(cfg, "speed_options", ()))
+    """What a run changed against its budget's config of the method for its env ("faithful" where nothing): an
+    ablation's own options, without the budget's sizes that every run at that budget shares."""
+    return ", ".join(f"{k}={ran}" for k, (ran, _) in method_changes(record).items()) or "faithful"
 
 
 def _quality_cell(recs: list[RunRecord], scored: set[int]) -> str:

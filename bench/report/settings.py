@@ -42,30 +42,36 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
             diffs[name] = _differences(name, ran, today)
     if "rl_algo" in diffs:
         diffs.pop("rl_hyperparams", None)  # another algorithm: its hyperparameters are its own, not a change
-    if method_diffs := _method_differences(record, budget_now(record.budget, record.protocol, record.env)):
+    if method_diffs := _method_differences(record):
         diffs["method"] = method_diffs
     if not diffs:
         return None
     return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), not diffs.keys() & {"expert", "method"})
 
 
-def _method_differences(record: RunRecord, budget: Budget) -> list[str]:
-    """`methods.<name>.<field>: the run's → today's` for each method field the run ran otherwise than its budget
-    configures the method for this env today: a field the budget has since changed (e.g. quick's generator for GAIL
-    on a continuous env) or one set away from it by `--set`/`--config` (an ablation run through RL is not the
-    method's Table 1 run, which it would otherwise replace as the later record of the same seed). A field absent
-    from an older record had its default then. Left out: a sweep's own field (the sweep's), the method's speed
-    options (reported as deviations of the faithful method) and fields that never enter a run key."""
+def method_changes(record: RunRecord) -> dict[str, tuple]:
+    """field → (the run's value, today's) for each method field the run ran otherwise than its budget configures
+    the method for its env today: a field the budget has since changed (e.g. quick's generator for GAIL on a
+    continuous env) or one set away from it by `--set`/`--config` (an ablation). A field absent from an older record
+    had its default then. Left out: a sweep's own field (the sweep's), the method's speed options (reported as
+    deviations of the faithful method) and fields that never enter a run key. Empty for a method not installed."""
     method = available().get(record.method)
     ran = record.config.get("method")
-    if method is None or not isinstance(ran, dict):
-        return []
+    if method is None or not isinstance(ran, dict) or settings_now(record.budget, record.protocol, record.env) is None:
+        return {}
     swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
-    cfg = method_config(record.method, budget, swept)
+    cfg = method_config(record.method, budget_now(record.budget, record.protocol, record.env), swept)
     today, defaults = config_dict(cfg), config_dict(method.config_cls())
     ignored = {*swept, *getattr(cfg, "speed_options", ()), *fields_never_in_run_key(cfg)}
-    return [f"methods.{record.method}.{k}: {_text(ran.get(k, defaults[k]))} → {_text(today[k])}"
-            for k in sorted(today.keys() - ignored) if as_written(ran.get(k, defaults[k])) != as_written(today[k])]
+    return {k: (ran.get(k, defaults[k]), today[k]) for k in sorted(today.keys() - ignored)
+            if as_written(ran.get(k, defaults[k])) != as_written(today[k])}
+
+
+def _method_differences(record: RunRecord) -> list[str]:
+    """`methods.<name>.<field>: the run's → today's` per `method_changes`: an ablation run through RL is not the
+    method's Table 1 run, which it would otherwise replace as the later record of the same seed."""
+    return [f"methods.{record.method}.{k}: {_text(ran)} → {_text(today)}"
+            for k, (ran, today) in method_changes(record).items()]
 
 
 def _text(value) -> str:
