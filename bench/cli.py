@@ -222,7 +222,12 @@ def summary_line(rec: RunRecord) -> str:
         d = rec.diagnostics
         r_auc = "– (stage 1 only)" if rec.stage1_only else _num(d.auc_reward_expert_vs_random)
         return head + f"reward only, AUC r̃ {r_auc}, AUC f {_num(d.auc_f_expert_vs_random)}"
-    return head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
+    line = head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
+    if rec.eval.survival_paid is not None:  # standing still for the whole episode scores ~1000 on Hopper/Walker2d
+        from bench.report.build import beyond_survival
+
+        line += f", {beyond_survival(rec):.2f} of it beyond the healthy bonus"
+    return line
 
 
 def _num(x: float | None) -> str:

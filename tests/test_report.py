@@ -292,6 +292,10 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
                            ) == pytest.approx(8.0)  # not the length's 3.0
     table = beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]}, ["Hopper-v5"])
     assert "| solo-irl | 353.00 (n=1×2) | 650 (1000) |" in table
+    from bench.cli import summary_line  # what `bench run` prints as the run finishes
+
+    assert summary_line(counted).endswith("1003.00 ±    1.00 over 2 episodes, 353.00 of it beyond the healthy bonus")
+    assert summary_line(stands_still).endswith("over 2 episodes")  # made before the bonus was summed
 
 
 def test_two_records_of_one_run_count_once_the_later_one(tmp_path):
