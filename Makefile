@@ -61,7 +61,8 @@ keep-mutants:
 # The reward-only ablations of the reproduction (REPORT.md, "Does SOLO-IRL reproduce?"): one variant per line,
 # a method and the options it sets away from the faithful config. Each `bench run --stages reward` skips what is
 # finished, so a rerun continues. `make ablations ABLATION_SEEDS=1,2 ABLATIONS='"solo-irl"'` adds seeds. The noise
-# levels ask only how f ranks states, so they stop after stage 1 (epochs_stage2=0; the report shows no r̃ for them).
+# levels ask only how f ranks states, so they stop after stage 1 (epochs_stage2=0; the report shows no r̃ for them), as
+# does fakes = s + ν at σ 0.3 on every env (no generator, noise broader than Hopper's own σ of 0.00316).
 ABLATION_ENVS  ?= all
 ABLATION_SEEDS ?= 0
 SOLO := methods.solo-irl
@@ -74,6 +75,7 @@ ABLATIONS ?= \
   "solo-irl --set $(SOLO).noise_std=0.0316 --set $(SOLO).epochs_stage2=0" \
   "solo-irl --set $(SOLO).noise_std=0.1 --set $(SOLO).epochs_stage2=0" \
   "solo-irl --set $(SOLO).noise_std=0.3 --set $(SOLO).epochs_stage2=0" \
+  "solo-irl --set $(SOLO).fakes=noisy_input --set $(SOLO).noise_std=0.3 --set $(SOLO).epochs_stage2=0" \
   "logreg-irl --set methods.logreg-irl.weight_decay=0" \
   "logreg-irl --set methods.logreg-irl.optimizer=adamw" \
   "solo-irl" \
