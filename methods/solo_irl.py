@@ -158,7 +158,9 @@ WHY_INVERTED = (
     "f ranks states far from the data higher, and leaky-ReLU networks carry that trend out to random-policy "
     "states. Two predictions follow, which the records test: the fakes' std ÷ the expert's is below 1 in the "
     "dimensions where f's score moves most, and fakes that are as dispersed as the noise itself (`fakes = "
-    "noisy_input`, s* + ν, no generator) un-invert f."
+    "noisy_input`, s* + ν, no generator) un-invert f — where ν is broad enough to be told from the data: at a σ far "
+    "below the spread of the expert's states, s* + ν is the data again, D cannot separate the two, and f is left "
+    "near constant, ranking nothing (the `noise_std` rows of that variant test this)."
 )
 
 AMBIGUITIES = (
