@@ -62,7 +62,9 @@ keep-mutants:
 # a method and the options it sets away from the faithful config. Each `bench run --stages reward` skips what is
 # finished, so a rerun continues. `make ablations ABLATION_SEEDS=1,2 ABLATIONS='"solo-irl"'` adds seeds. The noise
 # levels ask only how f ranks states, so they stop after stage 1 (epochs_stage2=0; the report shows no r̃ for them), as
-# does fakes = s + ν at σ 0.3 on every env (no generator, noise broader than Hopper's own σ of 0.00316).
+# does fakes = s + ν at σ 0.3 on every env (no generator, noise broader than Hopper's own σ of 0.00316). Hopper's
+# row of s + ν at σ 0.3 through both stages: `make ablations ABLATION_ENVS=Hopper-v5 ABLATIONS='"solo-irl --set
+# $(SOLO).fakes=noisy_input --set $(SOLO).noise_std=0.3"'`.
 ABLATION_ENVS  ?= all
 ABLATION_SEEDS ?= 0
 SOLO := methods.solo-irl
