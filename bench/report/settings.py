@@ -57,7 +57,7 @@ def method_changes(record: RunRecord) -> dict[str, tuple]:
     deviations of the faithful method) and fields that never enter a run key. Empty for a method not installed."""
     method = available().get(record.method)
     ran = record.config.get("method")
-    if method is None or not isinstance(ran, dict) or settings_now(record.budget, record.protocol, record.env) is None:
+    if method is None or not isinstance(ran, dict):
         return {}
     swept = {record.sweep.param: record.sweep.value} if record.sweep else {}
     cfg = method_config(record.method, budget_now(record.budget, record.protocol, record.env), swept)
