@@ -418,10 +418,10 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
     return "\n".join(lines)
 
 
-CONSTANT_REWARD_STD = 1e-6
+CONSTANT_REWARD_STD = 1e-5
 """A learned reward whose std over the diagnostic states is below this is constant: what varies is float rounding
-or weight decay's residue (LogReg-IRL on BipedalWalker-v3: 2.3e-7), where the smallest learned reward that ranks
-states here varies by 3e-4."""
+or weight decay's residue (LogReg-IRL on BipedalWalker-v3, seeds 0-2: 2.3e-7 to 6.7e-7), where the smallest learned
+reward that ranks states here varies by 3e-4."""
 
 
 def constant_reward(record: RunRecord) -> bool:
