@@ -253,15 +253,9 @@ def beyond_survival(record: RunRecord) -> float | None:
     the one that ended the episode); None where the env has no such bonus, or under `fixed` without the sum (the
     bonus is then paid only on healthy steps, which the length does not count)."""
     bonus = _healthy_reward(record.env)
-    ev = record.eval
-    if bonus is None:
+    if bonus is None or (record.eval.survival_paid is None and record.protocol != "paper"):
         return None
-    if ev.survival_paid is not None:
-        return float(np.mean(np.array(ev.returns) - np.array(ev.survival_paid)))
-    if record.protocol != "paper":
-        return None
-    paid = np.array(ev.lengths) - _terminated(record)
-    return float(np.mean(np.array(ev.returns) - bonus * paid))
+    return float(np.mean(record.eval.returns)) - bonus * _upright_steps(record)
 
 
 def _upright_steps(record: RunRecord) -> float:
