@@ -269,7 +269,7 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")
 
 
-def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path):
+def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path, monkeypatch):
     still = {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0], "lengths": [1000, 1000],
              "terminated": [False, False]}
     stands_still = typed("solo-irl", "Hopper-v5", eval=still)
@@ -292,6 +292,12 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
                            ) == pytest.approx(8.0)  # not the length's 3.0
     table = beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]}, ["Hopper-v5"])
     assert "| solo-irl | 353.00 (n=1×2) | 650 (1000) |" in table
+    from bench.report import build
+
+    monkeypatch.setattr(build, "_healthy_reward", lambda env: 2.0)  # a bonus of 2: the same sum is half the steps
+    assert "| solo-irl | 353.00 (n=1×2) | 325 (1000) |" in beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]},
+                                                                              ["Hopper-v5"])
+    monkeypatch.undo()
     from bench.cli import summary_line  # what `bench run` prints as the run finishes
 
     assert summary_line(counted).endswith("1003.00 ±    1.00 over 2 episodes, 353.00 of it beyond the healthy bonus")
