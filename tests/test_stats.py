@@ -118,23 +118,63 @@ def test_cost_table_averages_each_methods_cost_per_env():
     assert "expert" not in table  # the reference rows learn nothing
 
 
+def _auc_run(m, seed, mean, auc=None, env="A"):
+    return record(m, env, seed, mean, diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc})
+
+
 def test_rank_correlation_of_auc_and_score():
     from bench.report.stats import auc_score_rank_correlation
 
-    def run(m, seed, mean, auc=None):
-        return record(m, "A", seed, mean, diagnostics={} if auc is None else {"auc_reward_expert_vs_random": auc})
-
+    run = _auc_run
     refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
     agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
-    assert auc_score_rank_correlation(refs + agreeing) == (pytest.approx(1.0), 4)
+    rank = auc_score_rank_correlation(refs + agreeing)
+    assert (rank.rho, rank.runs) == (pytest.approx(1.0), 4)
     flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
-    assert auc_score_rank_correlation(refs + flipped) == (pytest.approx(-1.0), 4)
+    rank = auc_score_rank_correlation(refs + flipped)
+    assert (rank.rho, rank.runs) == (pytest.approx(-1.0), 4)
     assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
     # three runs are enough; AUCs spanning exactly 0..1 and scores exactly random..expert are a spread
     span = [run("x", 0, 0.0, 0.0), run("x", 1, 50.0, 0.5), run("y", 0, 100.0, 1.0)]
-    assert auc_score_rank_correlation(refs + span) == (pytest.approx(1.0), 3)
+    rank = auc_score_rank_correlation(refs + span)
+    assert (rank.rho, rank.runs) == (pytest.approx(1.0), 3)
     same_auc = [run(r.method, r.seed, r.score, 0.5) for r in agreeing]
     assert auc_score_rank_correlation(refs + same_auc) is None  # nothing to rank by: no ρ, not ρ = nan
+
+
+def test_rank_correlation_within_each_env_undoes_what_pooling_envs_makes():
+    """Env A's rewards rank well and its RL scores well, env B's neither; inside each env the better reward
+    scores worse. Pooled, ρ is positive (env difficulty); within each env it is −1."""
+    from bench.report.stats import auc_score_rank_correlation
+
+    run = _auc_run
+    refs = [run("expert", 0, 100.0, env=e) for e in "AB"] + [run("random", 0, 0.0, env=e) for e in "AB"]
+    a = [run("x", s, 90.0 - 10 * s, 0.8 + 0.05 * s, env="A") for s in range(3)]  # AUC 0.80..0.90, 90..70
+    b = [run("x", s, 30.0 - 10 * s, 0.2 + 0.05 * s, env="B") for s in range(3)]  # AUC 0.20..0.30, 30..10
+    rank = auc_score_rank_correlation(refs + a + b)
+    assert rank.runs == 6 and rank.rho > 0.3
+    assert rank.by_env == {"A": (pytest.approx(-1.0), 3), "B": (pytest.approx(-1.0), 3)}
+    low, high = rank.ci95
+    assert -1.0 <= low <= rank.rho <= high <= 1.0 and low < high
+    # an env with fewer than three runs gets no ρ of its own, but its runs count in the pooled one
+    rank = auc_score_rank_correlation(refs + a + b[:2])
+    assert set(rank.by_env) == {"A"} and rank.runs == 5
+
+
+def test_rank_correlation_interval_narrows_with_more_agreeing_runs():
+    from bench.report.stats import auc_score_rank_correlation
+
+    refs = [_auc_run("expert", 0, 100.0), _auc_run("random", 0, 0.0)]
+    rng = np.random.default_rng(0)
+
+    def runs(n):  # score follows AUC with noise
+        auc = rng.uniform(0, 1, n)
+        return [_auc_run("x", s, 100 * a + rng.normal(0, 15), a) for s, a in enumerate(auc)]
+
+    few, many = (auc_score_rank_correlation(refs + runs(n)).ci95 for n in (8, 80))
+    assert many[1] - many[0] < few[1] - few[0]
+    assert many[0] > 0.5  # 80 runs of a strong relation: the interval is clear of 0
+
 
 def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
     from bench.report.stats import normalised

@@ -321,10 +321,14 @@ def normalised_section(records: list[RunRecord], budget: str, figures: Path) -> 
     rank = stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS  # they normalise
                                              or ((i := _info(r.method)) is not None and i.learns_reward)])
     if rank is not None:
+        ci = "" if rank.ci95 is None else f" [95% CI {rank.ci95[0]:.2f}, {rank.ci95[1]:.2f}]"
+        within = "; ".join(f"{env} {rho:.2f} ({n} runs)" for env, (rho, n) in rank.by_env.items())
         lines += ["", f"Does this protocol rank rewards? Spearman's ρ over runs between a learned reward's AUC "
-                      f"(held-out expert vs random states) and the run's normalised score: **ρ = {rank[0]:.2f}** "
-                      f"over {rank[1]} runs of the reward-learning methods (controls left out). Near 0 or below, "
-                      "the score does not follow the reward's quality."]
+                      f"(held-out expert vs random states) and the run's normalised score: **ρ = {rank.rho:.2f}**"
+                      f"{ci} over {rank.runs} runs of the reward-learning methods (controls left out; the interval "
+                      "resamples runs, 2000 times). Near 0 or below, the score does not follow the reward's quality."
+                      + (f" Within each env (pooled, envs where rewards rank well and RL scores well would line up "
+                         f"even if neither followed the other inside any env): {within}." if within else "")]
     taus = np.linspace(-0.25, 1.25, 61)
     path = plots.performance_profile(taus, stats.performance_profiles(scores, taus),
                                      figures / f"profile-{budget}.png")

@@ -3,7 +3,9 @@ confidence intervals, and performance profiles. Pure functions over one layout: 
 
 from __future__ import annotations
 
+import warnings
 from collections import defaultdict
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,21 +74,57 @@ def normalised(records: list[RunRecord]) -> tuple[dict[str, np.ndarray], dict[st
     return out, covered
 
 
-def auc_score_rank_correlation(records: list[RunRecord]) -> tuple[float, int] | None:
+@dataclass(frozen=True)
+class RankCorrelation:
+    """Spearman's ρ between runs' reward AUCs and their normalised scores: pooled over every env, with a 95%
+    percentile-bootstrap interval over runs, and within each env (where pooling could make a ρ of env
+    difficulty: envs whose rewards rank well and whose RL scores well line up even when neither follows the other
+    inside any env)."""
+
+    rho: float
+    runs: int
+    ci95: tuple[float, float] | None  # None where too few resamples had a spread to rank by
+    by_env: dict[str, tuple[float, int]]  # env → (ρ, runs), for the envs with at least 3 runs and a spread
+
+
+def _spearman(auc: np.ndarray, score: np.ndarray) -> float | None:
+    from scipy import stats as sps
+
+    if len(auc) < 3 or np.ptp(auc) == 0 or np.ptp(score) == 0:
+        return None  # nothing to rank by: no ρ, not ρ = nan
+    return float(sps.spearmanr(auc, score).statistic)
+
+
+def auc_score_rank_correlation(records: list[RunRecord], resamples: int = 2000) -> RankCorrelation | None:
     """Spearman's ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's
-    normalised score, with the number of runs; None with fewer than 3 runs or no spread. A protocol that ranks
-    rewards shows ρ clearly above 0: a reward that ranks expert states higher makes RL score higher."""
+    normalised score; None with fewer than 3 runs or no spread. A protocol that ranks rewards shows ρ clearly
+    above 0: a reward that ranks expert states higher makes RL score higher. The interval resamples runs (scipy's
+    paired bootstrap, seed 0); runs of one env share its expert and demonstrations, so it is, if anything, narrow."""
     from scipy import stats as sps
 
     ends, _ = reference_scores(records)
-    pairs = [(auc, normalise(r.score, ends[r.env])) for r in records
+    pairs = [(r.env, auc, normalise(r.score, ends[r.env])) for r in records
              if r.env in ends and (auc := r.diagnostics.auc_reward_expert_vs_random) is not None]
-    if len(pairs) < 3:
+    envs = np.array([e for e, _, _ in pairs])
+    auc, score = (np.array([p[i] for p in pairs], dtype=float) for i in (1, 2))
+    rho = _spearman(auc, score)
+    if rho is None:
         return None
-    auc, score = np.array(pairs).T
-    if np.ptp(auc) == 0 or np.ptp(score) == 0:
-        return None
-    return float(sps.spearmanr(auc, score).statistic), len(pairs)
+
+    def statistic(a: np.ndarray, s: np.ndarray) -> float:
+        value = _spearman(a, s)
+        return np.nan if value is None else value
+
+    with warnings.catch_warnings():  # scipy's own interval is nan where a resample had no ρ; ours skips those
+        warnings.simplefilter("ignore", sps.DegenerateDataWarning)
+        boot = sps.bootstrap((auc, score), statistic, paired=True, vectorized=False, n_resamples=resamples,
+                             method="percentile", random_state=0).bootstrap_distribution
+    ranked = boot[~np.isnan(boot)]  # a resample of tied runs has no ρ; at least 95% must have one
+    ci = (tuple(float(q) for q in np.percentile(ranked, [2.5, 97.5]))
+          if len(ranked) >= 0.95 * resamples else None)
+    by_env = {str(e): (value, int(inside.sum())) for e in sorted(set(envs))
+              if (value := _spearman(auc[inside := envs == e], score[inside])) is not None}
+    return RankCorrelation(rho, len(pairs), ci, by_env)
 
 
 def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, tuple]]:
