@@ -138,6 +138,8 @@ def test_rank_correlation_of_auc_and_score():
     span = [run("x", 0, 0.0, 0.0), run("x", 1, 50.0, 0.5), run("y", 0, 100.0, 1.0)]
     rank = auc_score_rank_correlation(refs + span)
     assert (rank.rho, rank.runs) == (pytest.approx(1.0), 3)
+    # but resampling three runs repeats one run three times in 1 resample of 9: too many without a ρ for an interval
+    assert rank.ci95 is None
     same_auc = [run(r.method, r.seed, r.score, 0.5) for r in agreeing]
     assert auc_score_rank_correlation(refs + same_auc) is None  # nothing to rank by: no ρ, not ρ = nan
 
