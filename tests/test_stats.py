@@ -190,3 +190,30 @@ def test_normalised_scores_say_which_envs_and_seeds_each_method_covers():
     assert covered == {"x": ["A", "B"], "y": ["A"]}
     assert scores["x"].tolist() == [[0.5, 0.5]]  # seeds run on both envs only: seed 0
     assert scores["y"].tolist() == [[0.25], [0.75]]
+
+
+def test_rank_correlation_interval_is_the_95_percent_percentile_interval():
+    """Checked against an independent bootstrap (numpy's own resampling, 20000 resamples, ranks by rankdata): the
+    interval's ends are its 2.5th and 97.5th percentiles. A 90% or a 99% interval is further from them than the
+    tolerance allows (asserted below, so this test can tell the levels apart)."""
+    from scipy.stats import rankdata
+
+    from bench.report.stats import auc_score_rank_correlation
+
+    rng = np.random.default_rng(1)
+    auc = rng.uniform(0, 1, 15)
+    score = 100 * auc + rng.normal(0, 40, 15)  # a weak relation: a wide bootstrap distribution
+    refs = [_auc_run("expert", 0, 100.0), _auc_run("random", 0, 0.0)]
+    runs = [_auc_run("x", s, v, a) for s, (a, v) in enumerate(zip(auc, score, strict=True))]
+    rank = auc_score_rank_correlation(refs + runs)
+
+    picks = np.random.default_rng(7).integers(0, 15, (20000, 15))
+    ranked_auc, ranked_score = (rankdata(x[picks], axis=1) for x in (auc, score / 100))
+    spread = (np.ptp(ranked_auc, axis=1) > 0) & (np.ptp(ranked_score, axis=1) > 0)
+    a, s = (x[spread] - x[spread].mean(axis=1, keepdims=True) for x in (ranked_auc, ranked_score))
+    rhos = (a * s).sum(axis=1) / np.sqrt((a * a).sum(axis=1) * (s * s).sum(axis=1))
+    tolerance = 0.04  # Monte Carlo error of a tail percentile from the function's 2000 resamples, ~4 sd
+    expected = np.percentile(rhos, [2.5, 97.5])
+    assert rank.ci95 == pytest.approx(tuple(expected), abs=tolerance)
+    for other in ([5, 95], [0.5, 99.5]):
+        assert np.abs(np.percentile(rhos, other) - expected).max() > 2 * tolerance
