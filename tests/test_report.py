@@ -560,8 +560,9 @@ def test_ranks_under_both_protocols_say_which_methods_moved(tmp_path):
                              mean=score + seed, protocol=protocol, config=cfg)
     text = _text(tmp_path)
     section = text.split("## Budget `quick`: ranks under `paper` and `fixed`")[1].split("\n## ")[0]
-    assert "CartPole-v1, 3 methods under both protocols: Spearman's ρ between the two orderings -1.00." in section
+    # under `fixed` constant and solo-irl are 1/492 of the expert–random gap apart: both print 0.00 and tie
+    assert "CartPole-v1, 3 methods under both protocols: Spearman's ρ between the two orderings -0.87." in section
     rows = {line.split(" | ")[0].strip("| "): line for line in section.splitlines() if line.startswith("| ")}
     assert rows["bc"].endswith("| 0.60 (3) | 1.00 (1) | up 2 |")  # (300.5 − 0.5) / 500 under paper
-    assert rows["constant"].endswith("| 1.00 (1) | 0.00 (3) | down 2 |")
+    assert rows["constant"].endswith("| 1.00 (1) | 0.00 (2) | down 1 |")
     assert rows["solo-irl"].endswith("| 0.80 (2) | 0.00 (2) | – |")

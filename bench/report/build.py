@@ -894,7 +894,9 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
             parts += [f"## Budget `{budget}`: ranks under `paper` and `fixed`", "",
                       "Per env, each method's normalised score (against that protocol's own expert and random rows) "
                       "and its rank among the methods that ran under both protocols at today's settings (the same "
-                      "RL); a method that falls under `fixed` owed its `paper` rank to what termination pays.", "",
+                      "RL); ranks and ρ are of the scores as printed (two decimals), so methods that print the same "
+                      "score tie (several rewards at random's level are not ranked by noise); a method that falls under `fixed` owed its "
+                      "`paper` rank to what termination pays.", "",
                       *comparison]
 
     parts += reproduction_section(got.records, [r for r in got.reward_only if r.budget in budgets],

@@ -1,7 +1,8 @@
 """Which methods change rank between the protocols: per env, each method's normalised score and its rank among
 the methods under `paper` (episodes end when the agent fails) and under `fixed` (full horizon, no termination),
 at one budget and at the same RL (runs at other settings never reach here), with Spearman's ρ between the two
-orderings. A method that climbs under `fixed` earned its `paper` rank by something termination paid for."""
+orderings (both on the scores as printed, two decimals: methods that print alike tie). A method that climbs under `fixed`
+earned its `paper` rank by something termination paid for."""
 
 from __future__ import annotations
 
@@ -25,6 +26,15 @@ def _scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, floa
             for (m, _), by_seed in seed_means(recs).items() if m not in REFERENCE_ROWS}
 
 
+PRINTED_DECIMALS = 2
+
+
+def _as_printed(scores: dict[str, float]) -> dict[str, float]:
+    """Scores rounded as the table prints them, so ranks and ρ order what the reader sees: methods 0.001 of the
+    expert–random gap apart (several rewards at random's level, say) tie rather than rank by noise."""
+    return {m: round(s, PRINTED_DECIMALS) + 0.0 for m, s in scores.items()}  # + 0.0: no "-0.00"
+
+
 def _ranks(scores: dict[str, float]) -> dict[str, int]:
     """1 = best; ties share the better rank."""
     return {m: 1 + sum(other > s for other in scores.values()) for m, s in scores.items()}
@@ -37,7 +47,7 @@ def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
     recs = _main_runs([r for r in records if r.budget == budget])
     lines = []
     for env in _env_order({r.env for r in recs}):
-        paper, fixed = (_scores(recs, p, env) for p in PROTOCOLS)
+        paper, fixed = (_as_printed(_scores(recs, p, env)) for p in PROTOCOLS)
         both = _ordered(paper.keys() & fixed.keys())
         if len(both) < 3:
             continue
