@@ -895,8 +895,8 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
                       "Per env, each method's normalised score (against that protocol's own expert and random rows) "
                       "and its rank among the methods that ran under both protocols at today's settings (the same "
                       "RL); ranks and ρ are of the scores as printed (two decimals), so methods that print the same "
-                      "score tie (several rewards at random's level are not ranked by noise); a method that falls under `fixed` owed its "
-                      "`paper` rank to what termination pays.", "",
+                      "score tie (several rewards at random's level are not ranked by noise); a method that falls "
+                      "under `fixed` owed its `paper` rank to what termination pays.", "",
                       *comparison]
 
     parts += reproduction_section(got.records, [r for r in got.reward_only if r.budget in budgets],

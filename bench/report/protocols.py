@@ -1,8 +1,8 @@
 """Which methods change rank between the protocols: per env, each method's normalised score and its rank among
 the methods under `paper` (episodes end when the agent fails) and under `fixed` (full horizon, no termination),
 at one budget and at the same RL (runs at other settings never reach here), with Spearman's ρ between the two
-orderings (both on the scores as printed, two decimals: methods that print alike tie). A method that climbs under `fixed`
-earned its `paper` rank by something termination paid for."""
+orderings (both on the scores as printed, two decimals: methods that print alike tie). A method that climbs
+under `fixed` earned its `paper` rank by something termination paid for."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from bench.report.stats import normalise, reference_scores, seed_means
 from bench.run.record import RunRecord
 
 PROTOCOLS = ("paper", "fixed")
+PRINTED_DECIMALS = 2
 
 
 def _scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, float]:
@@ -24,9 +25,6 @@ def _scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, floa
         return {}
     return {m: normalise(float(np.mean(list(by_seed.values()))), ends[env])
             for (m, _), by_seed in seed_means(recs).items() if m not in REFERENCE_ROWS}
-
-
-PRINTED_DECIMALS = 2
 
 
 def _as_printed(scores: dict[str, float]) -> dict[str, float]:
@@ -60,6 +58,7 @@ def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
         for m in sorted(both, key=lambda m: (rank_fixed[m], rank_paper[m])):
             change = rank_paper[m] - rank_fixed[m]
             moved = "–" if change == 0 else (f"up {change}" if change > 0 else f"down {-change}")
-            lines.append(f"| {m} | {paper[m]:.2f} ({rank_paper[m]}) | {fixed[m]:.2f} ({rank_fixed[m]}) | {moved} |")
+            lines.append(f"| {m} | {paper[m]:.{PRINTED_DECIMALS}f} ({rank_paper[m]}) | "
+                         f"{fixed[m]:.{PRINTED_DECIMALS}f} ({rank_fixed[m]}) | {moved} |")
         lines.append("")
     return lines
