@@ -102,3 +102,26 @@ def test_missing_array(tmp_path, cartpole_demos):
     _save_raw(tmp_path / "m.npz", **arrays)
     with pytest.raises(BenchError, match="missing array"):
         demos.load(tmp_path / "m.npz", CART)
+
+
+def test_absorbing_marks_the_transitions_whose_state_repeats_in_every_dimension():
+    obs = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 5.0], [2.0, 5.0], [3.0, 3.0]])
+    next_obs = np.array([[1.0, 0.0], [2.0, 5.0], [2.0, 5.0], [2.0, 5.0], [3.0, 4.0]])  # the last differs in one dim
+    d = demos.Demonstrations(obs, next_obs, np.zeros(5, dtype=np.int64), np.zeros(5), np.zeros(5, dtype=bool),
+                             np.zeros(5, dtype=bool), np.array([5]))
+    assert d.absorbing.tolist() == [False, False, True, True, False]
+
+
+def test_fixed_bipedal_walker_baseline_is_absorbing_exactly_after_each_fall():
+    """The same random walkers under both protocols: where a `paper` episode ends with a fall at step T, its `fixed`
+    twin repeats the terminal state from step T to the horizon (absorbing); a live step is never counted."""
+    paper, fixed = (demos.collect_baseline(get_spec("BipedalWalker-v3").under(p), 3, seed=0)
+                    for p in ("paper", "fixed"))
+    assert not paper.absorbing.any()
+    falls = 0
+    for live, absorbed in zip(paper.episodes(), fixed.episodes(), strict=True):
+        steps = live.stop - live.start
+        expected = np.arange(absorbed.stop - absorbed.start) >= steps
+        assert fixed.absorbing[absorbed].tolist() == expected.tolist()
+        falls += bool(paper.terminated[live][-1])
+    assert falls > 0  # a fall is exercised

@@ -566,3 +566,31 @@ def test_ranks_under_both_protocols_say_which_methods_moved(tmp_path):
     assert rows["bc"].endswith("| 0.60 (3) | 1.00 (1) | up 2 |")  # (300.5 − 0.5) / 500 under paper
     assert rows["constant"].endswith("| 1.00 (1) | 0.00 (2) | down 1 |")
     assert rows["solo-irl"].endswith("| 0.80 (2) | 0.00 (2) | – |")
+
+
+def test_the_data_table_gives_each_protocols_files_and_their_share_of_absorbing_transitions(tmp_path):
+    from bench.core.config import load_budget
+    from bench.core.demos import Demonstrations
+    from bench.run.pipeline import data_files
+
+    def save(path, obs, next_obs, lengths, rewards):
+        n = len(obs)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        Demonstrations(np.array(obs, dtype=np.float32), np.array(next_obs, dtype=np.float32), np.zeros(n, np.int64),
+                       np.array(rewards, dtype=float), np.zeros(n, bool), np.zeros(n, bool), np.array(lengths)).save(path)
+
+    a, b, c = [0.0, 0, 0, 0], [0.1, 0, 0, 0], [0.2, 0, 0, 0]
+    fixed = data_files("CartPole-v1", load_budget("quick", {"protocol": "fixed"}), tmp_path)
+    save(fixed.demonstrations, [a, b, c, c], [b, c, c, c], [4], [1, 1, 0, 0])  # 2 of 4 absorbing
+    save(fixed.random_policy, [a, b, a, b], [b, c, b, b], [2, 2], [1, 0, 1, 0])  # 1 of 4, two episodes
+    fixed.held_out_expert.write_bytes(b"not a zip")  # a damaged file is named, not fatal
+    _record(tmp_path, "expert", "CartPole-v1", 0, 500.0, protocol="fixed")
+    _record(tmp_path, "x", "CartPole-v1", 0, 100.0, budget="paper")  # paper/paper: no file there, no row
+    text = _text(tmp_path).split("## Demonstrations and diagnostic data")[1]
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    assert rows == [
+        "| `quick` | `fixed` | CartPole-v1 | demonstrations | 1 (0) | 4 | 4 | 2.00 ± 0.00 | 50.0% |",
+        f"| `quick` | `fixed` | CartPole-v1 | held-out expert | unreadable: {fixed.held_out_expert}: not a .npz file "
+        "(not a zip archive); save named arrays with numpy.savez | | | | |",
+        "| `quick` | `fixed` | CartPole-v1 | random policy | 2 (0) | 4 | 2 | 1.00 ± 0.00 | 25.0% |",
+    ]

@@ -53,6 +53,14 @@ class Demonstrations:
         return starts
 
     @property
+    def absorbing(self) -> np.ndarray:
+        """Which transitions are in an absorbing state: the next state equals the state in every dimension. The
+        `fixed` protocol's absorbing wrapper repeats the terminal observation after the env's own end (a fall, or
+        the end of BipedalWalker's track); a live step of the benchmark envs never repeats its state exactly."""
+        flat = len(self), -1
+        return np.all(self.obs.reshape(flat) == self.next_obs.reshape(flat), axis=1)
+
+    @property
     def episode_returns(self) -> np.ndarray:
         return np.add.reduceat(self.rewards, np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]))
 

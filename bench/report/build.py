@@ -886,6 +886,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
         figs = figures_section(got.records, b, results, figures)
         if figs:
             parts += ["### Figures", "", *[f"{f}\n" for f in figs]]
+    from bench.report.demonstrations import data_table
     from bench.report.protocols import protocol_comparison
     from bench.report.reproduction import reproduction_section
 
@@ -912,6 +913,9 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     if reward_only:
         parts += ["## Reward-only runs", "", *reward_only, ""]
     parts += ["## Experts", "", expert_cards(results), ""]
+    data = data_table([(r.budget, r.protocol, r.env) for r in got.records if r.budget in budgets], results)
+    if data:
+        parts += ["## Demonstrations and diagnostic data", "", *data, ""]
     parts += ["## Deviations from the paper", "",
               "Config fields of the runs above that differ from each method's defaults (the paper's settings):", "",
               *(deviations(got.records) or ["- none"]), "",

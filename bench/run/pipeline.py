@@ -57,7 +57,7 @@ from bench.run.record import (
 )
 from bench.stages.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
 from bench.stages.evaluate import EvalResult, evaluate
-from bench.stages.experts import ensure_expert, expert_key, load_expert
+from bench.stages.experts import ExpertKey, ensure_expert, expert_key, load_expert
 from bench.stages.reward_env import AsTrained
 from bench.stages.rl import train_on_reward
 from methods import get_method
@@ -98,8 +98,7 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     if user_demos is not None:
         demos, source = user_demos, str(demos_file)
     else:
-        path = demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
-                                   key.seed)
+        path = _demonstrations_path(results, env_id, budget, key)
         demos = demos_mod.ensure(
             path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
         )
@@ -111,6 +110,11 @@ def _collected_as(source: str, budget: Budget) -> str:
     """A demonstration file's source name: under a protocol other than `paper` the episodes come from that
     protocol's env (full horizon), so they are other files; `paper` keeps the names the committed files have."""
     return source if budget.protocol == "paper" else f"{source}-{budget.protocol}"
+
+
+def _demonstrations_path(results: Path, env_id: str, budget: Budget, key: ExpertKey) -> Path:
+    return demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
+                               key.seed)
 
 
 def _baseline_path(results: Path, env_id: str, budget: Budget) -> Path:
@@ -146,12 +150,31 @@ def _diagnostic_demos(inputs: Inputs, results: Path, source: str, policy: Policy
     return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
 
 
-def diagnostic_files(env_id: str, budget: Budget, results: Path) -> tuple[Path, Path]:
-    """Where the held-out expert and the random-policy states of an env under a budget are cached, whether or
-    not they exist yet: what `bench status --diagnose` scores a running fit's networks on (it never collects)."""
+@dataclass(frozen=True)
+class DataFiles:
+    """Where an env's shared data under a budget (and its protocol) is cached, whether or not it exists yet."""
+
+    demonstrations: Path
+    """The expert episodes every method learns from."""
+    held_out_expert: Path
+    """Expert episodes no method saw: the reward diagnostics' expert states."""
+    random_policy: Path
+    """Uniform-random-policy episodes: the diagnostics' random states and LogReg-IRL's baseline."""
+
+
+def data_files(env_id: str, budget: Budget, results: Path) -> DataFiles:
     budget = budget.for_env(env_id)
-    expert_name = expert_key(get_spec(env_id), budget).name
-    return _diagnostic_path(results, env_id, budget, expert_name, "heldout"), _baseline_path(results, env_id, budget)
+    key = expert_key(get_spec(env_id), budget)
+    return DataFiles(_demonstrations_path(results, env_id, budget, key),
+                     _diagnostic_path(results, env_id, budget, key.name, "heldout"),
+                     _baseline_path(results, env_id, budget))
+
+
+def diagnostic_files(env_id: str, budget: Budget, results: Path) -> tuple[Path, Path]:
+    """The held-out expert and the random-policy states' files: what `bench status --diagnose` scores a running
+    fit's networks on (it never collects)."""
+    files = data_files(env_id, budget, results)
+    return files.held_out_expert, files.random_policy
 
 
 def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
@@ -244,8 +267,7 @@ def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
     budget = budget.for_env(env_id)
     spec = get_spec(env_id).under(budget.protocol)
     key = expert_key(spec, budget)
-    path = demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
-                               key.seed)
+    path = _demonstrations_path(results, env_id, budget, key)
     if not (key.dir(results) / "model.zip").exists() or not path.exists():
         return None
     return Inputs(spec, budget, load_expert(key, results), key.name, demos_mod.load(path, spec),
