@@ -10,18 +10,23 @@ of 128, f̂ one hidden layer of 128 (leaky ReLU), both 128 outputs; predictor: A
 Differences from the authors' code: the target stays frozen (their TF1 variable-scope match also trains it, which
 the paper does not describe); RL is the env's PPO/TD3 (Tables 2–3) instead of TRPO. Discrete actions are
 one-hot encoded. σ: 250000 for Hopper/Walker2d (the authors'); elsewhere, when `sigma` < 0, σ = 1 / (median
-training error), so that a typical expert pair earns e⁻¹ (our choice, reported).
+training error), so that a typical expert pair earns e⁻¹ (our choice, reported). With `sigma_over="distinct_pairs"`
+the median is over each distinct (s, a) once: under the `fixed` protocol most of BipedalWalker's expert pairs are a
+few absorbing states repeated, which f̂ fits almost exactly, and a median over all of them makes σ so sharp that the
+reward is ~0 off those states (the default keeps the rule every run so far used).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
 
+from bench.core.config import option_added_later
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.nets import descend
@@ -33,6 +38,9 @@ AUTHORS_SIGMA = {"Hopper-v5": 250_000.0, "Walker2d-v5": 250_000.0}
 class REDConfig:
     sigma: float = -1.0
     """Reward sharpness σ; negative: the authors' value for the env, else 1 / median training error."""
+    sigma_over: Literal["transitions", "distinct_pairs"] = option_added_later("transitions")
+    """Which training errors σ's median (when `sigma` < 0 and the env has no authors' value) is over: every
+    transition, or each distinct (s, a) once, so that a pair repeated many times (absorbing states) counts once."""
     state_only: bool = False
     """Option: f and f̂ on s alone (needs expert states only)."""
     epochs: int = 200
@@ -72,6 +80,14 @@ class _Features:
         else:
             a = acts.reshape(len(obs), -1).astype(np.float32)
         return np.concatenate([obs, a], axis=1)
+
+
+def median_sigma(errors: np.ndarray, pairs: np.ndarray, over: str) -> float:
+    """σ = 1 / the median training error, over every transition or over each distinct (s, a) row of `pairs`."""
+    if over == "distinct_pairs":
+        _, first = np.unique(pairs, axis=0, return_index=True)
+        errors = errors[first]
+    return 1.0 / max(float(np.median(errors)), 1e-12)
 
 
 class REDReward:
@@ -125,7 +141,8 @@ class RED:
         elif task.spec.env_id in AUTHORS_SIGMA:
             sigma = AUTHORS_SIGMA[task.spec.env_id]
         else:
-            sigma = 1.0 / max(float(np.median(reward.error(task.demos.obs, task.demos.acts))), 1e-12)
+            pairs = features(task.demos.obs, task.demos.acts)
+            sigma = median_sigma(reward.error(task.demos.obs, task.demos.acts), pairs, cfg.sigma_over)
         reward.sigma = sigma
         log.metrics["sigma"] = sigma
         return Learned(reward=reward)

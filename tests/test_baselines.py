@@ -44,6 +44,17 @@ def test_red_rewards_expert_pairs_above_random_ones(tmp_path, cartpole_demos):
     assert np.all((r > 0) & (r <= 1))
 
 
+def test_red_sigma_is_one_over_the_median_error_of_transitions_or_of_distinct_pairs():
+    """Four copies of one pair fitted almost exactly (an absorbing state) and two other pairs: over transitions the
+    median is the copies' error; over distinct pairs each counts once, so the median is the middle of three."""
+    from methods.red import median_sigma
+
+    pairs = np.array([[0.0, 1.0]] * 4 + [[1.0, 1.0], [2.0, 0.0]])
+    errors = np.array([1e-8] * 4 + [0.5, 4.0])
+    assert median_sigma(errors, pairs, "transitions") == pytest.approx(1e8)
+    assert median_sigma(errors, pairs, "distinct_pairs") == pytest.approx(2.0)  # median(1e-8, 0.5, 4.0) = 0.5
+
+
 def test_red_target_network_stays_fixed(tmp_path, cartpole_demos):
     """The target f is the random network it was initialised as, weight for weight, after the predictor trained
     (RED's TF1 code also updated it through a variable-scope match)."""
