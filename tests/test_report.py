@@ -558,12 +558,15 @@ def test_ranks_under_both_protocols_say_which_methods_moved(tmp_path):
             for seed in (0, 1):
                 write_record(runs / m / "CartPole-v1" / "quick" / f"seed{seed}-{protocol}", m, seed=seed,
                              mean=score + seed, protocol=protocol, config=cfg)
+    # a seed run under one protocol alone is no evidence about the protocols: bc's `fixed` seed 2 stays out
+    write_record(runs / "bc" / "CartPole-v1" / "quick" / "seed2-fixed", "bc", seed=2, mean=8.0, protocol="fixed",
+                 config={"protocol": "fixed"})
     text = _text(tmp_path)
     section = text.split("## Budget `quick`: ranks under `paper` and `fixed`")[1].split("\n## ")[0]
     # under `fixed` constant and solo-irl are 1/492 of the expert–random gap apart: both print 0.00 and tie
     assert "CartPole-v1, 3 methods under both protocols: Spearman's ρ between the two orderings -0.87." in section
     rows = {line.split(" | ")[0].strip("| "): line for line in section.splitlines() if line.startswith("| ")}
-    assert rows["bc"].endswith("| 0.60 (3) | 1.00 (1) | up 2 |")  # (300.5 − 0.5) / 500 under paper
+    assert rows["bc"].endswith("| 0, 1 | 0.60 (3) | 1.00 (1) | up 2 |")  # (300.5 − 0.5) / 500 under paper
     assert rows["constant"].endswith("| 1.00 (1) | 0.00 (2) | down 1 |")
     assert rows["solo-irl"].endswith("| 0.80 (2) | 0.00 (2) | – |")
 

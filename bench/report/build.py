@@ -893,9 +893,10 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
     for budget in budgets:
         if comparison := protocol_comparison(got.records, budget):
             parts += [f"## Budget `{budget}`: ranks under `paper` and `fixed`", "",
-                      "Per env, each method's normalised score (against that protocol's own expert and random rows) "
-                      "and its rank among the methods that ran under both protocols at today's settings (the same "
-                      "RL); ranks and ρ are of the scores as printed (two decimals), so methods that print the same "
+                      "Per env, each method's normalised score (against that protocol's own expert and random rows; "
+                      "the mean over the seeds it ran under both protocols, so a seed run under one alone does not "
+                      "pass for a protocol's effect) and its rank among the methods that ran under both protocols at "
+                      "today's settings (the same RL); ranks and ρ are of the scores as printed (two decimals), so methods that print the same "
                       "score tie (several rewards at random's level are not ranked by noise); a method that falls "
                       "under `fixed` owed its `paper` rank to what termination pays.", "",
                       *comparison]

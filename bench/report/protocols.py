@@ -16,15 +16,28 @@ PROTOCOLS = ("paper", "fixed")
 PRINTED_DECIMALS = 2
 
 
-def _scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, float]:
-    """method → normalised score (mean over its seeds) on `env` under `protocol`, against that protocol's own
-    expert and random rows (the same expert; the random policy's return depends on the protocol)."""
+def _seed_scores(records: list[RunRecord], protocol: str, env: str) -> dict[str, dict[int, float]]:
+    """method → {seed: normalised score} on `env` under `protocol`, against that protocol's own expert and random
+    rows (the same expert; the random policy's return depends on the protocol)."""
     recs = [r for r in records if r.protocol == protocol and r.env == env]
     ends, _ = reference_scores(recs)
     if env not in ends:
         return {}
-    return {m: normalise(float(np.mean(list(by_seed.values()))), ends[env])
+    return {m: {seed: normalise(score, ends[env]) for seed, score in by_seed.items()}
             for (m, _), by_seed in seed_means(recs).items() if m not in REFERENCE_ROWS}
+
+
+def _paired(paper: dict[str, dict[int, float]], fixed: dict[str, dict[int, float]]
+            ) -> tuple[dict[str, float], dict[str, float], dict[str, list[int]]]:
+    """Each method's mean over the seeds it ran under both protocols (a method with none is left out): a seed run
+    under one protocol alone would compare seed-to-seed spread, not the protocols."""
+    seeds = {m: sorted(paper[m].keys() & fixed[m].keys()) for m in paper.keys() & fixed.keys()}
+    seeds = {m: s for m, s in seeds.items() if s}
+
+    def mean(by_seed: dict[str, dict[int, float]], m: str) -> float:
+        return float(np.mean([by_seed[m][s] for s in seeds[m]]))
+
+    return {m: mean(paper, m) for m in seeds}, {m: mean(fixed, m) for m in seeds}, seeds
 
 
 def _as_printed(scores: dict[str, float]) -> dict[str, float]:
@@ -45,20 +58,22 @@ def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
     recs = _main_runs([r for r in records if r.budget == budget])
     lines = []
     for env in _env_order({r.env for r in recs}):
-        paper, fixed = (_as_printed(_scores(recs, p, env)) for p in PROTOCOLS)
-        both = _ordered(paper.keys() & fixed.keys())
+        paper, fixed, seeds = _paired(*(_seed_scores(recs, p, env) for p in PROTOCOLS))
+        paper, fixed = _as_printed(paper), _as_printed(fixed)
+        both = _ordered(seeds)
         if len(both) < 3:
             continue
-        rank_paper, rank_fixed = _ranks({m: paper[m] for m in both}), _ranks({m: fixed[m] for m in both})
+        rank_paper, rank_fixed = _ranks(paper), _ranks(fixed)
         rho = sps.spearmanr([paper[m] for m in both], [fixed[m] for m in both]).statistic
         lines += [f"{env}, {len(both)} methods under both protocols: Spearman's ρ between the two orderings "
                   f"{'–' if np.isnan(rho) else f'{rho:.2f}'}.", "",
-                  "| method | `paper`: normalised (rank) | `fixed`: normalised (rank) | rank change |",
-                  "|---|---|---|---|"]
+                  "| method | seeds under both | `paper`: normalised (rank) | `fixed`: normalised (rank) | "
+                  "rank change |",
+                  "|---|---|---|---|---|"]
         for m in sorted(both, key=lambda m: (rank_fixed[m], rank_paper[m])):
             change = rank_paper[m] - rank_fixed[m]
             moved = "–" if change == 0 else (f"up {change}" if change > 0 else f"down {-change}")
-            lines.append(f"| {m} | {paper[m]:.{PRINTED_DECIMALS}f} ({rank_paper[m]}) | "
-                         f"{fixed[m]:.{PRINTED_DECIMALS}f} ({rank_fixed[m]}) | {moved} |")
+            lines.append(f"| {m} | {', '.join(map(str, seeds[m]))} | {paper[m]:.{PRINTED_DECIMALS}f} "
+                         f"({rank_paper[m]}) | {fixed[m]:.{PRINTED_DECIMALS}f} ({rank_fixed[m]}) | {moved} |")
         lines.append("")
     return lines
