@@ -122,7 +122,8 @@ class RED:
         n_in = features.dim(task.demos.obs.shape[1])
         target = _mlp(n_in, cfg.width, 4, cfg.out_dim).to(dev).requires_grad_(False)  # fixed: never trained
         predictor = _mlp(n_in, cfg.width, 1, cfg.out_dim).to(dev)
-        x = torch.as_tensor(features(task.demos.obs, task.demos.acts), device=dev)
+        pairs = features(task.demos.obs, task.demos.acts)
+        x = torch.as_tensor(pairs, device=dev)
         with torch.no_grad():
             y = target(x)
         opt = torch.optim.Adam(predictor.parameters(), lr=cfg.lr)
@@ -141,7 +142,6 @@ class RED:
         elif task.spec.env_id in AUTHORS_SIGMA:
             sigma = AUTHORS_SIGMA[task.spec.env_id]
         else:
-            pairs = features(task.demos.obs, task.demos.acts)
             sigma = median_sigma(reward.error(task.demos.obs, task.demos.acts), pairs, cfg.sigma_over)
         reward.sigma = sigma
         log.metrics["sigma"] = sigma

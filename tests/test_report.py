@@ -576,16 +576,18 @@ def test_the_data_table_gives_each_protocols_files_and_their_share_of_absorbing_
     from bench.core.demos import Demonstrations
     from bench.run.pipeline import data_files
 
-    def save(path, obs, next_obs, lengths, rewards):
+    def save(path, obs, next_obs, lengths, rewards, terminated=None):
         n = len(obs)
         path.parent.mkdir(parents=True, exist_ok=True)
         Demonstrations(np.array(obs, dtype=np.float32), np.array(next_obs, dtype=np.float32), np.zeros(n, np.int64),
-                       np.array(rewards, dtype=float), np.zeros(n, bool), np.zeros(n, bool), np.array(lengths)).save(path)
+                       np.array(rewards, dtype=float), np.array(terminated or [False] * n), np.zeros(n, bool),
+                       np.array(lengths)).save(path)
 
     a, b, c = [0.0, 0, 0, 0], [0.1, 0, 0, 0], [0.2, 0, 0, 0]
     fixed = data_files("CartPole-v1", load_budget("quick", {"protocol": "fixed"}), tmp_path)
     save(fixed.demonstrations, [a, b, c, c], [b, c, c, c], [4], [1, 1, 0, 0])  # 2 of 4 absorbing
-    save(fixed.random_policy, [a, b, a, b], [b, c, b, b], [2, 2], [1, 0, 1, 0])  # 1 of 4, two episodes
+    # 1 of 4 absorbing; two episodes, the env ended the first
+    save(fixed.random_policy, [a, b, a, b], [b, c, b, b], [2, 2], [1, 0, 1, 0], [False, True, False, False])
     fixed.held_out_expert.write_bytes(b"not a zip")  # a damaged file is named, not fatal
     _record(tmp_path, "expert", "CartPole-v1", 0, 500.0, protocol="fixed")
     _record(tmp_path, "x", "CartPole-v1", 0, 100.0, budget="paper")  # paper/paper: no file there, no row
@@ -595,5 +597,5 @@ def test_the_data_table_gives_each_protocols_files_and_their_share_of_absorbing_
         "| `quick` | `fixed` | CartPole-v1 | demonstrations | 1 (0) | 4 | 4 | 2.00 ± 0.00 | 50.0% |",
         f"| `quick` | `fixed` | CartPole-v1 | held-out expert | unreadable: {fixed.held_out_expert}: not a .npz file "
         "(not a zip archive); save named arrays with numpy.savez | | | | |",
-        "| `quick` | `fixed` | CartPole-v1 | random policy | 2 (0) | 4 | 2 | 1.00 ± 0.00 | 25.0% |",
+        "| `quick` | `fixed` | CartPole-v1 | random policy | 2 (1) | 4 | 2 | 1.00 ± 0.00 | 25.0% |",
     ]

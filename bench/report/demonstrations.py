@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
-
 from bench.core import demos as demos_mod
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
@@ -52,7 +50,7 @@ def _describe(path: Path, env: str, protocol: str) -> str:
         d = demos_mod.load(path, get_spec(env).under(protocol))
     except BenchError as e:
         return f"unreadable: {e} | | | |"
-    returns = d.episode_returns
+    info = demos_mod.summary(d)
     ended = sum(bool(d.terminated[s][-1]) for s in d.episodes())
-    return (f"{d.n_episodes} ({ended}) | {len(d):,} | {np.mean(d.episode_lengths):.0f} | "
-            f"{np.mean(returns):.2f} ± {np.std(returns):.2f} | {d.absorbing.mean():.1%}")
+    return (f"{info['episodes']} ({ended}) | {info['transitions']:,} | {info['length_mean']:.0f} | "
+            f"{info['return_mean']:.2f} ± {info['return_std']:.2f} | {d.absorbing.mean():.1%}")
