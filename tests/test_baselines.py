@@ -45,14 +45,16 @@ def test_red_rewards_expert_pairs_above_random_ones(tmp_path, cartpole_demos):
 
 
 def test_red_sigma_is_one_over_the_median_error_of_transitions_or_of_distinct_pairs():
-    """Four copies of one pair fitted almost exactly (an absorbing state) and two other pairs: over transitions the
-    median is the copies' error; over distinct pairs each counts once, so the median is the middle of three."""
+    """Four copies of one pair fitted almost exactly (an absorbing state) and three other pairs, one of them with the
+    copies' error: over transitions the median is that error; over distinct pairs each pair counts once (not each
+    error value, nor only the pairs seen once)."""
     from methods.red import median_sigma
 
-    pairs = np.array([[0.0, 1.0]] * 4 + [[1.0, 1.0], [2.0, 0.0]])
-    errors = np.array([1e-8] * 4 + [0.5, 4.0])
+    pairs = np.array([[0.0, 1.0]] * 4 + [[1.0, 1.0], [2.0, 0.0], [3.0, 0.0]])
+    errors = np.array([1e-8] * 4 + [1e-8, 3.0, 5.0])
     assert median_sigma(errors, pairs, "transitions") == pytest.approx(1e8)
-    assert median_sigma(errors, pairs, "distinct_pairs") == pytest.approx(2.0)  # median(1e-8, 0.5, 4.0) = 0.5
+    # median(1e-8, 1e-8, 3, 5) = 1.5 + 5e-9; by error values it would be 3, over the pairs seen once 3 as well
+    assert median_sigma(errors, pairs, "distinct_pairs") == pytest.approx(1 / 1.5)
 
 
 def test_red_target_network_stays_fixed(tmp_path, cartpole_demos):
