@@ -128,6 +128,9 @@ def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env
         d = r.diagnostics
         if r.method in available() and report_info(available()[r.method]).diagnosed:
             assert r.cost.rl.env_steps >= 1000  # RL ran on the learned reward
+            assert r.cost.rl.tally.steps == r.cost.rl.env_steps and r.cost.rl.tally.absorbing_steps == 0
+            if r.method == "constant":  # RL was paid the learned reward on every step it took
+                assert r.cost.rl.tally.reward_mean_live == pytest.approx(1.0)
             assert d.auc_reward_expert_vs_random is not None
             if r.method == "constant":
                 assert d.spearman_reward_distance is None  # no ranking to correlate

@@ -80,3 +80,18 @@ def test_evaluation_sums_the_healthy_bonus_each_episode_paid_so_the_rest_is_forw
     assert evaluate(RandomPolicy(CART.spaces[1], 0), CART, 2, seed=0).survival_paid is None  # no bonus to sum
     assert "survival_paid" in result.to_dict() and "survival_paid" not in evaluate(
         RandomPolicy(CART.spaces[1], 0), CART, 2, seed=0).to_dict()
+
+
+def test_evaluation_counts_the_steps_each_episode_spent_absorbing():
+    """A random BipedalWalker falls; under `fixed` it then absorbs to the horizon. Same seed, same actions (a fresh
+    random policy per episode: one shared by episodes in parallel would draw differently once one ends): the
+    absorbing steps are the horizon less the step of the fall under `paper`, which has none. Seed 2's walker never
+    falls (it kneels to the time limit): no absorbing step."""
+    walker = get_spec("BipedalWalker-v3")
+    for seed in range(3):
+        paper = evaluate(RandomPolicy(walker.spaces[1], seed), walker, 1, seed=seed)
+        fixed = evaluate(RandomPolicy(walker.spaces[1], seed), walker.under("fixed"), 1, seed=seed)
+        assert paper.terminated.tolist() == [seed != 2] and not paper.absorbing_steps.any()
+        assert fixed.lengths.tolist() == [1600] and fixed.returns.tolist() == paper.returns.tolist()
+        assert fixed.absorbing_steps.tolist() == (1600 - paper.lengths).tolist()
+        assert fixed.to_dict()["absorbing_steps"] == fixed.absorbing_steps.tolist()

@@ -269,6 +269,24 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")
 
 
+def test_reward_quality_gives_the_policys_absorbing_share_and_what_rl_was_paid_live_and_absorbing():
+    """A `fixed` BipedalWalker run whose evaluation episodes absorbed 1500 of 1600 and 0 of 1600 steps, and whose
+    RL spent 3 of 4 steps absorbing, paid 2.0 on its live step and 0.5 on average on the absorbing ones."""
+    tally = {"steps": 4, "absorbing_steps": 3, "reward_sum_live": 2.0, "reward_sum_absorbing": 1.5}
+    fell = typed("red", "BipedalWalker-v3", 0, -100.0, "quick", protocol="fixed",
+                 eval={"n_episodes": 2, "terminated": [False, False], "lengths": [1600, 1600],
+                       "absorbing_steps": [1500, 0]},
+                 diagnostics={"auc_reward_expert_vs_random": 1.0},
+                 cost={"rl": {"env_steps": 4, "wall_s": 1.0, "tally": tally}})
+    older = typed("red", "BipedalWalker-v3", 1, -100.0, "quick", protocol="fixed",
+                  eval={"n_episodes": 1, "terminated": [False], "lengths": [1600]},
+                  diagnostics={"auc_reward_expert_vs_random": 1.0}, cost={"rl": {"env_steps": 4, "wall_s": 1.0}})
+    rows = {line.split(" | ")[2]: line for line in reward_quality([fell, older], "quick-fixed").splitlines()
+            if line.startswith("| red |")}
+    assert "| 0% (1600, 47% absorbing) | 75% (2 / 0.5) |" in rows["0"]
+    assert "| 0% (1600) | – |" in rows["1"]  # made before either was logged
+
+
 def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_falls_last(tmp_path, monkeypatch):
     still = {"mean": 1003.0, "std": 1.0, "n_episodes": 2, "returns": [1002.0, 1004.0], "lengths": [1000, 1000],
              "terminated": [False, False]}

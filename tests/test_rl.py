@@ -65,6 +65,10 @@ def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, al
     assert [tuple(p) for p in saved["curve"]] == run.curve[: len(saved["curve"])]
     assert run.curve[-1][0] > saved["num_timesteps"]
     assert run.wall_s > saved["wall_s"]
+    # The step tally too: every step of both attempts, each paid the learned +1 (Pendulum's own reward is < 0).
+    assert saved["tally"]["steps"] == saved["num_timesteps"]
+    assert run.tally.steps == run.env_steps and run.tally.absorbing_steps == 0
+    assert run.tally.reward_sum_live == run.tally.steps
     assert not ckpt.exists(), "a finished run leaves no checkpoint (replay buffers are large)"
     assert not list(temp.glob("SB3-*")), "neither the fresh nor the resumed model left a log folder in the temp dir"
 

@@ -112,3 +112,38 @@ def test_each_reward_source_passes_s_t_a_t_and_s_t1_where_they_belong():
     assert AsTrained(Spy(), "logit").gamma == 0.5  # the model's own attributes show through
     with pytest.raises(ValueError):
         learned_reward(Spy(), "env", s, a, s1)  # the env's reward never comes from a model
+
+
+def test_the_step_tally_counts_absorbing_steps_and_the_reward_rl_was_paid_on_each_kind():
+    """Counter under the `fixed` protocol's absorbing wrapper: env i's even episodes end at step 3 + i and absorb to
+    the horizon (5), its odd ones run live to it. RL is paid s_t's step index; the tally must see that reward, not
+    the env's, and judge an episode's last step by its true final state (an absorbing one), not the reset state."""
+    from seals.util import AbsorbAfterDoneWrapper
+
+    from bench.stages.reward_env import StepTally, TallyingVecEnv
+
+    class StepIndex:
+        def reward(self, obs, acts, next_obs):
+            return obs[:, 1]
+
+    horizon, n_steps = 5, 20  # 4 whole episodes per env: even, odd, even, odd
+
+    def venv():
+        return DummyVecEnv([lambda i=i: Monitor(TimeLimit(AbsorbAfterDoneWrapper(Counter(i, end=3 + i)), horizon))
+                            for i in range(2)])
+
+    plain, tally = LearnedRewardVecEnv(venv(), StepIndex()), StepTally()
+    counted = TallyingVecEnv(LearnedRewardVecEnv(venv(), StepIndex()), tally)
+    np.testing.assert_array_equal(plain.reset(), counted.reset())
+    for step in range(n_steps):
+        actions = np.array([step % 2, 1 - step % 2])
+        for a, b in zip(plain.step(actions), counted.step(actions), strict=True):
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b)  # passed through unchanged
+    absorbing = {i: 2 * (horizon - (3 + i)) for i in range(2)}  # per env: two even episodes, H − end steps each
+    assert tally.steps == 2 * n_steps
+    assert tally.absorbing_steps == absorbing[0] + absorbing[1] == 6
+    # Absorbing steps are paid s_t's frozen step index (end); live ones 0 + 1 + … up to end − 1, or to H − 1.
+    assert tally.reward_sum_absorbing == sum(absorbing[i] * (3 + i) for i in range(2)) == 20
+    live = sum(2 * sum(range(3 + i)) + 2 * sum(range(horizon)) for i in range(2))
+    assert tally.reward_sum_live == live == 58

@@ -20,7 +20,7 @@ import numpy as np
 from bench.core.envs import EnvSpec
 from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
-from bench.core.rollout import rollout
+from bench.core.rollout import absorbing, rollout
 from bench.core.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
 from bench.core.store import locked, write_npz
 
@@ -54,11 +54,8 @@ class Demonstrations:
 
     @property
     def absorbing(self) -> np.ndarray:
-        """Which transitions are in an absorbing state: the next state equals the state in every dimension. The
-        `fixed` protocol's absorbing wrapper repeats the terminal observation after the env's own end (a fall, or
-        the end of BipedalWalker's track); a live step of the benchmark envs never repeats its state exactly."""
-        flat = len(self), -1
-        return np.all(self.obs.reshape(flat) == self.next_obs.reshape(flat), axis=1)
+        """Which transitions are in an absorbing state (`bench.core.rollout.absorbing`)."""
+        return absorbing(self.obs, self.next_obs)
 
     @property
     def episode_returns(self) -> np.ndarray:

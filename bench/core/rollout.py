@@ -14,6 +14,14 @@ from bench.core.envs import EnvSpec
 from bench.core.policies import Policy
 
 
+def absorbing(obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    """Per transition (rows): is it in an absorbing state, the next state equal to the state in every dimension?
+    The `fixed` protocol's absorbing wrapper repeats the terminal observation after the env's own end (a fall, or
+    the end of BipedalWalker's track); a live step of the benchmark envs never repeats its state exactly."""
+    flat = len(obs), -1
+    return np.all(np.reshape(obs, flat) == np.reshape(next_obs, flat), axis=1)
+
+
 @dataclass
 class Episode:
     obs: list[np.ndarray] = field(default_factory=list)
@@ -24,6 +32,8 @@ class Episode:
     truncated: bool = False
     survival: float = 0.0
     """The healthy bonus paid over the episode (Σ of the step info's `EnvSpec.survival_info`; 0 where none)."""
+    absorbing: int = 0
+    """Steps spent in an absorbing state (`absorbing`): under `fixed`, BipedalWalker's steps after its fall."""
 
     @property
     def ret(self) -> float:
@@ -65,6 +75,7 @@ def rollout(
                 ep = episodes[current[slot]]
                 nxt, reward, terminated, truncated, info = envs[slot].step(action)
                 ep.rewards.append(float(reward))
+                ep.absorbing += int(np.array_equal(nxt, obs[slot]))
                 if spec.survival_info is not None:
                     ep.survival += float(info[spec.survival_info])
                 if record:

@@ -377,9 +377,23 @@ def _terminated(record: RunRecord) -> np.ndarray:
 
 def policy_ended(recs: list[RunRecord]) -> str:
     """"terminated share (mean episode length)" of the runs' evaluation episodes, means over the runs: on an env
-    that ends episodes early the length says how much of a score is survival."""
+    that ends episodes early the length says how much of a score is survival. Where episodes absorb (`fixed`
+    BipedalWalker) the share of their steps spent absorbing follows: how soon the policy fell."""
     share = np.mean([terminated_fraction(r) for r in recs])
-    return f"{share:.0%} ({_mean_length(recs):.0f})"
+    absorbed = [np.sum(r.eval.absorbing_steps) / np.sum(r.eval.lengths) for r in recs
+                if r.eval.absorbing_steps is not None]
+    tail = f", {np.mean(absorbed):.0%} absorbing" if absorbed and np.mean(absorbed) > 0 else ""
+    return f"{share:.0%} ({_mean_length(recs):.0f}{tail})"
+
+
+def rl_paid(record: RunRecord) -> str:
+    """"absorbing share of RL's training steps (mean reward RL was given on live / absorbing steps)": a learner
+    that spends most of its samples absorbing, at a reward that does not vary there, gets little signal."""
+    tally = record.cost.rl.tally if record.cost.rl is not None else None
+    if tally is None:
+        return "–"
+    absorbing = f"{tally.reward_mean_absorbing:.3g}" if tally.absorbing_steps else "–"
+    return f"{tally.absorbing_share:.0%} ({tally.reward_mean_live:.3g} / {absorbing})"
 
 
 def _mean_length(recs: list[RunRecord]) -> float:
@@ -392,9 +406,9 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
-             "γ-return random | γ-return policy | policy terminated (mean length) | Pearson | Spearman | "
-             "ρ distance |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "γ-return random | γ-return policy | policy terminated (mean length) | RL steps absorbing (reward "
+             "live / absorbing) | Pearson | Spearman | ρ distance |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rank = {m: i for i, m in enumerate(_ordered(r.method for r in recs))}
     for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
         d = r.diagnostics
@@ -403,7 +417,7 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
             f"{_fmt(d.auc_f_expert_vs_random)} | {_fmt(d.mean_reward_expert)} | "
             f"{_fmt(d.mean_reward_random)} | {_fmt(d.discounted_return_expert)} | "
             f"{_fmt(d.discounted_return_random)} | {_fmt(d.discounted_return_policy)} | "
-            f"{policy_ended([r])} | "
+            f"{policy_ended([r])} | {rl_paid(r)} | "
             f"{_fmt(d.pearson_true_reward)} | "
             f"{_fmt(d.spearman_true_reward)} | {_fmt(d.spearman_reward_distance)} |"
         )
@@ -877,7 +891,10 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
                       "expert's behaviour (RL found something it pays more for); below it, RL did not optimise the "
                       "reward (– for runs made before it was logged). Policy terminated: the share of its evaluation "
                       "episodes the env ended before the time limit (a fall, the cart off the track), and their mean "
-                      "length. "
+                      "length (under `fixed`, where BipedalWalker absorbs after a fall, the share of their steps "
+                      "spent absorbing). RL steps absorbing: the share of RL's training steps in an absorbing "
+                      "state, and the mean reward RL was given on live and on absorbing steps (before "
+                      "VecNormalize's scaling; – for runs made before it was logged). "
                       "The \"dimension lifts\" figures (under "
                       "Figures) say which state dimensions an inverted reward rewards: per dimension, how much the "
                       "score of held-out expert states changes when that dimension alone takes random-policy "

@@ -51,6 +51,7 @@ from bench.run.record import (
     EvalCost,
     Evaluation,
     RLCost,
+    RLSteps,
     RunRecord,
     StageCost,
     Sweep,
@@ -492,7 +493,8 @@ def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_s
                          on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
                          checkpoint=out / "work" / "rl")
     cost = RLCost(env_steps=rl.env_steps, wall_s=rl.wall_s, reward_source=learned.reward_source,
-                  resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at)
+                  resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at,
+                  tally=RLSteps(**rl.tally.to_dict()))
     return Trained(rl.policy, cost, rl.curve)
 
 

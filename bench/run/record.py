@@ -35,6 +35,9 @@ class Evaluation(_Part):
     """Per episode: Σ γ^t r̃_t under the learned reward RL trained on (runs with such a reward)."""
     survival_paid: list[float] | None = None
     """Per episode: the healthy bonus inside its return (Hopper, Walker2d; records from before it was kept: None)."""
+    absorbing_steps: list[int] | None = None
+    """Per episode: steps in an absorbing state (`bench.core.rollout.absorbing`; under `fixed`, BipedalWalker after
+    its fall or the track's end); records from before it was kept: None."""
     first_seed: int
 
     @classmethod
@@ -47,11 +50,37 @@ class StageCost(_Part):
     wall_s: float
 
 
+class RLSteps(_Part):
+    """RL's training steps, those in an absorbing state, and the reward RL was given on each kind
+    (`bench.stages.reward_env.StepTally`)."""
+
+    steps: int
+    """Steps tallied: all of RL's, unless a killed attempt's checkpoint predates the tally (then those since)."""
+    absorbing_steps: int
+    reward_sum_live: float
+    reward_sum_absorbing: float
+
+    @property
+    def absorbing_share(self) -> float:
+        return self.absorbing_steps / self.steps if self.steps else float("nan")
+
+    @property
+    def reward_mean_live(self) -> float:
+        live = self.steps - self.absorbing_steps
+        return self.reward_sum_live / live if live else float("nan")
+
+    @property
+    def reward_mean_absorbing(self) -> float:
+        return self.reward_sum_absorbing / self.absorbing_steps if self.absorbing_steps else float("nan")
+
+
 class RLCost(StageCost):
     reward_source: str | None = None
     """What RL trained on (`methods.base.RewardSource`)."""
     resumed_at_step: int | None = None
     replay_buffer_refilled_at: list[int] | None = None
+    tally: RLSteps | None = None
+    """None for runs made before it was logged, and where no RL ran on a reward (a method that learns a policy)."""
 
 
 class EvalCost(_Part):

@@ -30,6 +30,8 @@ class EvalResult:
     learned_returns: np.ndarray | None = None
     survival_paid: np.ndarray | None = None
     """Per episode: the healthy bonus the true return holds (`EnvSpec.survival_info`), where the env pays one."""
+    absorbing_steps: np.ndarray | None = None
+    """Per episode: the steps it spent in an absorbing state (under `fixed`, BipedalWalker after its fall)."""
     visited: np.ndarray | None = None
     """Every state the policy's episodes visited, where a learned reward was given (its map's range; not recorded)."""
 
@@ -51,6 +53,7 @@ class EvalResult:
             "terminated": self.terminated.tolist(),
             **({"learned_returns": self.learned_returns.tolist()} if self.learned_returns is not None else {}),
             **({"survival_paid": self.survival_paid.tolist()} if self.survival_paid is not None else {}),
+            **({"absorbing_steps": self.absorbing_steps.tolist()} if self.absorbing_steps is not None else {}),
             "first_seed": self.seeds[0],
         }
 
@@ -75,5 +78,6 @@ def evaluate(
         terminated=np.array([e.terminated for e in episodes]),
         learned_returns=learned,
         survival_paid=np.array([e.survival for e in episodes]) if spec.survival_info is not None else None,
+        absorbing_steps=np.array([e.absorbing for e in episodes]),
         visited=np.concatenate([np.array(e.obs) for e in episodes]) if reward is not None else None,
     )

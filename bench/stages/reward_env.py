@@ -1,5 +1,6 @@
 """What RL sees in place of the env's reward: the quantity a learned reward model gives RL (`learned_reward`, by
-reward source), and a VecEnv wrapper that puts it in every step (one batched forward pass per vector step).
+reward source), a VecEnv wrapper that puts it in every step (one batched forward pass per vector step), and one
+that tallies what RL was paid on live and on absorbing steps (`StepTally`).
 
 Termination and truncation stay the env's. That matters: on an env that ends episodes early (CartPole, Hopper,
 Walker2d, a fallen BipedalWalker, under the `paper` protocol) a learned reward that is positive on average pays the
@@ -9,9 +10,12 @@ control measures this.
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
+
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from bench.core.rollout import absorbing
 from methods.base import RewardModel, RewardSource, ShapedRewardModel
 
 
@@ -44,6 +48,16 @@ class AsTrained:
         return getattr(self.model, name)
 
 
+def _true_next_obs(obs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+    """s_{t+1} of each env's step: at an episode's end SB3 puts the reset observation in `obs` and the true final
+    one in the info."""
+    next_obs = obs.copy()
+    for i, done in enumerate(dones):
+        if done and "terminal_observation" in infos[i]:
+            next_obs[i] = infos[i]["terminal_observation"]
+    return next_obs
+
+
 class LearnedRewardVecEnv(VecEnvWrapper):
     """Replaces rewards with `model.reward(s_t, a_t, s_{t+1})`, one batched call per step.
 
@@ -66,12 +80,51 @@ class LearnedRewardVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         obs, true_rewards, dones, infos = self.venv.step_wait()
-        next_obs = obs.copy()
-        for i, done in enumerate(dones):
-            if done and "terminal_observation" in infos[i]:
-                next_obs[i] = infos[i]["terminal_observation"]
+        next_obs = _true_next_obs(obs, dones, infos)
         rewards = np.asarray(self.model.reward(self.last_obs, self.last_actions, next_obs), dtype=np.float32)
         for i, info in enumerate(infos):
             info["true_reward"] = float(true_rewards[i])
+        self.last_obs = obs
+        return obs, rewards, dones, infos
+
+
+@dataclass
+class StepTally:
+    """What RL's training steps were and what it was paid on them: all steps, those in an absorbing state
+    (`bench.core.rollout.absorbing`: under `fixed`, a BipedalWalker after its fall or the track's end), and the
+    reward RL was given (learned, or the env's) summed over each kind. A learner that falls early under `fixed`
+    spends most of its samples absorbing, where a reward that pays only near the data pays ~0."""
+
+    steps: int = 0
+    absorbing_steps: int = 0
+    reward_sum_live: float = 0.0
+    reward_sum_absorbing: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class TallyingVecEnv(VecEnvWrapper):
+    """Passes every step through unchanged and adds it to `tally` (s_{t+1} at an episode's end: the true final
+    observation). It sits below VecNormalize, so it sees raw states and the reward RL is given before scaling."""
+
+    def __init__(self, venv: VecEnv, tally: StepTally) -> None:
+        super().__init__(venv)
+        self.tally = tally
+        self.last_obs: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        next_obs = _true_next_obs(obs, dones, infos)
+        stuck = absorbing(self.last_obs, next_obs)
+        t = self.tally
+        t.steps += len(stuck)
+        t.absorbing_steps += int(stuck.sum())
+        t.reward_sum_absorbing += float(np.sum(rewards[stuck], dtype=np.float64))
+        t.reward_sum_live += float(np.sum(rewards[~stuck], dtype=np.float64))
         self.last_obs = obs
         return obs, rewards, dones, infos

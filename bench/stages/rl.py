@@ -17,7 +17,7 @@ from bench.core.agents import make_env
 from bench.core.envs import AlgoSpec, EnvSpec
 from bench.core.policies import SB3Policy
 from bench.stages.resumable import checkpoint_every, learn_resumably, normalized, resume_or_build
-from bench.stages.reward_env import AsTrained, LearnedRewardVecEnv
+from bench.stages.reward_env import AsTrained, LearnedRewardVecEnv, StepTally, TallyingVecEnv
 from methods.base import RewardModel
 
 log = logging.getLogger(__name__)
@@ -53,6 +53,8 @@ class RLResult:
     """Env steps done before the last start (0: never interrupted)."""
     refilled_at: list[int] = field(default_factory=list)
     """Resumes that found no replay buffer and refilled it from the policy (see bench.resumable)."""
+    tally: StepTally = field(default_factory=StepTally)
+    """The training steps, how many were absorbing, and the reward paid on each kind, over every attempt."""
 
 
 def train_on_reward(
@@ -70,6 +72,7 @@ def train_on_reward(
     env = make_env(spec, algo.n_envs, seed)
     if not (isinstance(model, AsTrained) and model.source == "env"):
         env = LearnedRewardVecEnv(env, model)
+    env = counted = TallyingVecEnv(env, StepTally())
     if algo.normalize:  # above the learned reward, which sees raw observations, as the true reward does
         env = normalized(env, checkpoint, gamma=algo.hyperparams.get("gamma", 0.99))
     device = "cpu" if algo.algo == "PPO" else "auto"
@@ -77,9 +80,11 @@ def train_on_reward(
     if resumed.done:
         log.info("resuming RL at %d of %d steps", resumed.done, steps)
     curve = _TrueReturnCurve(steps, on_progress, [tuple(p) for p in resumed.extra.get("curve", [])])
+    # A checkpoint written before the tally existed has none: the tally then covers the steps since (its `steps`).
+    counted.tally = StepTally(**resumed.extra.get("tally", {}))
     # A run shorter than `checkpoint_every` (smoke) never reaches a checkpoint: rerun, it gives the same result.
     wall = learn_resumably(resumed, steps, checkpoint, checkpoint_every(steps), callback=curve,
-                           extra=lambda: {"curve": curve.points})
+                           extra=lambda: {"curve": curve.points, "tally": counted.tally.to_dict()})
     agent = resumed.model
     env.close()
     if checkpoint is not None:
@@ -87,4 +92,5 @@ def train_on_reward(
     if (norm := agent.get_vec_normalize_env()) is not None:
         norm.training = False  # the statistics stay as training left them
     policy = SB3Policy(agent, norm.normalize_obs if norm is not None else None)
-    return RLResult(policy, curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at)
+    return RLResult(policy, curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at,
+                    counted.tally)
