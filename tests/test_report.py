@@ -10,6 +10,7 @@ from bench.report.build import (
     beyond_survival_table,
     build,
     collect,
+    machines,
     reward_quality,
     terminated_fraction,
     write_report,
@@ -617,3 +618,17 @@ def test_the_data_table_gives_each_protocols_files_and_their_share_of_absorbing_
         "(not a zip archive); save named arrays with numpy.savez | | | | |",
         "| `quick` | `fixed` | CartPole-v1 | random policy | 2 (1) | 4 | 2 | 1.00 ± 0.00 | 25.0% |",
     ]
+
+
+def test_machines_counts_each_sections_runs_by_the_cpu_that_finished_them():
+    def run(seed, protocol, *cpus):
+        attempts = [{"git_commit": "0" * 40, "git_dirty": False, "started_at": "2026-12-20T00:00:00+00:00",
+                     **({"cpu": c} if c else {})} for c in cpus]
+        return typed("bc", "BipedalWalker-v3", seed, 0.0, "quick", protocol=protocol, attempts=attempts)
+
+    # seed 1 was killed on AVX2 and finished on AVX512: the finishing attempt's machine counts
+    lines = machines([run(0, "fixed", "AVX2"), run(1, "fixed", "AVX2", "AVX512"), run(2, "fixed", "AVX512"),
+                      run(0, "paper", None)])
+    assert "- `quick-fixed`: AVX512 2, AVX2 1" in lines
+    assert "- `quick`: not logged 1" in lines
+    assert machines([run(0, "fixed", "AVX2"), run(1, "paper", "AVX2")]) == []  # one kind: nothing to say

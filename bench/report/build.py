@@ -11,7 +11,7 @@ import dataclasses
 import json
 import os
 import warnings
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -795,6 +795,23 @@ def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
             f"{', '.join(f'`{d}`' for d in mixed)}.", ""]
 
 
+def machines(records: list[RunRecord]) -> list[str]:
+    """Per report section, how many runs each kind of CPU finished (the last attempt's `Attempt.cpu`): seeds and
+    protocols of one table can come from different machines, and a chaotic env (BipedalWalker) follows other
+    trajectories from the same seed and code on another kind of CPU, so their spread includes the machines'."""
+    by_section: dict[str, Counter] = {}
+    for r in records:
+        cpu = r.attempts[-1].cpu if r.attempts and r.attempts[-1].cpu else "not logged"
+        by_section.setdefault(_section(r), Counter())[cpu] += 1
+    if len({cpu for counts in by_section.values() for cpu in counts}) < 2:
+        return []
+    rows = [f"- `{section}`: " + ", ".join(f"{cpu} {n}" for cpu, n in counts.most_common())
+            for section, counts in sorted(by_section.items())]
+    return ["**Machines**: runs by the kind of CPU that finished them (a seed reproduces a run bit for bit on one "
+            "kind of CPU, not across kinds; each record's `attempts` names the CPU of every attempt, from when it "
+            "was first logged):", "", *rows, ""]
+
+
 def budget_deviations(budgets: list[str], env: str | None = None) -> list[str]:
     """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...): for
     one env (its own overrides applied on both sides), or for every env, each env's own overrides listed by env
@@ -939,6 +956,7 @@ def build(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTED_BUDG
               *(deviations(got.records) or ["- none"]), "",
               *dirty_runs(got.records, results),
               *mixed_machine_runs([*got.records, *got.reward_only, *got.on_saved_reward], results),
+              *machines(got.records),
               *ambiguities(),
               "RL on learned rewards (and on the env's reward, the `env-reward` row), by budget and env: the paper's "
               "PPO/TD3 settings (Tables 2–3) unless a budget names another setup (`rl_algo`) or overrides steps or "
