@@ -81,3 +81,16 @@ def test_records_name_the_expert_and_demonstrations_they_used(field):
     _, records = _all()
     for r in records:
         assert getattr(r, field), (r.dir, field)
+
+
+def test_no_checkpoint_of_unfinished_work_is_committed():
+    """Checkpoints (a run's `work/`, an expert's `checkpoint/`) stay visible to git so that they travel with an
+    uncommitted checkout, but a commit of them is a mistake: they are deleted when the work finishes."""
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None or not (RESULTS.parent / ".git").exists():
+        pytest.skip("not a git checkout")
+    tracked = subprocess.run(["git", "ls-files", "results"], cwd=RESULTS.parent, capture_output=True, text=True,
+                             check=True).stdout.splitlines()
+    assert [p for p in tracked if "/work/" in p or "/checkpoint/" in p] == []
