@@ -75,7 +75,7 @@ def rollout(
                 ep = episodes[current[slot]]
                 nxt, reward, terminated, truncated, info = envs[slot].step(action)
                 ep.rewards.append(float(reward))
-                ep.absorbing += int(np.array_equal(nxt, obs[slot]))
+                ep.absorbing += int(absorbing(obs[slot][None], np.asarray(nxt)[None])[0])
                 if spec.survival_info is not None:
                     ep.survival += float(info[spec.survival_info])
                 if record:
