@@ -136,6 +136,8 @@ def test_rl_behind_vecnormalize_resumes_its_statistics_scores_raw_states_and_act
     seen = np.concatenate(reward.seen)
     np.testing.assert_allclose(seen[:, 0] ** 2 + seen[:, 1] ** 2, 1.0, rtol=1e-5)
     np.testing.assert_allclose(seen[:, 3] ** 2 + seen[:, 4] ** 2, 1.0, rtol=1e-5)
+    # So does the step tally: it counts the learned +1 of every step, not VecNormalize's scaled reward.
+    assert run.tally.steps == run.env_steps and run.tally.reward_sum_live == run.tally.steps
     # Evaluation hands the policy raw observations; it acts as the model does on their normalised form.
     obs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 4.0], [-1.0, 0.0, -6.0]], dtype=np.float32)
     expected = run.policy.model.predict(norm.normalize_obs(obs), deterministic=True)[0]
