@@ -119,6 +119,17 @@ def test_the_controls_under_fixed_are_judged_against_their_acceptance_bounds(tmp
     assert "Hopper-v5: 690.00 (n=1×10), normalised 0.69: FAILS" in line
 
 
+def test_a_control_that_holds_on_the_mean_names_the_seed_past_its_bound(tmp_path):
+    """The bound is on the mean over seeds; a single seed past it (a constant-reward policy that happened to stand
+    for the whole episode, paid the healthy bonus) is named beside the verdict, and only that seed."""
+    for seed, constant in ((0, 0.0), (1, 10.0), (2, 290.0)):
+        _record(tmp_path, "expert", "Hopper-v5", seed, 1000.0, protocol="fixed")
+        _record(tmp_path, "random", "Hopper-v5", seed, 0.0, protocol="fixed")
+        _record(tmp_path, "constant", "Hopper-v5", seed, constant, protocol="fixed")
+    line = next(line for line in _text(tmp_path).splitlines() if line.startswith("Survival control"))
+    assert "normalised 0.10: holds (on the mean; alone past the bound: seed 2 at 0.29)" in line
+
+
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):
     from bench.core.config import load_budget
     from bench.run.runner import run_grid

@@ -210,8 +210,13 @@ def table1(records: list[RunRecord], budget: str) -> str:
         """Under `fixed`, a control's normalised score against its acceptance bound (`holds(value)`)."""
         if e not in ends:
             return ""
-        value = normalise(float(np.mean([r.eval.mean for r in by[(control, e)]])), ends[e])
-        return f", normalised {value:.2f}: " + ("holds" if holds(value) else "FAILS")
+        runs = by[(control, e)]
+        value = normalise(float(np.mean([r.eval.mean for r in runs])), ends[e])
+        # The bound is on the mean over seeds; a seed past it is named, so a mean that holds cannot hide one.
+        outside = [f"seed {r.seed} at {normalise(r.eval.mean, ends[e]):.2f}" for r in sorted(runs, key=lambda r: r.seed)
+                   if len(runs) > 1 and not holds(normalise(r.eval.mean, ends[e]))]
+        return (f", normalised {value:.2f}: " + ("holds" if holds(value) else "FAILS")
+                + (f" (on the mean; alone past the bound: {', '.join(outside)})" if outside else ""))
 
     survival = [f"{e}: {_cell(by[(survival_control, e)])}"
                 f"{verdict(survival_control, e, lambda v: v <= CONTROL_CEILING)}" for e in envs
