@@ -115,7 +115,22 @@ def test_cost_table_averages_each_methods_cost_per_env():
             record("expert", "CartPole-v1", 0, 500.0, cost={"eval": {"wall_s": 1.0}})]
     table = cost_table(recs, "quick")
     assert "| solo-irl | CartPole-v1 | 0 | 200 | 2,000 | 20 |" in table
-    assert "expert" not in table  # the reference rows learn nothing
+    assert "expert" not in table.split("\n\n")[0]  # the reference rows learn nothing
+
+
+def test_cost_total_sums_every_stage_of_every_record_reference_rows_included():
+    def rec(m, seed, learn_s, rl_s, eval_s):
+        return record(m, "CartPole-v1", seed, 1.0,
+                      cost={"reward_or_policy_learning": {"env_steps": 0, "wall_s": learn_s},
+                            "rl": {"env_steps": 0, "wall_s": rl_s}, "eval": {"wall_s": eval_s}})
+
+    recs = [rec("solo-irl", 0, 3600.0, 1800.0, 360.0), rec("solo-irl", 1, 7200.0, 0.0, 0.0),
+            record("expert", "CartPole-v1", 0, 500.0, cost={"eval": {"wall_s": 1800.0}})]
+    total = cost_table(recs, "quick").split("\n\n")[1]
+    # 1 + 0.5 + 0.1 + 2 + 0.5 h; leaving out a stage, a record or the expert row changes it
+    assert "All 3 records of this section sum to **4.1 h**" in total
+    assert "learning 3.0 h, RL 0.5 h, evaluation 0.6 h" in total
+    assert "seed 0 2.1 h (2 records), seed 1 2.0 h (1 record)" in total
 
 
 def _auc_run(m, seed, mean, auc=None, env="A"):

@@ -359,7 +359,26 @@ def cost_table(records: list[RunRecord], budget: str) -> str:
                 f"{np.mean([c.wall_s for c in learn]):.0f} | {np.mean([c.env_steps if c else 0 for c in rl]):,.0f}"
                 f" | {np.mean([c.wall_s if c else 0.0 for c in rl]):.0f} |"
             )
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + _cost_total(_main_runs([r for r in records if _section(r) == budget]))
+
+
+def _cost_total(recs: list[RunRecord]) -> str:
+    """What the section's grid cost in all: the sum of every record's stage wall times (reference rows included),
+    the figure a user needs to plan a rerun; the table above gives means per cell."""
+    def hours(stage: str, rs: list[RunRecord]) -> float:
+        return sum(getattr(getattr(r.cost, stage), "wall_s", 0.0) for r in rs) / 3600
+
+    stages = ("reward_or_policy_learning", "rl", "eval")
+    by_seed = defaultdict(list)
+    for r in recs:
+        by_seed[r.seed].append(r)
+    per_seed = ", ".join(f"seed {s} {sum(hours(st, rs) for st in stages):.1f} h ({len(rs)} record{'' if len(rs) == 1 else 's'})"
+                         for s, rs in sorted(by_seed.items()))
+    learn, rl, ev = (hours(st, recs) for st in stages)
+    return (f"Each cell is the mean over its seeds, one torch thread per job. All {len(recs)} records of this section "
+            f"sum to **{learn + rl + ev:.1f} h** of wall time (learning {learn:.1f} h, RL {rl:.1f} h, evaluation "
+            f"{ev:.1f} h): {per_seed}. Expert training and demonstrations, shared by every seed, are not in it "
+            "(Experts).")
 
 
 def _fmt(x) -> str:
