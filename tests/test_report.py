@@ -130,6 +130,28 @@ def test_a_control_that_holds_on_the_mean_names_the_seed_past_its_bound(tmp_path
     assert "normalised 0.10: holds (on the mean; alone past the bound: seed 2 at 0.29)" in line
 
 
+def test_a_ceiling_that_earns_its_score_fallen_is_named_with_its_upright_steps():
+    """Under `fixed` the true reward pays forward motion fallen too; a ceiling policy upright on 99 of the expert's
+    1000 steps is named with both counts, one upright on 900 is not, and where the bonus was not summed (older
+    records) nothing is claimed."""
+    from bench.report.build import table1
+
+    def run(method, seed, mean, upright):
+        ev = {"mean": mean, "n_episodes": 2, "returns": [mean] * 2, "lengths": [1000, 1000]}
+        if upright is not None:
+            ev["survival_paid"] = [upright - 1.0, upright + 1.0]
+        return typed(method, "Hopper-v5", seed, mean, protocol="fixed", eval=ev)
+
+    refs = [run("expert", s, 3600.0, 1000.0) for s in (0, 1)] + [run("random", s, 0.0, 20.0) for s in (0, 1)]
+    fallen = table1([*refs, run("env-reward", 0, 3000.0, 90.0), run("env-reward", 1, 3000.0, 108.0),
+                     run("env-reward", 2, 3000.0, None)], "quick-fixed")
+    assert "Hopper-v5: upright on 99 of 1000 steps (expert 1000; n=2 seeds)" in fallen
+    upright = table1([*refs, run("env-reward", 0, 3000.0, 900.0)], "quick-fixed")
+    assert "earns it mostly fallen" not in upright
+    unsummed = table1([*refs, run("env-reward", 0, 3000.0, None)], "quick-fixed")
+    assert "earns it mostly fallen" not in unsummed
+
+
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):
     from bench.core.config import load_budget
     from bench.run.runner import run_grid

@@ -242,7 +242,35 @@ def table1(records: list[RunRecord], budget: str) -> str:
                       "score less that bonus over the episode (what the policy earned by moving forward, less its "
                       "control cost), mean ± std over seeds as above. A score near the episode length with ~0 here "
                       "is a policy that stands still until the time limit.", "", beyond]
+        off_gait = _ceiling_off_the_experts_gait(by, envs, ceiling_control) if fixed else []
+        if off_gait:
+            lines += ["", "Under `fixed` the true reward pays forward motion in any posture (only the healthy bonus "
+                          "needs the body upright), and the ceiling's own policy earns it mostly fallen: "
+                          + "; ".join(off_gait) + ". There its score says what the RL can earn on the true reward, "
+                          "not that the RL finds the expert's gait."]
     return "\n".join(lines)
+
+
+UPRIGHT_SHARE = 0.5
+"""A ceiling policy upright on less than this share of the steps the expert is upright on moves like no expert."""
+
+
+def _ceiling_off_the_experts_gait(by: dict, envs: list[str], ceiling_control: str | None) -> list[str]:
+    """Envs whose RL-budget ceiling, by the evaluation's summed healthy bonus, is upright on under `UPRIGHT_SHARE`
+    of the expert's upright steps, each with both counts."""
+    out = []
+    for e in envs:
+        if _healthy_reward(e) is None:
+            continue
+        ceiling = [r for r in by.get((ceiling_control, e), []) if r.eval.survival_paid is not None]
+        expert = [r for r in by.get(("expert", e), []) if r.eval.survival_paid is not None]
+        if not ceiling or not expert:
+            continue
+        up, up_expert = (float(np.mean([_upright_steps(r) for r in rs])) for rs in (ceiling, expert))
+        if up < UPRIGHT_SHARE * up_expert:
+            out.append(f"{e}: upright on {up:.0f} of {_mean_length(ceiling):.0f} steps (expert {up_expert:.0f}; "
+                       f"n={len(ceiling)} seeds)")
+    return out
 
 
 CONTROL_CEILING = 0.15
