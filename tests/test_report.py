@@ -130,7 +130,7 @@ def test_a_control_that_holds_on_the_mean_names_the_seed_past_its_bound(tmp_path
     assert "normalised 0.10: holds (on the mean; alone past the bound: seed 2 at 0.29)" in line
 
 
-def test_a_ceiling_that_earns_its_score_fallen_is_named_with_its_upright_steps():
+def test_a_ceiling_that_earns_its_score_unhealthy_is_named_with_its_upright_steps():
     """Under `fixed` the true reward pays forward motion fallen too; a ceiling policy upright on 99 of the expert's
     1000 steps is named with both counts, one upright on 900 is not, and where the bonus was not summed (older
     records) nothing is claimed."""
@@ -147,9 +147,9 @@ def test_a_ceiling_that_earns_its_score_fallen_is_named_with_its_upright_steps()
                      run("env-reward", 2, 3000.0, None)], "quick-fixed")
     assert "Hopper-v5: upright on 99 of 1000 steps (expert 1000; n=2 seeds)" in fallen
     upright = table1([*refs, run("env-reward", 0, 3000.0, 900.0)], "quick-fixed")
-    assert "earns it mostly fallen" not in upright
+    assert "earns it mostly unhealthy" not in upright
     unsummed = table1([*refs, run("env-reward", 0, 3000.0, None)], "quick-fixed")
-    assert "earns it mostly fallen" not in unsummed
+    assert "earns it mostly unhealthy" not in unsummed
 
 
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):

@@ -245,14 +245,15 @@ def table1(records: list[RunRecord], budget: str) -> str:
         off_gait = _ceiling_off_the_experts_gait(by, envs, ceiling_control) if fixed else []
         if off_gait:
             lines += ["", "Under `fixed` the true reward pays forward motion in any posture (only the healthy bonus "
-                          "needs the body upright), and the ceiling's own policy earns it mostly fallen: "
+                          "needs the body upright), and the ceiling's own policy earns it mostly unhealthy (torso below the healthy "
+                          "height or past the healthy angle, as when fallen): "
                           + "; ".join(off_gait) + ". There its score says what the RL can earn on the true reward, "
                           "not that the RL finds the expert's gait."]
     return "\n".join(lines)
 
 
 UPRIGHT_SHARE = 0.5
-"""A ceiling policy upright on less than this share of the steps the expert is upright on moves like no expert."""
+"""A ceiling policy healthy on less than this share of the steps the expert is healthy on moves like no expert."""
 
 
 def _ceiling_off_the_experts_gait(by: dict, envs: list[str], ceiling_control: str | None) -> list[str]:
