@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bench.report.build import cost_table
+from bench.run.record import Sweep
 from bench.report.stats import aggregates, normalise, normalised, performance_profiles, reference_scores
 
 finite = st.floats(-1e4, 1e4, allow_nan=False, allow_subnormal=False)  # bench flushes denormals to zero
@@ -126,7 +127,11 @@ def test_cost_total_sums_every_stage_of_every_record_reference_rows_included():
 
     recs = [rec("solo-irl", 0, 3600.0, 1800.0, 360.0), rec("solo-irl", 1, 7200.0, 0.0, 0.0),
             record("expert", "CartPole-v1", 0, 500.0, cost={"eval": {"wall_s": 1800.0}})]
-    total = cost_table(recs, "quick").split("\n\n")[1]
+    # Neither a sweep point (Fig. 8's runs) nor another budget's run is part of this section's grid.
+    sweep = rec("solo-irl", 0, 36000.0, 0.0, 0.0).model_copy(update={"sweep": Sweep(param="noise", value=0.1)})
+    other_budget = record("solo-irl", "CartPole-v1", 0, 1.0, budget="smoke",
+                          cost={"reward_or_policy_learning": {"env_steps": 0, "wall_s": 36000.0}})
+    total = cost_table([*recs, sweep, other_budget], "quick").split("\n\n")[1]
     # 1 + 0.5 + 0.1 + 2 + 0.5 h; leaving out a stage, a record or the expert row changes it
     assert "All 3 records of this section sum to **4.1 h**" in total
     assert "learning 3.0 h, RL 0.5 h, evaluation 0.6 h" in total

@@ -370,7 +370,8 @@ def normalised_section(records: list[RunRecord], budget: str, figures: Path) -> 
 
 
 def cost_table(records: list[RunRecord], budget: str) -> str:
-    recs = _main_runs([r for r in records if _section(r) == budget and r.cost.reward_or_policy_learning is not None])
+    section = _main_runs([r for r in records if _section(r) == budget])
+    recs = [r for r in section if r.cost.reward_or_policy_learning is not None]
     by = defaultdict(list)
     for r in recs:
         by[(r.method, r.env)].append(r.cost)
@@ -388,7 +389,7 @@ def cost_table(records: list[RunRecord], budget: str) -> str:
                 f"{np.mean([c.wall_s for c in learn]):.0f} | {np.mean([c.env_steps if c else 0 for c in rl]):,.0f}"
                 f" | {np.mean([c.wall_s if c else 0.0 for c in rl]):.0f} |"
             )
-    return "\n".join(lines) + "\n\n" + _cost_total(_main_runs([r for r in records if _section(r) == budget]))
+    return "\n".join(lines) + "\n\n" + _cost_total(section)
 
 
 def _cost_total(recs: list[RunRecord]) -> str:
