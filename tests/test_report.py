@@ -150,6 +150,13 @@ def test_a_ceiling_that_earns_its_score_unhealthy_is_named_with_its_upright_step
     assert "earns it mostly unhealthy" not in upright
     unsummed = table1([*refs, run("env-reward", 0, 3000.0, None)], "quick-fixed")
     assert "earns it mostly unhealthy" not in unsummed
+    # The bound is relative to the expert's own upright steps, not a fixed count: beside an expert upright on 150,
+    # a ceiling upright on 99 (> half of 150) moves like the expert does.
+    short_expert = [run("expert", 0, 3600.0, 150.0), run("random", 0, 0.0, 20.0)]
+    assert "earns it mostly unhealthy" not in table1([*short_expert, run("env-reward", 0, 3000.0, 99.0)],
+                                                     "quick-fixed")
+    assert "upright on 70 of 1000 steps (expert 150" in table1([*short_expert, run("env-reward", 0, 3000.0, 70.0)],
+                                                                "quick-fixed")
 
 
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):
