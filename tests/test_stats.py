@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bench.report.build import cost_table
-from bench.run.record import Sweep
 from bench.report.stats import aggregates, normalise, normalised, performance_profiles, reference_scores
+from bench.run.record import Sweep
 
 finite = st.floats(-1e4, 1e4, allow_nan=False, allow_subnormal=False)  # bench flushes denormals to zero
 
