@@ -59,7 +59,8 @@ def test_healthy_reward_is_what_the_env_pays_for_every_step_but_the_last(env_id)
     assert survive == pytest.approx(spec.healthy_reward * (steps - 1))
 
 
-# --- the fixed-horizon protocol: every episode lasts the horizon, no termination reaches the agent -------------
+# --- the fixed-horizon protocol: every scored episode lasts the horizon, no termination reaches the agent ------
+# (on Hopper and Walker2d RL trains with termination on and bootstraps the absorbing state: tests/test_absorbing.py)
 
 HORIZON = {"CartPole-v1": 500, "BipedalWalker-v3": 1600, "Hopper-v5": 1000, "Walker2d-v5": 1000}
 
@@ -105,33 +106,20 @@ def test_fixed_cartpole_pays_one_only_within_bounds():
     assert 0 < sum(rewards) < 100  # the random pole falls, and stays fallen: it earns nothing after
 
 
-@pytest.mark.parametrize("env_id", ["Hopper-v5", "Walker2d-v5"])
-def test_fixed_mujoco_pays_the_healthy_bonus_only_while_healthy(env_id):
+@pytest.mark.parametrize("env_id", ["BipedalWalker-v3", "Hopper-v5", "Walker2d-v5"])
+def test_fixed_env_absorbs_after_a_fall_with_the_paper_return(env_id):
+    """The env every `fixed` episode is scored and demonstrated in: the `paper` env's rewards, step for step, up
+    to the fall; then the terminal observation repeated with reward 0 (no healthy bonus), to the horizon."""
     spec = get_spec(env_id).under("fixed")
-    env = spec.make()
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    healthy_steps = unhealthy_steps = 0
-    for _ in range(HORIZON[env_id]):
-        *_, terminated, truncated, info = env.step(env.action_space.sample())
-        assert not terminated
-        healthy = env.unwrapped.is_healthy
-        assert info["reward_survive"] == (spec.healthy_reward if healthy else 0.0)
-        healthy_steps += healthy
-        unhealthy_steps += not healthy
-    assert healthy_steps > 0 and unhealthy_steps > 0  # both cases exercised
-
-
-def test_fixed_bipedal_walker_absorbs_after_a_fall():
-    spec = get_spec("BipedalWalker-v3").under("fixed")
-    paper_rewards, paper_terms, _, paper_obs, _ = _random_episode(get_spec("BipedalWalker-v3"))
-    assert paper_terms[-1]  # the random walker falls (reward -100 on that step)
+    paper_rewards, paper_terms, paper_infos, paper_obs, _ = _random_episode(get_spec(env_id))
+    assert paper_terms[-1]  # the random policy falls
     fall = len(paper_rewards)
-    rewards, _, _, obs, _ = _random_episode(spec)
+    rewards, _, infos, obs, _ = _random_episode(spec)
     # Same seed, same actions: identical up to the fall, then the terminal observation repeated with reward 0.
-    np.testing.assert_allclose(rewards[:fall], paper_rewards)
-    np.testing.assert_allclose(obs[fall], paper_obs[-1])
+    np.testing.assert_array_equal(rewards[:fall], paper_rewards)
+    np.testing.assert_array_equal(obs[fall], paper_obs[-1])
     assert all(r == 0.0 for r in rewards[fall:])
+    assert all("reward_survive" not in info for info in infos[fall:])
     for o in obs[fall + 1:]:
         np.testing.assert_array_equal(o, obs[fall])
 

@@ -43,9 +43,10 @@ def resolve_hyperparams(algo: AlgoSpec, action_space: gym.Space, timesteps: int)
     return kwargs
 
 
-def make_env(spec: EnvSpec, n_envs: int, seed: int, wrapper: Any = None) -> VecEnv:
-    """`n_envs` copies of the env under the spec's protocol (SB3 wraps each in a Monitor)."""
-    return make_vec_env(spec.make, n_envs=n_envs, seed=seed, wrapper_class=wrapper)
+def make_env(spec: EnvSpec, n_envs: int, seed: int, wrapper: Any = None, for_rl: bool = False) -> VecEnv:
+    """`n_envs` copies of the env under the spec's protocol (SB3 wraps each in a Monitor); `for_rl`: the env RL on
+    a learned reward trains in (`EnvSpec.make_for_rl`)."""
+    return make_vec_env(spec.make_for_rl if for_rl else spec.make, n_envs=n_envs, seed=seed, wrapper_class=wrapper)
 
 
 def build_agent(

@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import cache
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -172,7 +172,9 @@ class SealsEnv:
 class NoTermination:
     """The `fixed` env is the gymnasium env built with kwargs that switch termination off. seals' Hopper and
     Walker2d subclass the v4 envs, so for v5 the same semantics come from v5's own constructor
-    (`terminate_when_unhealthy=False`); on v5 the healthy bonus is then paid only while healthy."""
+    (`terminate_when_unhealthy=False`); on v5 the healthy bonus is then paid only while healthy. Hopper's and
+    Walker2d's `fixed` env of the first `fixed` grid (its records are kept, at other settings): the true reward then
+    pays forward motion in any posture, and the env-reward ceiling's policy crawled."""
 
     kwargs: tuple[tuple[str, Any], ...]
 
@@ -196,7 +198,31 @@ class AbsorbAfterDone:
         return TimeLimit(AbsorbAfterDoneWrapper(gym.make(env_id, **kwargs)), horizon)
 
 
-FixedHorizon = SealsEnv | NoTermination | AbsorbAfterDone
+@dataclass(frozen=True)
+class AbsorbingBootstrapped:
+    """A fall is an absorbing state whose value the learned reward decides (DAC, Kostrikov et al. 2019). Every
+    episode that is scored, demonstrated or diagnosed is `AbsorbAfterDone`'s (the full horizon, the terminal
+    observation frozen, true reward 0 after the fall), so its true return is the `paper` return of the same actions.
+    RL on a learned reward trains in the env itself, termination on, and `bench.stages.reward_env` adds the
+    absorbing state's discounted value γ·r(s_T, a, s_T)/(1 − γ) to the reward of each terminating step: the same
+    discounted objective as the absorbing env, with no training sample spent absorbing (a learner that falls early
+    spent 86% of Walker2d's samples there) and no termination leak (a constant +1 makes every fall worth exactly
+    1/(1 − γ))."""
+
+    tag: ClassVar[str] = "absorbing, bootstrapped in RL"
+    """Enters the run key of every run under it (`fixed_env`), so no run at the earlier `fixed` semantics of the
+    same env is taken for one of these."""
+    file_tag: ClassVar[str] = "absorbing"
+    """Ends the names of the data files (demonstrations, baseline, diagnostic episodes) collected under it."""
+
+    def make(self, env_id: str, **kwargs: Any) -> gym.Env:
+        return AbsorbAfterDone().make(env_id, **kwargs)
+
+    def make_for_rl(self, env_id: str, **kwargs: Any) -> gym.Env:
+        return gym.make(env_id, **kwargs)
+
+
+FixedHorizon = SealsEnv | NoTermination | AbsorbAfterDone | AbsorbingBootstrapped
 
 
 @dataclass(frozen=True)
@@ -259,7 +285,30 @@ class EnvSpec:
         return self.terminates_early and not self.is_fixed_horizon
 
     def make(self, **kwargs: Any) -> gym.Env:
+        """The env every episode is scored, demonstrated and diagnosed in under this spec's protocol."""
         return _make(self.env_id, self.protocol, self.fixed_horizon, **kwargs)
+
+    @property
+    def bootstraps_absorbing(self) -> bool:
+        """RL on a learned reward trains in the env itself and bootstraps the absorbing state's value at each
+        termination (`AbsorbingBootstrapped`) instead of stepping through the absorbing tail."""
+        return self.is_fixed_horizon and isinstance(self.fixed_horizon, AbsorbingBootstrapped)
+
+    def make_for_rl(self, **kwargs: Any) -> gym.Env:
+        """The env RL on a learned reward (or on the true reward) trains in: `make`'s, except where the absorbing
+        state is bootstrapped (`bootstraps_absorbing`), where it is the env with its own termination."""
+        if self.bootstraps_absorbing:
+            assert isinstance(self.fixed_horizon, AbsorbingBootstrapped)
+            return self.fixed_horizon.make_for_rl(self.env_id, **kwargs)
+        return self.make(**kwargs)
+
+    @property
+    def revised_fixed_env(self) -> AbsorbingBootstrapped | None:
+        """This env's `fixed` semantics where they changed after the first `fixed` grid, whose tags enter run keys
+        and file names; None elsewhere, so the keys and files of every other run stay as they were."""
+        if self.is_fixed_horizon and isinstance(self.fixed_horizon, AbsorbingBootstrapped):
+            return self.fixed_horizon
+        return None
 
     @property
     def spaces(self) -> tuple[gym.Space, gym.Space]:
@@ -302,7 +351,6 @@ def _paper(*values: float | None) -> Mapping[str, float]:
     return _frozen({k: v for k, v in zip(_PAPER_ROWS, values, strict=True) if v is not None})
 
 
-_NO_TERMINATION = NoTermination((("terminate_when_unhealthy", False),))
 
 SPECS: dict[str, EnvSpec] = {
     "CartPole-v1": EnvSpec(
@@ -353,7 +401,7 @@ SPECS: dict[str, EnvSpec] = {
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Hopper-v5
         survival_info="reward_survive",
-        fixed_horizon=_NO_TERMINATION,
+        fixed_horizon=AbsorbingBootstrapped(),
     ),
     "Walker2d-v5": EnvSpec(
         "Walker2d-v5",
@@ -365,7 +413,7 @@ SPECS: dict[str, EnvSpec] = {
         map_labels=("x-velocity", "torso angle"),
         healthy_reward=1.0,  # gymnasium's default for Walker2d-v5
         survival_info="reward_survive",
-        fixed_horizon=_NO_TERMINATION,
+        fixed_horizon=AbsorbingBootstrapped(),
     ),
 }
 

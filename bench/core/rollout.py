@@ -77,7 +77,7 @@ def rollout(
                 ep.rewards.append(float(reward))
                 ep.absorbing += int(absorbing(obs[slot][None], np.asarray(nxt)[None])[0])
                 if spec.survival_info is not None:
-                    ep.survival += float(info[spec.survival_info])
+                    ep.survival += float(info.get(spec.survival_info, 0.0))  # absorbing steps: no info, no bonus
                 if record:
                     ep.obs.append(obs[slot])
                     ep.acts.append(np.asarray(action))

@@ -16,6 +16,11 @@ from bench.run.record import RunRecord
 from methods import available
 
 
+FIRST_FIXED_ENV = "no termination (terminate_when_unhealthy=False)"
+"""What a `fixed` record keyed without `fixed_env` ran on an env whose `fixed` semantics were revised since: the
+first ones (Hopper's and Walker2d's, the only envs revised: `bench.core.envs.NoTermination`)."""
+
+
 @dataclass(frozen=True)
 class OtherSettings:
     """How one record's shared settings differ from those its budget gives its env today."""
@@ -38,6 +43,8 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
         ran, today = record.config.get(name), now.get(name)
         if name == "rl_algo" and "rl_hyperparams" in record.config:
             ran, today = ran or "–", today or "–"  # keyed only when named; absent: the env spec's own RL
+        if name == "fixed_env" and record.protocol == "fixed":
+            ran, today = ran or FIRST_FIXED_ENV, today or FIRST_FIXED_ENV  # keyed only where revised
         if ran is not None and (ran := as_written(ran)) != today:
             diffs[name] = _differences(name, ran, today)
     if "rl_algo" in diffs:
@@ -46,7 +53,7 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
         diffs["method"] = method_diffs
     if not diffs:
         return None
-    return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), not diffs.keys() & {"expert", "method"})
+    return OtherSettings("; ".join(d for ds in diffs.values() for d in ds), not diffs.keys() & {"expert", "method", "fixed_env"})
 
 
 def method_changes(record: RunRecord) -> dict[str, tuple]:

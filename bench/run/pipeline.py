@@ -107,19 +107,23 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     return Inputs(spec, budget, expert, key.name, demos, source)
 
 
-def _collected_as(source: str, budget: Budget) -> str:
+def _collected_as(source: str, budget: Budget, env_id: str) -> str:
     """A demonstration file's source name: under a protocol other than `paper` the episodes come from that
-    protocol's env (full horizon), so they are other files; `paper` keeps the names the committed files have."""
-    return source if budget.protocol == "paper" else f"{source}-{budget.protocol}"
+    protocol's env (full horizon), so they are other files, and so are those of an env whose `fixed` semantics
+    were revised (`EnvSpec.revised_fixed_env`); `paper` keeps the names the committed files have."""
+    if budget.protocol == "paper":
+        return source
+    revised = get_spec(env_id).under(budget.protocol).revised_fixed_env
+    return f"{source}-{budget.protocol}" + (f"-{revised.file_tag}" if revised is not None else "")
 
 
 def _demonstrations_path(results: Path, env_id: str, budget: Budget, key: ExpertKey) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget), budget.demo_episodes,
+    return demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget, env_id), budget.demo_episodes,
                                key.seed)
 
 
 def _baseline_path(results: Path, env_id: str, budget: Budget) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as("random", budget), budget.baseline_episodes,
+    return demos_mod.demo_path(results, env_id, _collected_as("random", budget, env_id), budget.baseline_episodes,
                                budget.expert_seed)
 
 
@@ -138,7 +142,7 @@ def _diagnostic_episodes(budget: Budget) -> int:
 
 
 def _diagnostic_path(results: Path, env_id: str, budget: Budget, expert_name: str, source: str) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as(f"{source}-{expert_name}", budget),
+    return demos_mod.demo_path(results, env_id, _collected_as(f"{source}-{expert_name}", budget, env_id),
                                _diagnostic_episodes(budget), budget.expert_seed)
 
 
@@ -258,7 +262,7 @@ def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Pa
 def reference_dir(row: str, env_id: str, seed: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
     """An Expert or Random row's key data and run directory."""
     cfg = {"eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
-           "expert": inputs.expert_name if row == "expert" else None, **_protocol_key(inputs.budget)}
+           "expert": inputs.expert_name if row == "expert" else None, **_protocol_key(inputs.budget, inputs.spec)}
     return cfg, run_dir(results, row, env_id, inputs.budget.name, seed, config_hash(cfg))
 
 
@@ -314,10 +318,18 @@ def budget_method_overrides(name: str, budget: Budget) -> dict:
     return {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name)}
 
 
-def _protocol_key(budget: Budget) -> dict:
+def _protocol_key(budget: Budget, spec: EnvSpec) -> dict:
     """The protocol enters a run key only when it is not `paper`, so that the records made before the protocol
-    became an axis keep their keys (the rule `option_added_later` gives method configs)."""
-    return {} if budget.protocol == "paper" else {"protocol": budget.protocol}
+    became an axis keep their keys (the rule `option_added_later` gives method configs); an env whose `fixed`
+    semantics were revised adds them (`fixed_env`), so that nothing made at the earlier ones is skipped as finished."""
+    if budget.protocol == "paper":
+        return {}
+    return {"protocol": budget.protocol, **_fixed_env_key(spec.under(budget.protocol))}
+
+
+def _fixed_env_key(spec: EnvSpec) -> dict:
+    revised = spec.revised_fixed_env
+    return {} if revised is None else {"fixed_env": revised.tag}
 
 
 def _rl_key(method, inputs: Inputs) -> dict:
@@ -337,9 +349,10 @@ def _rl_settings(spec: EnvSpec, budget: Budget) -> dict:
             **({"rl_algo": budget.rl_algo} if budget.rl_algo else {})}
 
 
-SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams")
+SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams", "fixed_env")
 """Run-key fields every method of one env under one budget and protocol shares: the expert (hence the
-demonstrations) and the RL on learned rewards. Scores made with different values are not comparable."""
+demonstrations), the RL on learned rewards, and the env's `fixed` semantics where they were revised (`fixed_env`).
+Scores made with different values are not comparable."""
 
 
 def shared_settings(budget: Budget, env_id: str) -> dict:
@@ -347,7 +360,7 @@ def shared_settings(budget: Budget, env_id: str) -> dict:
     record's config holds them. A finished record with other values was made before the budget changed."""
     budget = budget.for_env(env_id)
     spec = get_spec(env_id).under(budget.protocol)
-    return as_written({"expert": expert_key(spec, budget).name, **_rl_settings(spec, budget)})
+    return as_written({"expert": expert_key(spec, budget).name, **_rl_settings(spec, budget), **_fixed_env_key(spec)})
 
 
 StageHook = Callable[[str, int | None, int], None]
@@ -400,7 +413,7 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
         **(_rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
         **({"sweep": sweep} if sweep is not None else {}),
-        **_protocol_key(budget),
+        **_protocol_key(budget, inputs.spec),
         **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
     }
     return cfg, key_data, run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))

@@ -59,6 +59,11 @@ class RLSteps(_Part):
     absorbing_steps: int
     reward_sum_live: float
     reward_sum_absorbing: float
+    terminations: int | None = None
+    """Episodes the env ended itself; where the absorbing value is bootstrapped (`EnvSpec.bootstraps_absorbing`)
+    each is one absorbing tail RL never stepped through. None in records from before it was kept."""
+    absorbing_value_sum: float | None = None
+    """The bootstrapped absorbing values RL was paid, inside `reward_sum_live` (0 where none is bootstrapped)."""
 
     @property
     def absorbing_share(self) -> float:

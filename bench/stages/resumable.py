@@ -79,11 +79,12 @@ def resume_or_build(
     return Resumed(model, done, wall, state, refilled_at, refill)
 
 
-def normalized(env: VecEnv, ckpt: Path | None, gamma: float) -> VecNormalize:
-    """`env` behind VecNormalize (observations and rewards), with the statistics `ckpt` saved if it has them."""
+def normalized(env: VecEnv, ckpt: Path | None, gamma: float, clip_reward: float = 10.0) -> VecNormalize:
+    """`env` behind VecNormalize (observations and rewards), with the statistics `ckpt` saved if it has them.
+    `clip_reward`: the bound on a scaled reward (SB3's default 10)."""
     if ckpt is not None and (ckpt / NORMALIZATION).exists():
         return VecNormalize.load(str(ckpt / NORMALIZATION), env)
-    return VecNormalize(env, gamma=gamma)
+    return VecNormalize(env, gamma=gamma, clip_reward=clip_reward)
 
 
 def progress(ckpt: Path) -> tuple[int, int | None, float]:

@@ -2,7 +2,10 @@
 reward source), a VecEnv wrapper that puts it in every step (one batched forward pass per vector step), and one
 that tallies what RL was paid on live and on absorbing steps (`StepTally`).
 
-Termination and truncation stay the env's. That matters: on an env that ends episodes early (CartPole, Hopper,
+Termination and truncation stay the env's. Where the spec bootstraps the absorbing state (`EnvSpec.
+bootstraps_absorbing`: Hopper and Walker2d under `fixed`), a terminating step's reward also carries the absorbing
+state's discounted value, γ·r(s_T, a, s_T)/(1 − γ), so that RL optimises what it would in the absorbing
+fixed-horizon env; elsewhere that matters: on an env that ends episodes early (CartPole, Hopper,
 Walker2d, a fallen BipedalWalker, under the `paper` protocol) a learned reward that is positive on average pays the
 agent to survive and one that is negative pays it to die, whatever it says about the expert — the constant-reward
 control measures this.
@@ -10,6 +13,7 @@ control measures this.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -58,15 +62,34 @@ def _true_next_obs(obs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.
     return next_obs
 
 
+def terminated(dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+    """Per env: did its episode end by the env's own termination (a fall), not by the time limit? SB3's VecEnvs
+    mark a truncation `TimeLimit.truncated` and bootstrap it themselves, as if the episode went on."""
+    return np.array([bool(d) and not info.get("TimeLimit.truncated", False) for d, info in zip(dones, infos)],
+                    dtype=bool)
+
+
+ABSORBING_VALUE = "absorbing_value"
+"""The info entry of a terminating step that holds the bootstrapped value added to its reward."""
+
+
 class LearnedRewardVecEnv(VecEnvWrapper):
     """Replaces rewards with `model.reward(s_t, a_t, s_{t+1})`, one batched call per step.
 
     At an episode end s_{t+1} is the true final observation (SB3 puts the reset observation in `obs`).
+
+    With `bootstrap_gamma`, a step that terminates at s_T is also paid the absorbing state's value from the next
+    step on: Σ_{k≥1} γ^k r(s_T, a, s_T) = γ r(s_T, a, s_T)/(1 − γ), the discounted tail of the absorbing env, whose
+    every later step is (s_T, a, s_T). `absorbing_action(obs)` gives a: the policy's own action at s_T (what it
+    would take in the absorbing state; set by the RL stage once the agent exists); without one, the terminating
+    step's action. A state-only reward ignores it.
     """
 
-    def __init__(self, venv: VecEnv, model: RewardModel) -> None:
+    def __init__(self, venv: VecEnv, model: RewardModel, bootstrap_gamma: float | None = None) -> None:
         super().__init__(venv)
         self.model = model
+        self.bootstrap_gamma = bootstrap_gamma
+        self.absorbing_action: Callable[[np.ndarray], np.ndarray] | None = None
         self.last_obs: np.ndarray | None = None
         self.last_actions: np.ndarray | None = None
 
@@ -81,11 +104,23 @@ class LearnedRewardVecEnv(VecEnvWrapper):
     def step_wait(self):
         obs, true_rewards, dones, infos = self.venv.step_wait()
         next_obs = _true_next_obs(obs, dones, infos)
-        rewards = np.asarray(self.model.reward(self.last_obs, self.last_actions, next_obs), dtype=np.float32)
+        rewards = np.asarray(self.model.reward(self.last_obs, self.last_actions, next_obs), dtype=np.float64)
+        if self.bootstrap_gamma is not None and (ended := terminated(dones, infos)).any():
+            values = self._absorbing_value(next_obs[ended], self.last_actions[ended])
+            rewards[ended] += values
+            for i, value in zip(np.flatnonzero(ended), values):
+                infos[i][ABSORBING_VALUE] = float(value)
         for i, info in enumerate(infos):
             info["true_reward"] = float(true_rewards[i])
         self.last_obs = obs
-        return obs, rewards, dones, infos
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def _absorbing_value(self, final_obs: np.ndarray, final_actions: np.ndarray) -> np.ndarray:
+        gamma = self.bootstrap_gamma
+        assert gamma is not None and 0 <= gamma < 1
+        acts = final_actions if self.absorbing_action is None else np.asarray(self.absorbing_action(final_obs))
+        per_step = np.asarray(self.model.reward(final_obs, acts, final_obs), dtype=np.float64)
+        return gamma * per_step / (1.0 - gamma)
 
 
 @dataclass
@@ -99,6 +134,11 @@ class StepTally:
     absorbing_steps: int = 0
     reward_sum_live: float = 0.0
     reward_sum_absorbing: float = 0.0
+    terminations: int = 0
+    """Episodes the env ended itself (a fall): where the absorbing value is bootstrapped, what RL was told about
+    the absorbing state instead of stepping through it."""
+    absorbing_value_sum: float = 0.0
+    """The bootstrapped absorbing values RL was paid (inside `reward_sum_live`): 0 where none is bootstrapped."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -126,5 +166,7 @@ class TallyingVecEnv(VecEnvWrapper):
         t.absorbing_steps += int(stuck.sum())
         t.reward_sum_absorbing += float(np.sum(rewards[stuck], dtype=np.float64))
         t.reward_sum_live += float(np.sum(rewards[~stuck], dtype=np.float64))
+        t.terminations += int(terminated(dones, infos).sum())
+        t.absorbing_value_sum += float(sum(info.get(ABSORBING_VALUE, 0.0) for info in infos))
         self.last_obs = obs
         return obs, rewards, dones, infos

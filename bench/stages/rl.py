@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from bench.core.agents import make_env
@@ -43,6 +44,15 @@ class _TrueReturnCurve(BaseCallback):
         return True
 
 
+def _policy_action(agent) -> Callable:
+    """The agent's own (sampled) action at raw observations, through its VecNormalize statistics where it has
+    them: the action it would take in the absorbing state, which a state-action reward is evaluated at."""
+    def act(obs):
+        norm = agent.get_vec_normalize_env()
+        return agent.predict(norm.normalize_obs(obs) if norm is not None else obs, deterministic=False)[0]
+    return act
+
+
 @dataclass
 class RLResult:
     policy: SB3Policy
@@ -69,14 +79,21 @@ def train_on_reward(
     too; see bench.resumable for what is and is not restored); the directory is emptied once RL is done."""
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
-    env = make_env(spec, algo.n_envs, seed)
+    gamma = algo.hyperparams.get("gamma", 0.99)  # SB3's default for PPO and TD3
+    env = make_env(spec, algo.n_envs, seed, for_rl=True)
+    learned: LearnedRewardVecEnv | None = None
     if not (isinstance(model, AsTrained) and model.source == "env"):
-        env = LearnedRewardVecEnv(env, model)
+        # The true reward needs no bootstrap: it pays 0 in the absorbing state.
+        env = learned = LearnedRewardVecEnv(env, model, bootstrap_gamma=gamma if spec.bootstraps_absorbing else None)
     env = counted = TallyingVecEnv(env, StepTally())
     if algo.normalize:  # above the learned reward, which sees raw observations, as the true reward does
-        env = normalized(env, checkpoint, gamma=algo.hyperparams.get("gamma", 0.99))
+        # A bootstrapped absorbing value is ~1/(1 − γ) steps' reward in one: SB3's clip of a scaled reward at 10
+        # would cut it, and a constant +1 would again pay for not falling. Unclipped there, the same elsewhere.
+        env = normalized(env, checkpoint, gamma=gamma, clip_reward=np.inf if spec.bootstraps_absorbing else 10.0)
     device = "cpu" if algo.algo == "PPO" else "auto"
     resumed = resume_or_build(checkpoint, algo, env, steps, seed, device, tensorboard)
+    if learned is not None and learned.bootstrap_gamma is not None:
+        learned.absorbing_action = _policy_action(resumed.model)
     if resumed.done:
         log.info("resuming RL at %d of %d steps", resumed.done, steps)
     curve = _TrueReturnCurve(steps, on_progress, [tuple(p) for p in resumed.extra.get("curve", [])])
