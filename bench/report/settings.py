@@ -15,7 +15,6 @@ from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
 from bench.run.record import RunRecord
 from methods import available
 
-
 FIRST_FIXED_ENV = "no termination (terminate_when_unhealthy=False)"
 """What a `fixed` record keyed without `fixed_env` ran on an env whose `fixed` semantics were revised since: the
 first ones (Hopper's and Walker2d's, the only envs revised: `bench.core.envs.NoTermination`)."""

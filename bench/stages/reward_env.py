@@ -65,8 +65,8 @@ def _true_next_obs(obs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.
 def terminated(dones: np.ndarray, infos: list[dict]) -> np.ndarray:
     """Per env: did its episode end by the env's own termination (a fall), not by the time limit? SB3's VecEnvs
     mark a truncation `TimeLimit.truncated` and bootstrap it themselves, as if the episode went on."""
-    return np.array([bool(d) and not info.get("TimeLimit.truncated", False) for d, info in zip(dones, infos)],
-                    dtype=bool)
+    return np.array([bool(d) and not info.get("TimeLimit.truncated", False)
+                     for d, info in zip(dones, infos, strict=True)], dtype=bool)
 
 
 ABSORBING_VALUE = "absorbing_value"
@@ -108,7 +108,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         if self.bootstrap_gamma is not None and (ended := terminated(dones, infos)).any():
             values = self._absorbing_value(next_obs[ended], self.last_actions[ended])
             rewards[ended] += values
-            for i, value in zip(np.flatnonzero(ended), values):
+            for i, value in zip(np.flatnonzero(ended), values, strict=True):
                 infos[i][ABSORBING_VALUE] = float(value)
         for i, info in enumerate(infos):
             info["true_reward"] = float(true_rewards[i])
