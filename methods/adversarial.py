@@ -41,7 +41,7 @@ from bench.core.envs import AlgoSpec, rl_setup
 from bench.core.policies import SB3Policy
 from bench.core.store import atomic_write
 from methods import register
-from methods.base import Learned, ReportInfo, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, SavedReward, Task
 
 
 @dataclass(frozen=True)
@@ -97,11 +97,12 @@ class AdversarialConfig:
 _GENERATOR_FIELDS = ("n_envs", "n_steps", "batch_size", "learning_rate", "gamma", "n_epochs", "ent_coef")
 
 
-class ImitationReward:
+class ImitationReward(SavedReward):
     """An imitation reward net behind our batched RewardModel protocol."""
 
     def __init__(self, net) -> None:
         self.net = net
+        self.device = next(net.parameters()).device
 
     def reward(self, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         dones = np.zeros(len(obs), dtype=bool)

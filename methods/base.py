@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from copy import deepcopy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
@@ -44,6 +45,57 @@ class ShapedRewardModel(RewardModel, Protocol):
     def shaped(self, obs: np.ndarray, acts: np.ndarray | None, next_obs: np.ndarray) -> np.ndarray: ...
 
     def state_score(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class SavedReward:
+    """A learned reward saved whole in one file and read back by `load_reward`: every torch module among its
+    attributes, and its plain fields. Built-in learned rewards derive from it; a third-party reward may too (or
+    implement `save`/`restore` itself): the harness then keeps it beside the run's record, and `bench rl-length`
+    can train RL on it again. A reward that is not one is never saved, and `rl-length` says so.
+
+    The file is a pickle of the harness's classes (and the method's): load only files this harness wrote."""
+
+    device: torch.device
+
+    def _modules(self) -> list[torch.nn.Module]:
+        return [v for v in vars(self).values() if isinstance(v, torch.nn.Module)]
+
+    def save(self, path: Path, half: bool = False) -> None:
+        """`half`: every floating-point module in float16, half the size (the copy a repository keeps); it is
+        read back in float32, equal to the full reward to float16's precision."""
+        from bench.core.store import atomic_write
+
+        reward = self
+        if half:
+            reward = deepcopy(self)
+            for net in reward._modules():
+                net.half()
+        atomic_write(path, lambda tmp: torch.save(reward, tmp))
+
+    def restore(self, device: torch.device) -> None:
+        """After loading: computes in float32 on `device`, as the reward that was saved did."""
+        self.device = device
+        for net in self._modules():
+            net.float().to(device)
+
+
+@runtime_checkable
+class SavableReward(RewardModel, Protocol):
+    """What the harness needs to keep a learned reward: `save(path, half)`, and `restore(device)` after
+    `load_reward` has read it."""
+
+    def save(self, path: Path, half: bool = False) -> None: ...
+
+    def restore(self, device: torch.device) -> None: ...
+
+
+def load_reward(path: Path, device: torch.device | None = None) -> SavableReward:
+    """A reward a `SavableReward.save` wrote."""
+    reward = torch.load(path, weights_only=False, map_location=device or "cpu")
+    if not isinstance(reward, SavableReward):
+        raise TypeError(f"{path} holds a {type(reward).__name__}, not a saved reward")
+    reward.restore(device or torch.device("cpu"))
+    return reward
 
 
 RewardSource = Literal["r", "shaped", "logit", "env"]

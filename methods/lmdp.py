@@ -20,6 +20,7 @@ from torch import nn
 
 from bench.core.config import not_in_run_key, option_added_later
 from bench.core.store import atomic_write
+from methods.base import SavedReward
 from methods.nets import LEAKY_SLOPE, PAPER_DROPOUT, DropoutMasks, Init, initialise, table4_mlp
 
 
@@ -142,8 +143,9 @@ class ExpertSampler:
         return self.s[idx], self.s_next[idx]
 
 
-class StateReward:
-    """The learned reward r̃(s) (with f and Ṽ for diagnostics and shaping), evaluated in batches.
+class StateReward(SavedReward):
+    """The learned reward r̃(s) (with f and Ṽ for diagnostics and shaping), evaluated in batches; saved whole
+    (`SavedReward`), so that a finished run's reward can be diagnosed again without retraining it.
 
     `reward` is what RL trains on by default: r̃(s_t) alone. `shaped` is r̃(s) + γṼ(s') − Ṽ(s).
     """
@@ -169,27 +171,6 @@ class StateReward:
 
     def value(self, obs: np.ndarray) -> np.ndarray:
         return self._net(self.v, obs)
-
-    def save(self, path: Path, half: bool = False) -> None:
-        """The whole reward (f, r̃, Ṽ as modules, γ, and any subclass's fields) in one file, so that a finished
-        run's reward can be diagnosed again without retraining it (paper-budget reward learning takes hours).
-        `half`: every floating-point tensor in float16, half the size (the copy a repository keeps); `load`
-        returns it in float32, equal to the full reward to float16's precision."""
-        reward = self
-        if half:
-            reward = deepcopy(self)
-            for net in (reward.f, reward.r, reward.v):
-                net.half()
-        atomic_write(path, lambda tmp: torch.save(reward, tmp))
-
-    @staticmethod
-    def load(path: Path, device: torch.device | None = None) -> StateReward:
-        """A reward `save` wrote (a pickle of this package's classes: load only files this harness wrote)."""
-        reward = torch.load(path, weights_only=False, map_location=device or "cpu")
-        reward.device = device or torch.device("cpu")
-        for net in (reward.f, reward.r, reward.v):
-            net.float()  # a half-precision copy computes in float32, as the full reward does
-        return reward
 
 
 class Checkpoint:

@@ -28,7 +28,7 @@ from torch import nn
 
 from bench.core.config import option_added_later
 from methods import register
-from methods.base import Learned, ReportInfo, RunLog, Task
+from methods.base import Learned, ReportInfo, RunLog, SavedReward, Task
 from methods.nets import descend
 
 AUTHORS_SIGMA = {"Hopper-v5": 250_000.0, "Walker2d-v5": 250_000.0}
@@ -90,7 +90,7 @@ def median_sigma(errors: np.ndarray, pairs: np.ndarray, over: str) -> float:
     return 1.0 / max(float(np.median(errors)), 1e-12)
 
 
-class REDReward:
+class REDReward(SavedReward):
     def __init__(self, target: nn.Module, predictor: nn.Module, features: _Features, sigma: float,
                  device: torch.device) -> None:
         self.target, self.predictor = target.eval(), predictor.eval()

@@ -16,7 +16,7 @@ from bench.core.envs import get_spec
 from bench.report.build import collect, write_report
 from bench.run.runner import run_grid
 from methods import get_method
-from methods.base import RunLog, Task
+from methods.base import RunLog, Task, load_reward
 from methods.lmdp import LMDPConfig, lmdp_net
 
 CPU = torch.device("cpu")
@@ -166,9 +166,7 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
 
 
 def _weights(path) -> list[torch.Tensor]:
-    from methods.lmdp import StateReward
-
-    reward = StateReward.load(path)
+    reward = load_reward(path)
     return [t for net in (reward.f, reward.r, reward.v) for t in net.state_dict().values()]
 
 

@@ -13,7 +13,7 @@ from torch import nn
 from toy_tasks import ChainLMDP, far_from_ring, ring, toy_spec
 
 from methods import get_method
-from methods.base import RunLog, Task
+from methods.base import RunLog, Task, load_reward
 from methods.lmdp import StateReward, d2_logit
 from methods.logreg_irl import _CorrectedStateReward, _LabelledSampler, cross_entropy
 from methods.solo_irl import lsgan_d_loss, lsgan_g_loss, reconstruction
@@ -315,13 +315,13 @@ def test_a_saved_reward_loads_as_the_same_reward_value_and_state_score(tmp_path)
     np.testing.assert_allclose(reward.value(obs), v, rtol=1e-6)  # Ṽ, not r̃ or f
     assert not np.allclose(reward.value(obs), reward.reward(obs, None, obs))
     reward.save(tmp_path / "reward.pt")
-    back = StateReward.load(tmp_path / "reward.pt")
+    back = load_reward(tmp_path / "reward.pt")
     assert back.gamma == 0.9 and back.device == CPU
     for name in ("value", "state_score"):
         np.testing.assert_array_equal(getattr(back, name)(obs), getattr(reward, name)(obs))
     np.testing.assert_array_equal(back.shaped(obs, None, obs[::-1]), reward.shaped(obs, None, obs[::-1]))
     reward.save(tmp_path / "half.pt", half=True)
-    half = StateReward.load(tmp_path / "half.pt")
+    half = load_reward(tmp_path / "half.pt")
     assert all(p.dtype == torch.float32 for net in (half.f, half.r, half.v) for p in net.parameters())
     np.testing.assert_allclose(half.value(obs), reward.value(obs), atol=2e-2 * np.ptp(reward.value(obs)))
 

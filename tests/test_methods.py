@@ -101,6 +101,7 @@ def test_what_rl_trains_on_is_checked_when_fit_returns_not_when_rl_starts():
 
 
 def test_a_reward_kept_in_half_precision_loads_as_the_same_reward_at_half_the_size(tmp_path):
+    from methods.base import load_reward
     from methods.lmdp import StateReward
 
     torch.manual_seed(0)
@@ -111,8 +112,56 @@ def test_a_reward_kept_in_half_precision_loads_as_the_same_reward_at_half_the_si
     assert (tmp_path / "half.pt").stat().st_size < 0.7 * (tmp_path / "full.pt").stat().st_size
     assert reward.f[0].weight.dtype == torch.float32  # saving a copy leaves the reward itself as it was
     obs = np.random.default_rng(0).normal(size=(256, 4)).astype(np.float32)
-    full, half = StateReward.load(tmp_path / "full.pt"), StateReward.load(tmp_path / "half.pt")
+    full, half = load_reward(tmp_path / "full.pt"), load_reward(tmp_path / "half.pt")
     for quantity in ("reward", "shaped"):
         a, b = (getattr(x, quantity)(obs, None, obs[::-1].copy()) for x in (full, half))
         np.testing.assert_allclose(b, a, atol=2e-3 * np.abs(a).max())
         assert not np.array_equal(a, b)  # it is the rounded copy, not the same file
+
+
+def _red_reward():
+    import gymnasium as gym
+
+    from methods.red import REDReward, _Features
+
+    torch.manual_seed(0)
+    space = gym.spaces.Box(-1, 1, (2,))
+    nets = [table4_mlp(6, 8, 32) for _ in range(2)]
+    return REDReward(*nets, _Features(space, state_only=False), sigma=3.0, device=torch.device("cpu"))
+
+
+def _imitation_reward():
+    import gymnasium as gym
+    from imitation.rewards.reward_nets import BasicShapedRewardNet
+
+    from methods.adversarial import ImitationReward
+
+    torch.manual_seed(0)
+    net = BasicShapedRewardNet(gym.spaces.Box(-5, 5, (4,)), gym.spaces.Box(-1, 1, (2,)))
+    return ImitationReward(net)
+
+
+@pytest.mark.parametrize("make", [_red_reward, _imitation_reward])
+def test_every_built_in_learned_reward_is_kept_in_half_precision_and_read_back(make, tmp_path):
+    """What `keep_learned_reward` commits: RED's and AIRL's rewards too, not only the LMDP methods' (the reward
+    diagnostics of a later session read them instead of relearning)."""
+    from methods.base import SavableReward, load_reward
+
+    reward = make()
+    assert isinstance(reward, SavableReward)
+    reward.save(tmp_path / "half.pt", half=True)
+    back = load_reward(tmp_path / "half.pt")
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(64, 4)).astype(np.float32)
+    acts = rng.uniform(-1, 1, size=(64, 2)).astype(np.float32)
+    a, b = reward.reward(obs, acts, obs[::-1].copy()), back.reward(obs, acts, obs[::-1].copy())
+    assert np.std(a) > 0  # a reward that varies, so that equality means something
+    np.testing.assert_allclose(b, a, atol=3e-3 * np.abs(a).max())
+
+
+def test_load_reward_refuses_a_file_that_holds_no_reward(tmp_path):
+    from methods.base import load_reward
+
+    torch.save({"not": "a reward"}, tmp_path / "x.pt")
+    with pytest.raises(TypeError, match="not a saved reward"):
+        load_reward(tmp_path / "x.pt")

@@ -17,7 +17,7 @@ from bench.core.config import load_budget
 from bench.core.store import REWARD_FILE
 from bench.run.pipeline import held_out_expert, prepare
 from bench.run.runner import expand
-from methods.lmdp import StateReward
+from methods.base import load_reward
 
 GRID = ["run", "--methods", "bc,constant,solo-irl", "--envs", "CartPole-v1", "--budget", "smoke"]
 
@@ -81,7 +81,7 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
     run = reference[("solo-irl", "CartPole-v1", 0)]["path"].parent
     inputs = prepare("CartPole-v1", load_budget("smoke"), clean)
     held_out = held_out_expert(inputs, clean)
-    kept = StateReward.load(run / REWARD_FILE)
+    kept = load_reward(run / REWARD_FILE)
     assert np.isclose(kept.reward(held_out.obs, held_out.acts, held_out.next_obs).mean(), solo["mean_reward_expert"],
                       rtol=1e-5, atol=1e-7)  # another thread count: fp32 sums may reorder
     for key, rec in reference.items():

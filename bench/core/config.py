@@ -58,6 +58,9 @@ class Budget:
     """Overrides of the RL-on-learned-reward hyperparameters, by algorithm."""
     methods: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     envs: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    keep_learned_reward: bool = False
+    """Commit each run's learned reward in half precision beside its record (`KEPT_REWARD_FILE`), so that a new
+    reward diagnostic never needs it relearned. Not in any run key: it changes what is kept, not what is run."""
 
     def __post_init__(self) -> None:
         for name in ("expert_timesteps", "eval_episodes", "rl_timesteps", "demo_episodes", "baseline_episodes"):

@@ -22,11 +22,11 @@ import numpy as np
 
 RECORD = "record.json"
 REWARD_FILE = "reward.pt"
+"""A finished run's learned reward where the method has one to save (`methods.base.SavableReward`): git-ignored,
+paper budget runs' are tens of MB; `methods.base.load_reward` reads it."""
 KEPT_REWARD_FILE = "reward-fp16.pt"
-"""A paper-budget run's learned reward in half precision, committed beside its record: hours of reward learning
-that nothing else keeps (REWARD_FILE, the full-precision one, is git-ignored)."""
-"""A finished run's learned reward where the method has one to save (SOLO-IRL, LogReg-IRL): git-ignored, paper
-budget runs' are tens of MB; `methods.lmdp.StateReward.load` reads it."""
+"""A run's learned reward in half precision, committed beside its record where its budget says so
+(`keep_learned_reward`: quick and paper): reward learning that nothing else keeps (REWARD_FILE is git-ignored)."""
 PACKAGES = ("torch", "gymnasium", "stable-baselines3", "numpy", "mujoco", "box2d", "imitation", "irl-bench")
 
 

@@ -62,7 +62,7 @@ from bench.stages.experts import ExpertKey, ensure_expert, expert_key, load_expe
 from bench.stages.reward_env import AsTrained
 from bench.stages.rl import train_on_reward
 from methods import get_method
-from methods.base import Learned, RunLog, Task, report_info
+from methods.base import Learned, RunLog, SavableReward, Task, load_reward, report_info
 from methods.nets import pick_device
 
 log = logging.getLogger(__name__)
@@ -445,8 +445,8 @@ class Trained:
 
 def _learn(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_stage: StageHook
            ) -> tuple[Learned, RunLog]:
-    """Stage 1: the method's `fit`; a learned reward is kept beside the record (and at the paper budget, a
-    half-precision copy that is committed)."""
+    """Stage 1: the method's `fit`; a learned reward is kept beside the record (and where the budget keeps learned
+    rewards, quick and paper, a half-precision copy that is committed)."""
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,
@@ -459,9 +459,9 @@ def _learn(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_s
     on_stage(f"{job.method}: learning", None, 0)
     learned = method.fit(task, cfg, job.seed, run_log)
     run_log.stop()
-    if hasattr(learned.reward, "save"):  # kept once the run's checkpoints are gone (git-ignored: REWARD_FILE)
+    if isinstance(learned.reward, SavableReward):  # kept once the checkpoints are gone (git-ignored: REWARD_FILE)
         learned.reward.save(out / REWARD_FILE)
-        if inputs.budget.name == "paper":  # hours to relearn: a half-precision copy is committed with the record
+        if inputs.budget.keep_learned_reward:  # a half-precision copy committed with the record
             learned.reward.save(out / KEPT_REWARD_FILE, half=True)
     return learned, run_log
 
@@ -622,8 +622,6 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
     without relearning it: how the score on one reward depends on RL's length. The run's record has
     stages "rl" and names the source run (`reward_from`); it stays out of Table 1. `relearn`: where `reward.pt`
     is not on this machine, learn it again first (`relearn_reward`)."""
-    from methods.lmdp import StateReward
-
     source = RunRecord.load(source_dir)
     reward_file = source_dir / REWARD_FILE
     if not reward_file.exists() and not relearn:
@@ -642,7 +640,7 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
         seed_everything(source.seed)  # where `_learn` seeds before fitting: RL then starts as in any run
         run_log = RunLog()  # nothing is learned here: zero cost
         run_log.stop()
-        return Learned(reward=StateReward.load(reward_file), reward_source=trained_on), run_log
+        return Learned(reward=load_reward(reward_file), reward_source=trained_on), run_log
 
     job = Job(source.method, source.env, source.seed)
     config = {**key_data, "method": source.config.get("method", {})}
