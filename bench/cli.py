@@ -224,7 +224,7 @@ def summary_line(rec: RunRecord) -> str:
         return head + f"reward only, AUC r̃ {r_auc}, AUC f {_num(d.auc_f_expert_vs_random)}"
     line = head + f"{rec.eval.mean:9.2f} ± {rec.eval.std:7.2f} over {rec.eval.n_episodes} episodes"
     if rec.eval.survival_paid is not None:  # standing still for the whole episode scores ~1000 on Hopper/Walker2d
-        from bench.report.build import beyond_survival
+        from bench.report.measures import beyond_survival
 
         line += f", {beyond_survival(rec):.2f} of it beyond the healthy bonus"
     return line
@@ -415,13 +415,25 @@ def experts_show(results: Results = Path("results")) -> None:
 @guarded
 def report(
     results: Results = Path("results"),
-    out: Annotated[Path, typer.Option(help="Where to write the report.")] = Path("REPORT.md"),
+    out: Annotated[Path | None, typer.Option(
+        help="Where to write the report; default: ./REPORT.md for ./results, else REPORT.md inside --results "
+             "(a report of another directory never overwrites the project's).")] = None,
     budgets: Annotated[str, typer.Option(help="Comma-separated budgets to report (smoke runs are CI's).")]
     = "quick,paper",
 ) -> None:
     """Write REPORT.md from the finished runs under results/ (never trains anything)."""
     from bench.core.config import budget_names
     from bench.report.build import write_report
+
+    if results.exists() and not results.is_dir():
+        raise BenchError(f"--results {results} is not a directory")
+    if out is None:
+        out = Path("REPORT.md") if results.resolve() == Path("results").resolve() else results / "REPORT.md"
+    if out.is_dir():
+        raise BenchError(f"--out {out} is a directory: name the report's file")
+    existing = next(p for p in (out.resolve().parent, *out.resolve().parents) if p.exists())
+    if not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise BenchError(f"--out {out}: cannot write in {existing}")
 
     chosen = tuple(b.strip() for b in budgets.split(",") if b.strip())
     unknown = [b for b in chosen if b not in budget_names()]

@@ -18,12 +18,22 @@ def record_data(method: str, env: str = "CartPole-v1", seed: int = 0, mean: floa
     ev = {"returns": [ev["mean"]] * n, "lengths": [500] * n, **ev}
     if fields.get("stages") == "reward":
         ev = None
+    config = fields.pop("config", {})
+    if fields.get("protocol") == "fixed" and "fixed_env" not in config and (revised := _revised_fixed_env(env)):
+        config = {**config, "fixed_env": revised}  # as a run under today's `fixed` keys it
     return {
-        "method": method, "env": env, "seed": seed, "budget": budget, "config": {}, "expert": "a-test-expert",
+        "method": method, "env": env, "seed": seed, "budget": budget, "config": config, "expert": "a-test-expert",
         "demos": {"source": "demos/test.npz", "episodes": 1, "transitions": 500, "length_mean": 500.0,
                   "return_mean": 500.0, "return_std": 0.0},
         "cost": {}, "command": ["bench"], "versions": {}, "git_commit": "0" * 40, "eval": ev, **fields,
     }
+
+
+def _revised_fixed_env(env: str) -> str | None:
+    from bench.core.envs import SPECS
+
+    revised = SPECS[env].under("fixed").revised_fixed_env if env in SPECS else None
+    return None if revised is None else revised.tag
 
 
 def record(*args, **kwargs) -> RunRecord:
@@ -45,3 +55,22 @@ def method_config_of(method: str, budget: str = "quick", env: str = "CartPole-v1
     from bench.run.pipeline import method_config
 
     return as_written(config_dict(method_config(method, load_budget(budget).for_env(env)))) | changes
+
+
+def unwrapped(text: str) -> str:
+    """REPORT.md with its wrapped prose joined again, one paragraph or list item a line (tables and headings as they
+    are)."""
+    blocks = []
+    for block in text.split("\n\n"):
+        lines = block.split("\n")
+        if lines[0].startswith(("|", "#")) or all(line.startswith("|") for line in lines):
+            blocks.append(block)
+            continue
+        items: list[str] = []
+        for line in lines:
+            if line.lstrip().startswith("- ") or not items:
+                items.append(line)
+            else:
+                items[-1] += " " + line.strip()
+        blocks.append("\n".join(items))
+    return "\n\n".join(blocks)

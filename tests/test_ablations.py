@@ -8,12 +8,14 @@ import json
 import numpy as np
 import pytest
 import torch
+from fakes import unwrapped
 from torch import nn
 from toy_tasks import ChainLMDP, ring, toy_spec
 
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
-from bench.report.build import collect, write_report
+from bench.report.build import write_report
+from bench.report.records import collect
 from bench.run.runner import run_grid
 from methods import get_method
 from methods.base import RunLog, Task, load_reward
@@ -115,7 +117,7 @@ def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     got = collect(tmp_path)
     assert got.records == [] and len(got.reward_only) == 1 and not got.problems
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("smoke",))
-    text = (tmp_path / "REPORT.md").read_text()
+    text = unwrapped((tmp_path / "REPORT.md").read_text())
     assert "## Reward-only runs" in text and "| solo-irl | CartPole-v1 | smoke | paper | 0 |" in text
     assert "### Table 1" not in text
     # a reward-only run is its own run: the full run of the same config has another key
@@ -157,7 +159,7 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
     got = collect(tmp_path)
     assert len(got.on_saved_reward) == 2 and got.records == [] and not got.problems
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("smoke",))
-    section = (tmp_path / "REPORT.md").read_text().split("## RL length on a saved reward")[1].split("\n## ")[0]
+    section = unwrapped((tmp_path / "REPORT.md").read_text()).split("## RL length on a saved reward")[1].split("\n## ")[0]
     assert "1,024 → " in section and "2,048 → " in section
     (learned.dir / REWARD_FILE).unlink()
     with pytest.raises(BenchError, match="not on this machine"):
@@ -211,7 +213,7 @@ def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_
     write_record(runs / "solo-irl/CartPole-v1/quick/seed0-a", "solo-irl", stages="reward", diagnostics=diag,
                  config={"method": {"noise_std": 0.3, "epochs_stage2": 0}})
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
-    text = (tmp_path / "REPORT.md").read_text()
+    text = unwrapped((tmp_path / "REPORT.md").read_text())
     row = next(line for line in text.split("## Reward-only runs")[1].splitlines() if "noise_std=0.3" in line)
     assert "| 0.91 | – (stage 1 only) |" in row and "0.37" not in row
     ablation = next(line for line in text.split("## Does solo-irl reproduce?")[1].splitlines()
@@ -239,7 +241,7 @@ def test_the_ablation_table_gives_the_fakes_std_ratio_where_fs_lift_is_largest(t
         write_record(runs / f"solo-irl/CartPole-v1/quick/seed{seed}-a", "solo-irl", seed=seed, stages="reward",
                      diagnostics=diag, config={"method": {"noise_std": 0.3}})
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
-    section = (tmp_path / "REPORT.md").read_text().split("## Does solo-irl reproduce?")[1]
+    section = unwrapped((tmp_path / "REPORT.md").read_text()).split("## Does solo-irl reproduce?")[1]
     assert "fake÷expert std at f's top dim" in section
     row = next(line for line in section.splitlines() if "noise_std=0.3" in line and line.startswith("| solo-irl"))
     assert "0.20 / 0.30 / 0.85 (0, 1)" in row  # (0.80 + 0.90) / 2
@@ -266,7 +268,7 @@ def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(t
                  config={"method": method_config_of("logreg-irl", weight_decay=0.0)},
                  diagnostics={"auc_f_expert_vs_random": 0.9})
     write_report(tmp_path, tmp_path / "REPORT.md", budgets=("quick",))
-    section = (tmp_path / "REPORT.md").read_text().split("does the decay, not the data, make r̃ constant?")[1]
+    section = unwrapped((tmp_path / "REPORT.md").read_text()).split("does the decay, not the data, make r̃ constant?")[1]
     rows = {line.split(" | ")[1]: line for line in section.splitlines() if line.startswith("| logreg-irl |")}
     assert "| 0, 2, 3 | 0.30 | 4.50 → 6.00; 1.50 → 3.00; 7.50 → 9.00 |" in rows["weight_decay=0.0"]  # seeds' means
     assert "| 1 | 0.00 | 3.00 → 0.10; 1.00 → 0.20; 5.00 → 0.30 |" in rows["faithful"]
@@ -275,7 +277,7 @@ def test_the_weight_decay_table_shows_r_weight_norms_first_to_last_per_variant(t
 def test_the_faithful_noise_line_reads_each_envs_spec_as_variances():
     """Paper B.1 gives N(0, v): σ = √v (CartPole 0.001 → 0.0316, Hopper 1e-5 → 0.00316); BipedalWalker's Table 5
     has σ by dimension and two label-noise flags, which a `noise_std` ablation leaves as they are."""
-    from bench.report.reproduction import faithful_noise
+    from bench.report.sections.reproduction import faithful_noise
 
     line = faithful_noise(["CartPole-v1", "BipedalWalker-v3", "Hopper-v5"])
     assert ("CartPole-v1 0.0316, BipedalWalker-v3 0.01–0.1 by dimension (and label noise on 2 flags, which "
@@ -290,7 +292,7 @@ def test_what_holds_counts_the_envs_where_a_variant_ranks_states_one_run_per_see
     — counted twice (0.57) or by its AUC (0.6) it would rank."""
     from fakes import method_config_of, record
 
-    from bench.report.reproduction import what_holds
+    from bench.report.sections.reproduction import what_holds
 
     def run(method, env, seed, auc_f, auc_r, std=0.5, stages="reward", **changed):
         return record(method, env, seed, stages=stages, config={"method": method_config_of(method, **changed)},

@@ -219,3 +219,34 @@ def test_dry_run_says_which_jobs_are_finished_partial_or_to_run(tmp_path):
     (bc_run / "work").mkdir()
     res = runner.invoke(app, [*args, "--dry-run"])
     assert "1 partial" in res.stdout
+
+
+def test_a_report_of_another_results_directory_never_overwrites_the_projects(tmp_path, monkeypatch):
+    """`bench report --results elsewhere` writes elsewhere/REPORT.md; ./REPORT.md only for ./results or --out."""
+    from fakes import write_record
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "REPORT.md").write_text("the project's report")
+    other = tmp_path / "elsewhere"
+    write_record(other / "runs" / "bc" / "CartPole-v1" / "quick" / "seed0-a", "bc", mean=10.0, protocol="paper")
+    res = runner.invoke(app, ["report", "--results", str(other)])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "REPORT.md").read_text() == "the project's report"
+    assert "| bc | 10.00 (n=1×10) |" in (other / "REPORT.md").read_text()
+    res = runner.invoke(app, ["report", "--results", str(other), "--out", "REPORT.md"])
+    assert res.exit_code == 0 and "| bc |" in (tmp_path / "REPORT.md").read_text()
+
+
+@pytest.mark.parametrize("case", ["results is a file", "out is a directory", "out under a file"])
+def test_report_refuses_paths_it_cannot_use_in_one_line(tmp_path, results, case):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("kept")
+    args = {"results is a file": ["--results", str(blocker)],
+            "out is a directory": ["--results", str(results), "--out", str(tmp_path)],
+            "out under a file": ["--results", str(results), "--out", str(blocker / "REPORT.md")]}[case]
+    before = _snapshot(tmp_path)
+    res = runner.invoke(app, ["report", *args])
+    assert res.exit_code == 2, res.output
+    assert len(res.stderr.strip().splitlines()) == 1 and ("not a directory" in res.stderr or "cannot write" in res.stderr
+                                                          or "is a directory" in res.stderr)
+    assert _snapshot(tmp_path) == before

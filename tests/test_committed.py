@@ -10,7 +10,7 @@ import pytest
 
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
-from bench.report.build import collect
+from bench.report.records import collect
 from bench.run.pipeline import Inputs, Job, job_dir, reference_dir, saved_reward_dir
 from bench.run.record import RunRecord
 from bench.stages.experts import expert_key

@@ -59,9 +59,10 @@ class _Push:
 
 
 def test_evaluation_sums_the_healthy_bonus_each_episode_paid_so_the_rest_is_forward_progress_and_control():
-    """Under `fixed` a fallen hopper's episode runs on to step 1000 unpaid: the bonus summed from the step info is
+    """Under `fixed` a fallen hopper's episode absorbs to step 1000 unpaid: the bonus summed from the step info is
     then fewer than the episode's steps, and return − bonus is exactly what the env paid for moving forward and
-    charged for control (each step's info, summed by hand over the same seeded episodes)."""
+    charged for control (each live step's info, summed by hand over the same seeded episodes; an absorbing step
+    pays nothing and reports no terms)."""
     spec = get_spec("Hopper-v5").under("fixed")
     policy = _Push(spec.spaces[1].shape[0])
     result = evaluate(policy, spec, 2, seed=0)
@@ -72,8 +73,8 @@ def test_evaluation_sums_the_healthy_bonus_each_episode_paid_so_the_rest_is_forw
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(policy.act(obs[None])[0])
-            survive += info["reward_survive"]
-            progress += info["reward_forward"] + info["reward_ctrl"]
+            survive += info.get("reward_survive", 0.0)
+            progress += info.get("reward_forward", 0.0) + info.get("reward_ctrl", 0.0)
             done = terminated or truncated
         assert result.survival_paid[i] == np.float64(survive) and 0 < survive < result.lengths[i] == 1000
         assert np.isclose(result.returns[i] - result.survival_paid[i], progress, rtol=0, atol=1e-9)

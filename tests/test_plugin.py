@@ -8,6 +8,7 @@ import sys
 import textwrap
 
 import pytest
+from fakes import unwrapped
 
 import methods
 from bench.core.config import load_budget
@@ -62,7 +63,7 @@ def test_an_entry_point_method_gets_every_section_a_builtin_of_its_kind_gets(plu
     results = tmp_path / "results"
     run_grid(["solo-irl", "plug-solo"], ["CartPole-v1"], [0], load_budget("smoke"), results)
     write_report(results, results / "REPORT.md", budgets=("smoke",))
-    text = (results / "REPORT.md").read_text()
+    text = unwrapped((results / "REPORT.md").read_text())
     for method in ("solo-irl", "plug-solo"):
         assert f"| {method} |" in text.split("### Table 1")[1].split("###")[0]  # Table 1
         assert f"| {method} | CartPole-v1 | 0 |" in text.split("### Reward quality without RL")[1]
@@ -70,6 +71,6 @@ def test_an_entry_point_method_gets_every_section_a_builtin_of_its_kind_gets(plu
     assert set(drawn["rl_curves"][0][0]) == {"solo-irl", "plug-solo"}
     assert {row["score"].split(" ")[0] for row in drawn["dimension_lifts"][0][0].to_dict("records")} >= {
         "solo-irl", "plug-solo"}
-    assert {args[1].split(" ")[0] for args in drawn["training_dynamics"]} == {"solo-irl", "plug-solo"}  # Figs 6-7
+    assert {args[1].split(",")[0] for args in drawn["training_dynamics"]} == {"solo-irl", "plug-solo"}  # Figs 6-7
     assert "plug-solo reads Eq. 23 its own way." in text  # its ambiguities, in the deviations section
     assert text.index("| solo-irl |") < text.index("| plug-solo |")  # its declared order

@@ -1,24 +1,21 @@
 import json
+import re
 
 import numpy as np
 import pytest
 from fakes import record as typed
-from fakes import write_record
+from fakes import unwrapped, write_record
 
-from bench.report.build import (
-    beyond_survival,
-    beyond_survival_table,
-    build,
-    collect,
-    machines,
-    reward_quality,
-    terminated_fraction,
-    write_report,
-)
+from bench.report.build import build, write_report
+from bench.report.measures import beyond_survival, terminated_fraction
+from bench.report.records import collect
+from bench.report.sections.deviations import machines
+from bench.report.sections.quality import reward_quality
+from bench.report.sections.table1 import beyond_survival_table
 
 
 def _text(root, budgets=("quick", "paper")):
-    return build(root, root / "figures", budgets)[0]
+    return unwrapped(build(root, root / "figures", budgets)[0])
 
 
 def _record(root, method, env, seed, mean, budget="quick", protocol=None, **extra):
@@ -59,7 +56,7 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
     assert "seed1-x/record.json" in (tmp_path / "REPORT.md").read_text()
 
 
-def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path):
+def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path, monkeypatch):
     from bench.core.config import load_budget
     from bench.run.pipeline import Job, prepare, run_job
     from bench.run.runner import run_grid
@@ -83,12 +80,22 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
         assert (tmp_path / "figures" / "profile-smoke.png").exists()
     else:  # a smoke expert (3000 steps) can score below random: then no number, and the reason
         assert not normalised and f"expert {refs['expert']:.2f} ≤ random {refs['random']:.2f}" in section
-    assert "Survival-bias control" in text and "Fig. 8" in text
+    assert "Survival control (`constant`" in text and "Fig. 8" in text
     figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert {"dynamics-smoke-CartPole-v1.png", "states-smoke-CartPole-v1.png",
             "reward-maps-smoke-CartPole-v1.png", "rl-curves-smoke-CartPole-v1.png",
             "sweep-solo-irl-CartPole-v1-smoke.png", "lifts-smoke-CartPole-v1.png"} <= figures
     assert "](figures/dynamics-smoke-CartPole-v1.png)" in text
+    # regenerated from the same records into an empty directory, stale figures left in place (so that a figure
+    # written and not referenced would stay): byte-identical, figures too (seaborn's unseeded bootstrap once
+    # made them differ), and every figure written is referenced
+    again = tmp_path / "again"
+    monkeypatch.setattr("bench.report.build._drop_stale_figures", lambda text, figures_dir: None)
+    assert write_report(tmp_path, again / "REPORT.md", again / "figures", budgets=("smoke",)) == []
+    assert (again / "REPORT.md").read_text() == text
+    assert {p.name for p in (again / "figures").iterdir()} == set(re.findall(r"\]\(figures/([^)]+)\)", text))
+    for name in figures:
+        assert (again / "figures" / name).read_bytes() == (tmp_path / "figures" / name).read_bytes(), name
     # the reward map again over the range the trained policy reaches, with its states (issue: rewards off the data)
     with np.load(solo.dir / "reward_map.npz") as z:
         grid = {k: z[k] for k in z.files}
@@ -109,12 +116,18 @@ def test_the_controls_under_fixed_are_judged_against_their_acceptance_bounds(tmp
         _record(tmp_path, "random", env, 0, 0.0, protocol="fixed")
         _record(tmp_path, "constant", env, 0, constant, protocol="fixed")
         _record(tmp_path, "env-reward", env, 0, true_reward, protocol="fixed")
-    lines = _text(tmp_path).splitlines()
+    text = _text(tmp_path)
+    lines = text.splitlines()
+    assert "(normalised ≤ 0.15)" in text and "normalised ≥ 0.7" in text  # the bounds, said once in How to read
     line = next(line for line in lines if line.startswith("Survival control"))
     assert "CartPole-v1: 40.00 (n=1×10), normalised 0.04: holds" in line
     assert "Hopper-v5: 200.00 (n=1×10), normalised 0.20: FAILS" in line
+    findings = text.split("## How to read")[0]
+    assert ("`constant` ≤ 0.15 normalised (mean over seeds) on CartPole-v1, Hopper-v5: FAILS on Hopper-v5 (0.20)."
+            in findings)
+    assert ("`env-reward` ≥ 0.7 normalised (mean over seeds) on CartPole-v1, Hopper-v5: FAILS on Hopper-v5 (0.69)."
+            in findings)
     line = next(line for line in lines if line.startswith("RL-budget ceiling"))
-    assert "normalised ≥ 0.7" in line
     assert "CartPole-v1: 700.00 (n=1×10), normalised 0.70: holds" in line
     assert "Hopper-v5: 690.00 (n=1×10), normalised 0.69: FAILS" in line
 
@@ -126,15 +139,18 @@ def test_a_control_that_holds_on_the_mean_names_the_seed_past_its_bound(tmp_path
         _record(tmp_path, "expert", "Hopper-v5", seed, 1000.0, protocol="fixed")
         _record(tmp_path, "random", "Hopper-v5", seed, 0.0, protocol="fixed")
         _record(tmp_path, "constant", "Hopper-v5", seed, constant, protocol="fixed")
-    line = next(line for line in _text(tmp_path).splitlines() if line.startswith("Survival control"))
+    text = _text(tmp_path)
+    line = next(line for line in text.splitlines() if line.startswith("Survival control"))
     assert "normalised 0.10: holds (on the mean; alone past the bound: seed 2 at 0.29)" in line
+    assert ("`constant` ≤ 0.15 normalised (mean over seeds) on Hopper-v5: holds; alone past the bound: Hopper-v5 "
+            "seed 2 (0.29).") in text.split("## How to read")[0]
 
 
 def test_a_ceiling_that_earns_its_score_unhealthy_is_named_with_its_upright_steps():
     """Under `fixed` the true reward pays forward motion fallen too; a ceiling policy upright on 99 of the expert's
     1000 steps is named with both counts, one upright on 900 is not, and where the bonus was not summed (older
     records) nothing is claimed."""
-    from bench.report.build import table1
+    from bench.report.sections.table1 import table1
 
     def run(method, seed, mean, upright):
         ev = {"mean": mean, "n_episodes": 2, "returns": [mean] * 2, "lengths": [1000, 1000]}
@@ -183,7 +199,7 @@ def test_each_protocol_gets_its_own_table_fixed_first(tmp_path):
     assert fixed < paper
     assert "8.30 (n=1×10)" in text[fixed:paper] and "500.00" not in text[fixed:paper]
     assert "500.00 (n=1×10)" in text[paper:] and "8.30" not in text[paper:]
-    assert "acceptance test" in text[fixed:paper] and "Survival-bias control" in text[paper:]
+    assert "Survival control (`constant`" in text[fixed:paper] and "Survival control (`constant`" in text[paper:]
 
 
 def test_no_normalised_number_where_the_expert_is_no_better_than_random(tmp_path):
@@ -256,14 +272,14 @@ def test_fig8_puts_the_grid_run_at_the_spec_noise_beside_the_sweep_with_referenc
 
 
 def test_spec_noise_std_is_the_single_normal_sigma_or_none():
-    from bench.report.build import spec_noise_std
+    from bench.report.measures import spec_noise_std
 
     assert abs(spec_noise_std("Walker2d-v5") - 0.1**0.5) < 1e-12  # the paper's N(0, 0.1) read as a variance
     assert spec_noise_std("BipedalWalker-v3") is None  # Table 5: per-dimension σ and label noise
 
 
 def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
-    from bench.report.build import deviations
+    from bench.report.sections.deviations import deviations
 
     def rec(noise_std, sweep):
         return typed("solo-irl", "Walker2d-v5", config={"method": {"hidden": 256, "noise_std": noise_std}},
@@ -279,7 +295,7 @@ def test_deviations_list_grid_runs_only_and_name_the_env_spec_sentinel():
 
 def test_deviations_name_the_envs_of_a_per_env_setting():
     """quick's GAIL: 2e5 steps with imitation's PPO on CartPole, the RL stage's PPO for 1e6 on the continuous envs."""
-    from bench.report.build import deviations
+    from bench.report.sections.deviations import deviations
 
     def rec(env, **cfg):
         return typed("gail", env, config={"method": {"demo_batch_size": 512, **cfg}})
@@ -351,9 +367,11 @@ def test_return_beyond_survival_subtracts_the_healthy_bonus_of_each_step_but_a_f
                            ) == pytest.approx(8.0)  # not the length's 3.0
     table = beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]}, ["Hopper-v5"])
     assert "| solo-irl | 353.00 (n=1×2) | 650 (1000) |" in table
-    from bench.report import build
+    from bench.report import measures
+    from bench.report.sections import table1 as table1_section
 
-    monkeypatch.setattr(build, "_healthy_reward", lambda env: 2.0)  # a bonus of 2: the same sum is half the steps
+    monkeypatch.setattr(measures, "healthy_reward", lambda env: 2.0)
+    monkeypatch.setattr(table1_section, "healthy_reward", lambda env: 2.0)  # a bonus of 2: the same sum is half the steps
     assert "| solo-irl | 353.00 (n=1×2) | 325 (1000) |" in beyond_survival_table({("solo-irl", "Hopper-v5"): [counted]},
                                                                               ["Hopper-v5"])
     monkeypatch.undo()
@@ -573,7 +591,7 @@ def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is
 
 def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation(monkeypatch):
     from bench.core import config
-    from bench.report import build
+    from bench.report.sections import deviations as build
 
     def quick_with_ppo_on_hopper(name):
         return config.load_budget(name, {"envs": {"Hopper-v5": {"rl_algo": "ppo-normalized",
@@ -589,8 +607,8 @@ def test_the_rl_settings_table_names_each_envs_algorithm_steps_and_normalisation
 
 def test_pipeline_deviations_name_each_envs_own_overrides_and_a_runs_line_only_its_envs(monkeypatch):
     from bench.core import config
-    from bench.report import build
-    from bench.report.build import budget_deviations
+    from bench.report import settings as build
+    from bench.report.settings import budget_deviations
 
     [every_env] = budget_deviations(["quick"])
     assert "on Hopper-v5: `rl_timesteps` = 1000000 (paper: the env spec), `rl_algo` = ppo-normalized" in every_env

@@ -135,3 +135,27 @@ def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     assert again.attempts[0].model_dump(exclude_none=True) == earlier and len(again.attempts) == 2
     assert again.git_dirty is True  # any dirty attempt marks the run
     assert again.git_commit == git_commit()  # the attempt that finished it
+
+
+def test_the_dirty_flag_counts_the_code_not_results(tmp_path):
+    """A regenerated figure or a finished run under results/ changes no code; an edit to a tracked source does."""
+    import subprocess
+
+    from bench.core.store import git_dirty
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "results" / "figures").mkdir(parents=True)
+    (tmp_path / "bench" / "code.py").write_text("x = 1\n")
+    (tmp_path / "results" / "figures" / "a.png").write_bytes(b"one")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    assert git_dirty(tmp_path / "bench") is False
+    (tmp_path / "results" / "figures" / "a.png").write_bytes(b"two")
+    assert git_dirty(tmp_path / "bench") is False
+    (tmp_path / "bench" / "code.py").write_text("x = 2\n")
+    assert git_dirty(tmp_path / "bench") is True
+    assert git_dirty(tmp_path.parent / "not-a-checkout-at-all") is None

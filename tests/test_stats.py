@@ -9,7 +9,7 @@ from fakes import record
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.report.build import cost_table
+from bench.report.sections.cost import cost_table
 from bench.report.stats import aggregates, normalise, normalised, performance_profiles, reference_scores
 from bench.run.record import Sweep
 
@@ -103,7 +103,11 @@ def test_bootstrap_cis_match_a_direct_stratified_bootstrap():
 def test_performance_profile_is_the_share_of_runs_above_tau():
     scores = {"m": np.array([[0.0, 0.5], [1.0, 1.5]])}
     taus = np.array([-1.0, 0.25, 0.75, 1.25, 2.0])
-    assert performance_profiles(scores, taus)["m"].tolist() == [1.0, 0.75, 0.5, 0.25, 0.0]
+    profiles, bands = performance_profiles(scores, taus)
+    assert profiles["m"].tolist() == [1.0, 0.75, 0.5, 0.25, 0.0]
+    low, high = bands["m"]
+    assert (low <= profiles["m"]).all() and (profiles["m"] <= high).all()
+    assert low[0] == high[0] == 1.0 and low[-1] == high[-1] == 0.0  # every resample is above τ = −1, none above 2
 
 
 def test_cost_table_averages_each_methods_cost_per_env():
@@ -148,17 +152,17 @@ def test_rank_correlation_of_auc_and_score():
     run = _auc_run
     refs = [run("expert", 0, 100.0), run("random", 0, 0.0)]
     agreeing = [run("x", 0, 10.0, 0.2), run("x", 1, 50.0, 0.6), run("y", 0, 90.0, 0.9), run("y", 1, 30.0, 0.4)]
-    rank = auc_score_rank_correlation(refs + agreeing)
-    assert (rank.rho, rank.runs) == (pytest.approx(1.0), 4)
+    rank = auc_score_rank_correlation(refs + agreeing).pooled
+    assert (rank.rho, rank.runs, rank.seeds) == (pytest.approx(1.0), 4, 2)
     flipped = [run(r.method, r.seed, 100.0 - r.score, r.diagnostics.auc_reward_expert_vs_random) for r in agreeing]
-    rank = auc_score_rank_correlation(refs + flipped)
+    rank = auc_score_rank_correlation(refs + flipped).pooled
     assert (rank.rho, rank.runs) == (pytest.approx(-1.0), 4)
     assert auc_score_rank_correlation(refs + agreeing[:2]) is None  # too few runs to rank
     # three runs are enough; AUCs spanning exactly 0..1 and scores exactly random..expert are a spread
     span = [run("x", 0, 0.0, 0.0), run("x", 1, 50.0, 0.5), run("y", 0, 100.0, 1.0)]
-    rank = auc_score_rank_correlation(refs + span)
+    rank = auc_score_rank_correlation(refs + span).pooled
     assert (rank.rho, rank.runs) == (pytest.approx(1.0), 3)
-    # but resampling three runs repeats one run three times in 1 resample of 9: too many without a ρ for an interval
+    # but resampling its two seeds draws seed 1 (one run) twice in 1 resample of 4: too many without a ρ
     assert rank.ci95 is None
     same_auc = [run(r.method, r.seed, r.score, 0.5) for r in agreeing]
     assert auc_score_rank_correlation(refs + same_auc) is None  # nothing to rank by: no ρ, not ρ = nan
@@ -174,13 +178,14 @@ def test_rank_correlation_within_each_env_undoes_what_pooling_envs_makes():
     a = [run("x", s, 90.0 - 10 * s, 0.8 + 0.05 * s, env="A") for s in range(3)]  # AUC 0.80..0.90, 90..70
     b = [run("x", s, 30.0 - 10 * s, 0.2 + 0.05 * s, env="B") for s in range(3)]  # AUC 0.20..0.30, 30..10
     rank = auc_score_rank_correlation(refs + a + b)
-    assert rank.runs == 6 and rank.rho > 0.3
-    assert rank.by_env == {"A": (pytest.approx(-1.0), 3), "B": (pytest.approx(-1.0), 3)}
-    low, high = rank.ci95
-    assert -1.0 <= low <= rank.rho <= high <= 1.0 and low < high
+    assert rank.pooled.runs == 6 and rank.pooled.rho > 0.3
+    assert {e: (c.rho, c.runs) for e, c in rank.by_env.items()} == {"A": (pytest.approx(-1.0), 3),
+                                                                  "B": (pytest.approx(-1.0), 3)}
+    low, high = rank.pooled.ci95
+    assert -1.0 <= low <= rank.pooled.rho <= high <= 1.0 and low < high
     # an env with fewer than three runs gets no ρ of its own, but its runs count in the pooled one
     rank = auc_score_rank_correlation(refs + a + b[:2])
-    assert set(rank.by_env) == {"A"} and rank.runs == 5
+    assert set(rank.by_env) == {"A"} and rank.pooled.runs == 5
 
 
 def test_rank_correlation_interval_narrows_with_more_agreeing_runs():
@@ -193,7 +198,7 @@ def test_rank_correlation_interval_narrows_with_more_agreeing_runs():
         auc = rng.uniform(0, 1, n)
         return [_auc_run("x", s, 100 * a + rng.normal(0, 15), a) for s, a in enumerate(auc)]
 
-    few, many = (auc_score_rank_correlation(refs + runs(n)).ci95 for n in (8, 80))
+    few, many = (auc_score_rank_correlation(refs + runs(n)).pooled.ci95 for n in (8, 80))
     assert many[1] - many[0] < few[1] - few[0]
     assert many[0] > 0.5  # 80 runs of a strong relation: the interval is clear of 0
 
@@ -225,7 +230,7 @@ def test_rank_correlation_interval_is_the_95_percent_percentile_interval():
     score = 100 * auc + rng.normal(0, 40, 15)  # a weak relation: a wide bootstrap distribution
     refs = [_auc_run("expert", 0, 100.0), _auc_run("random", 0, 0.0)]
     runs = [_auc_run("x", s, v, a) for s, (a, v) in enumerate(zip(auc, score, strict=True))]
-    rank = auc_score_rank_correlation(refs + runs)
+    rank = auc_score_rank_correlation(refs + runs).pooled  # one run per seed: the seed bootstrap is the run one
 
     picks = np.random.default_rng(7).integers(0, 15, (20000, 15))
     ranked_auc, ranked_score = (rankdata(x[picks], axis=1) for x in (auc, score / 100))
@@ -237,3 +242,22 @@ def test_rank_correlation_interval_is_the_95_percent_percentile_interval():
     assert rank.ci95 == pytest.approx(tuple(expected), abs=tolerance)
     for other in ([5, 95], [0.5, 99.5]):
         assert np.abs(np.percentile(rhos, other) - expected).max() > 2 * tolerance
+
+
+def test_rank_correlation_interval_resamples_seeds_not_runs():
+    """Runs of one seed are not independent (they share its expert, demonstrations and RNG stream). Five runs per
+    seed that each repeat their seed's one (AUC, score) pair carry no more evidence than the seed's single run: a
+    seed bootstrap gives the same interval for both; a run bootstrap would narrow it (it narrows it to about a
+    third here, so this test fails on one)."""
+    from bench.report.stats import auc_score_rank_correlation
+
+    rng = np.random.default_rng(3)
+    auc = rng.uniform(0, 1, 6)
+    score = 100 * auc + rng.normal(0, 40, 6)
+    refs = [_auc_run("expert", 0, 100.0), _auc_run("random", 0, 0.0)]
+    single = [_auc_run("x", s, v, a) for s, (a, v) in enumerate(zip(auc, score, strict=True))]
+    repeated = [_auc_run(m, s, v, a) for s, (a, v) in enumerate(zip(auc, score, strict=True)) for m in "abcde"]
+    one, five = (auc_score_rank_correlation(refs + runs).pooled for runs in (single, repeated))
+    assert (one.runs, five.runs) == (6, 30)
+    width = lambda c: c.ci95[1] - c.ci95[0]  # noqa: E731
+    assert width(five) == pytest.approx(width(one), rel=0.25)

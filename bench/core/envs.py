@@ -377,7 +377,7 @@ SPECS: dict[str, EnvSpec] = {
         noise=NoiseSpec((NormalNoise(1e-3),), source="paper B.1: N(0, 0.001)"),
         paper_scores=_paper(499.96, 22.50, 498.42, 449.11, 500.00, None),
         map_dims=(2, 3),
-        map_labels=("pole angle θ", "pole angular velocity θ̇"),
+        map_labels=("pole angle θ (rad)", "pole angular velocity θ̇ (rad/s)"),
         survival_is_the_reward=True,
         fixed_horizon=SealsEnv("seals/CartPole-v0"),
     ),
@@ -388,7 +388,7 @@ SPECS: dict[str, EnvSpec] = {
         noise=_bipedal_noise(),
         paper_scores=_paper(321.69, -99.61, -118.85, 226.16, 135.13, None),
         map_dims=(2, 4),  # as the paper's Figs. 3-5
-        map_labels=("x-velocity", "hip 1 angle"),
+        map_labels=("hull x-velocity (obs[2], scaled by the env)", "hip 1 angle (rad)"),
         fixed_horizon=AbsorbAfterDone(),  # seals has no BipedalWalker
     ),
     "Hopper-v5": EnvSpec(
@@ -398,7 +398,7 @@ SPECS: dict[str, EnvSpec] = {
         noise=NoiseSpec((NormalNoise(1e-5),), source="paper B.1: N(0, 0.00001)"),
         paper_scores=_paper(3682.28, 17.87, 5.30, 1084.46, 3677.99, 3633.72),
         map_dims=(5, 1),
-        map_labels=("x-velocity", "torso angle"),
+        map_labels=("torso x-velocity (m/s)", "torso angle (rad)"),
         healthy_reward=1.0,  # gymnasium's default for Hopper-v5
         survival_info="reward_survive",
         fixed_horizon=AbsorbingBootstrapped(),
@@ -410,7 +410,7 @@ SPECS: dict[str, EnvSpec] = {
         noise=NoiseSpec((NormalNoise(1e-1),), source="paper B.1: N(0, 0.1)"),
         paper_scores=_paper(5272.42, 1.87, 376.44, 774.87, 4920.64, 3868.98),
         map_dims=(8, 1),
-        map_labels=("x-velocity", "torso angle"),
+        map_labels=("torso x-velocity (m/s)", "torso angle (rad)"),
         healthy_reward=1.0,  # gymnasium's default for Walker2d-v5
         survival_info="reward_survive",
         fixed_horizon=AbsorbingBootstrapped(),

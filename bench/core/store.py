@@ -118,13 +118,17 @@ def git_commit() -> str | None:
         return None
 
 
-def git_dirty() -> bool | None:
-    """Whether the package's git tree has uncommitted changes to tracked files (None outside a git checkout):
-    a record's commit names its code only where this is False."""
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def git_dirty(checkout: Path = PACKAGE_DIR) -> bool | None:
+    """Whether the package's git tree has uncommitted changes to tracked files outside results/ (None outside a
+    git checkout): a record's commit names its code only where this is False. results/ is data, not code: a
+    regenerated figure or a run landing there must not mark every later run dirty."""
     try:
         res = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, check=True,
-            cwd=Path(__file__).resolve().parent,
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ":/", ":(top,exclude)results"],
+            capture_output=True, text=True, check=True, cwd=checkout,
         )
         return bool(res.stdout.strip())
     except (OSError, subprocess.CalledProcessError):

@@ -18,27 +18,38 @@ sns.set_theme(style="whitegrid", context="paper")
 
 
 def _save(fig, path: Path) -> Path:
+    """PNG with no metadata that varies (matplotlib's version string only): the same data give the same bytes."""
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None}))
     plt.close(fig)
     return path
 
 
+PLOTTED_POINTS = 2000
+"""A curve of more points is thinned to this many, evenly spaced (a figure 9 inches wide shows no more)."""
+
+
+def _thinned(points: list) -> list:
+    step = max(1, len(points) // PLOTTED_POINTS)
+    return points[::step]
+
+
 def training_dynamics(curves: dict, title: str, path: Path) -> Path:
     """Figs. 6–7: D(true), D(fake) and the reconstruction loss over training, per stage."""
+    curves = {k: _thinned(v) for k, v in curves.items()}
     fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex="col")
     for col, stage in enumerate(("stage1", "stage2")):
         rows = []
         for key, label in ((f"{stage}_d_true", "D(true)"), (f"{stage}_d_fake", "D(fake)")):
             rows += [{"step": s, "value": v, "series": label} for s, v in curves.get(key, [])]
-        if rows:
-            sns.lineplot(pd.DataFrame(rows), x="step", y="value", hue="series", ax=axes[0, col])
+        if rows:  # one series per label: nothing to aggregate, so no bootstrap interval
+            sns.lineplot(pd.DataFrame(rows), x="step", y="value", hue="series", errorbar=None, ax=axes[0, col])
         axes[0, col].axhline(0.5, color="grey", lw=0.8, ls=":")
         axes[0, col].set(title=f"{title}: {stage.replace('stage', 'stage ')}", ylabel="probability of true")
         rec = curves.get(f"{stage}_rec", [])
         if rec:
-            sns.lineplot(x=[s for s, _ in rec], y=[v for _, v in rec], ax=axes[1, col])
-        axes[1, col].set(xlabel="training step", ylabel="reconstruction loss")
+            sns.lineplot(x=[s for s, _ in rec], y=[v for _, v in rec], errorbar=None, ax=axes[1, col])
+        axes[1, col].set(xlabel="training step (gradient updates)", ylabel="reconstruction loss")
     return _save(fig, path)
 
 
@@ -63,7 +74,8 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
     for col, (method, grid) in enumerate(maps.items()):
         ax = axes[0, col]
         mesh = ax.pcolormesh(grid["x"], grid["y"], grid["reward"], shading="auto", cmap="viridis")
-        fig.colorbar(mesh, ax=ax)
+        fig.colorbar(mesh, ax=ax, label="learned reward (this panel's scale)")
+        _value_range(ax, grid["reward"])
         ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{method}: learned reward")
         if not policy_row:
             continue
@@ -73,7 +85,8 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
             continue
         mesh = ax.pcolormesh(grid["policy_x"], grid["policy_y"], grid["policy_reward"], shading="auto",
                              cmap="viridis")
-        fig.colorbar(mesh, ax=ax)
+        fig.colorbar(mesh, ax=ax, label="learned reward (this panel's scale)")
+        _value_range(ax, grid["policy_reward"])
         ax.scatter(grid["policy_states"][:, 0], grid["policy_states"][:, 1], s=2, c="white", alpha=0.5,
                    label="trained policy's states")
         ax.add_patch(plt.Rectangle((grid["x"][0], grid["y"][0]), grid["x"][-1] - grid["x"][0],
@@ -84,19 +97,56 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
     return _save(fig, path)
 
 
-def rl_curves(curves: dict[str, list[tuple[int, float]]], title: str, path: Path) -> Path:
-    """True episode return against env steps while RL trains on each learned reward."""
-    rows = []
-    for method, points in curves.items():
-        if not points:
+def _value_range(ax, values: np.ndarray) -> None:
+    """Each panel scales its own colours: its range, printed on it, says whether a gradient is real."""
+    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+    ax.text(0.02, 0.02, f"range [{lo:.4g}, {hi:.4g}]", transform=ax.transAxes, fontsize=7, color="white",
+            bbox={"facecolor": "black", "alpha": 0.5, "pad": 1.5})
+
+
+CURVE_POINTS = 200
+"""Points of the common env-step grid the seeds' RL curves are interpolated onto."""
+
+
+def seed_band(curves: list[list[tuple[int, float]]], smooth: int = 20) -> tuple[np.ndarray, ...] | None:
+    """Seeds' true-return curves (each smoothed by a running mean over `smooth` episodes) on one grid of env
+    steps, from the latest first step to the earliest last step of any seed: (grid, mean, min, max) over seeds.
+    Computed once per method: no bootstrap per step."""
+    series = []
+    for points in curves:
+        if len(points) < 2:
             continue
-        steps, returns = np.array(points).T
-        smooth = pd.Series(returns).rolling(20, min_periods=1).mean()
-        rows += [{"env steps": s, "true return": v, "method": method} for s, v in zip(steps, smooth, strict=True)]
-    fig, ax = plt.subplots(figsize=(6, 4))
-    if rows:
-        sns.lineplot(pd.DataFrame(rows), x="env steps", y="true return", hue="method", ax=ax)
-    ax.set(title=title)
+        steps, returns = np.asarray(points, dtype=float).T
+        kernel = np.ones(min(smooth, len(returns)))
+        smoothed = np.convolve(returns, kernel, mode="full")[: len(returns)] / np.convolve(
+            np.ones_like(returns), kernel, mode="full")[: len(returns)]  # the mean of up to `smooth` episodes
+        series.append((steps, smoothed))
+    if not series:
+        return None
+    lo, hi = max(s[0] for s, _ in series), min(s[-1] for s, _ in series)
+    if hi <= lo:
+        return None
+    grid = np.linspace(lo, hi, CURVE_POINTS)
+    values = np.array([np.interp(grid, s, v) for s, v in series])
+    return grid, values.mean(axis=0), values.min(axis=0), values.max(axis=0)
+
+
+def rl_curves(curves: dict[str, list[list[tuple[int, float]]]], styles: dict, title: str, path: Path) -> Path:
+    """True episode return against env steps while RL trains on each reward: per method the mean over its seeds
+    (each smoothed over 20 episodes) and, with two seeds or more, the band between the lowest and highest seed."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for method, per_seed in curves.items():
+        band = seed_band(per_seed)
+        if band is None:
+            continue
+        grid, mean, low, high = band
+        st = styles[method]
+        n = sum(len(c) >= 2 for c in per_seed)
+        ax.plot(grid, mean, color=st.color, ls=st.linestyle, lw=1.3, label=f"{method} (n={n})")
+        if n > 1:
+            ax.fill_between(grid, low, high, color=st.color, alpha=0.15, lw=0)
+    ax.set(title=title, xlabel="env steps of RL", ylabel="true episode return")
+    ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     return _save(fig, path)
 
 
@@ -113,8 +163,8 @@ def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: 
     # The y range fits the points and every reference line near them; a line far above (the expert's 5000 on
     # Walker2d against scores of a few hundred) would flatten the curve, so it is named in the legend instead.
     top = float((points["score"] + points["err"]).max())
-    lo = min(float((points["score"] - points["err"]).min()), *refs.values())
-    hi = max(top, *[v for v in refs.values() if v <= 4 * max(top, 0) + 1])
+    lo = min([float((points["score"] - points["err"]).min()), *refs.values()])
+    hi = max([top, *[v for v in refs.values() if v <= 4 * max(top, 0) + 1]])
     pad = 0.08 * (hi - lo) + 1e-9
     colors = sns.color_palette("muted", len(refs) + 1)[1:]  # the first is the score line's
     for (name, value), color in zip(refs.items(), colors, strict=True):
@@ -138,10 +188,15 @@ def dimension_lifts(df: pd.DataFrame, title: str, path: Path) -> Path:
     return _save(fig, path)
 
 
-def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(6, 4))
+def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], bands: dict[str, np.ndarray],
+                        styles: dict, title: str, path: Path) -> Path:
+    """rliable's performance profile: per method the fraction of runs above each τ and its 95% band."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for method, prof in profiles.items():
-        ax.plot(taus, prof, label=method)
-    ax.set(xlabel="normalised score τ", ylabel="fraction of runs with score > τ", title="Performance profile")
-    ax.legend()
+        st = styles[method]
+        ax.plot(taus, prof, color=st.color, ls=st.linestyle, lw=1.3, label=method)
+        low, high = bands[method]
+        ax.fill_between(taus, low, high, color=st.color, alpha=0.12, lw=0)
+    ax.set(xlabel="normalised score τ (0: random, 1: expert)", ylabel="fraction of runs with score > τ", title=title)
+    ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     return _save(fig, path)

@@ -5,10 +5,12 @@ not depend on the RL settings, so they still count."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cache
 
 from bench.core.config import Budget, config_dict, fields_never_in_run_key, load_budget
+from bench.core.envs import get_spec
 from bench.core.errors import BenchError
 from bench.core.store import as_written
 from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
@@ -104,3 +106,41 @@ def _differences(name: str, run, now) -> list[str]:
         return [f"{name}.{k}: {run.get(k, '–')} → {now.get(k, '–')}" for k in sorted({*run, *now})
                 if run.get(k, "–") != now.get(k, "–")]
     return [f"{name}: {run} → {now}"]
+
+
+def budget_deviations(budgets: list[str], env: str | None = None) -> list[str]:
+    """The pipeline-level fields of each budget that differ from the paper budget (RL steps, episodes, ...): for
+    one env (its own overrides applied on both sides), or for every env, each env's own overrides listed by env
+    (a method's settings there show in its method config, not here)."""
+    out = []
+    for name in budgets:
+        if name == "paper":
+            continue
+        parts = [", ".join(_pipeline_differences(load_budget(name), load_budget("paper"), env))]
+        if env is None:
+            for env_id in load_budget(name).envs:
+                if per_env := _pipeline_differences(load_budget(name), load_budget("paper"), env_id, only_env=True):
+                    parts.append(f"on {env_id}: " + ", ".join(per_env))
+        if diffs := "; ".join(p for p in parts if p):
+            out.append(f"- `{name}` pipeline: {diffs}")
+    return out
+
+
+def _pipeline_differences(budget: Budget, paper: Budget, env: str | None, only_env: bool = False) -> list[str]:
+    """`field` = value (paper value) for each pipeline field that differs; `only_env`: only the fields that the
+    env's own table changes from the budget's top level."""
+    top = budget
+    if env is not None:
+        budget, paper = budget.for_env(env), paper.for_env(env)
+    fields = [f.name for f in dataclasses.fields(budget) if f.name not in ("name", "description", "methods", "envs", "keep_learned_reward")]
+    if only_env:
+        fields = [f for f in fields if getattr(budget, f) != getattr(top, f)]
+    if env is not None and _used_hyperparams(budget, env) == _used_hyperparams(paper, env):
+        fields = [f for f in fields if f != "rl_hyperparams"]  # overrides of an algorithm RL does not use there
+    return [f"`{f}` = {getattr(budget, f)} (paper: {getattr(paper, f) or 'the env spec'})" for f in fields
+            if getattr(budget, f) != getattr(paper, f)]
+
+
+def _used_hyperparams(budget: Budget, env: str) -> dict:
+    """The budget's hyperparameter overrides for the algorithm its RL uses on `env` (already `for_env`)."""
+    return dict(budget.rl_hyperparams.get(budget.rl_for(get_spec(env)).algo, {}))

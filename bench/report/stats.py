@@ -3,7 +3,6 @@ confidence intervals, and performance profiles. Pure functions over one layout: 
 
 from __future__ import annotations
 
-import warnings
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -75,76 +74,145 @@ def normalised(records: list[RunRecord]) -> tuple[dict[str, np.ndarray], dict[st
 
 
 @dataclass(frozen=True)
-class RankCorrelation:
-    """Spearman's ρ between runs' reward AUCs and their normalised scores: pooled over every env, with a 95%
-    percentile-bootstrap interval over runs, and within each env (where pooling could make a ρ of env
-    difficulty: envs whose rewards rank well and whose RL scores well line up even when neither follows the other
-    inside any env)."""
+class Correlation:
+    """Spearman's ρ over runs, with a 95% percentile interval from resampling seeds (all runs of a resampled seed
+    together: runs of one seed share its RNG stream and, within an env, its expert and demonstrations, so runs are
+    not independent, seeds are). None where one seed gives nothing to resample or too few resamples have a ρ."""
 
     rho: float
     runs: int
-    ci95: tuple[float, float] | None  # None where too few resamples had a spread to rank by
-    by_env: dict[str, tuple[float, int]]  # env → (ρ, runs), for the envs with at least 3 runs and a spread
+    seeds: int
+    ci95: tuple[float, float] | None
+
+    @property
+    def ranks(self) -> bool:
+        """`RANKS_RULE`: the interval's lower end is above 0."""
+        return self.ci95 is not None and self.ci95[0] > 0
+
+
+RANKS_RULE = ("a protocol ranks rewards on an env where Spearman's ρ between the reward's measure and the runs' "
+              "normalised scores has a seed-resampled 95% interval entirely above 0")
+"""The one rule by which the report says a protocol ranks rewards (`Correlation.ranks`)."""
+
+
+@dataclass(frozen=True)
+class RankCorrelation:
+    """ρ between runs' reward AUCs and their normalised scores: pooled over every env, and within each env (where
+    pooling could make a ρ of env difficulty: envs whose rewards rank well and whose RL scores well line up even
+    when neither follows the other inside any env)."""
+
+    pooled: Correlation
+    by_env: dict[str, Correlation]  # the envs with at least 3 runs and a spread
 
 
 def _spearman(auc: np.ndarray, score: np.ndarray) -> float | None:
-    from scipy import stats as sps
-
     if len(auc) < 3 or np.ptp(auc) == 0 or np.ptp(score) == 0:
         return None  # nothing to rank by: no ρ, not ρ = nan
-    return float(sps.spearmanr(auc, score).statistic)
+    from scipy.stats import rankdata
+
+    return float(np.corrcoef(rankdata(auc), rankdata(score))[0, 1])
+
+
+def _spearman_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Spearman's ρ of each row pair (average ranks for ties, as scipy's); nan where a row has no spread."""
+    from scipy.stats import rankdata
+
+    ra, rb = (rankdata(x, axis=1) for x in (a, b))
+    ra, rb = ra - ra.mean(axis=1, keepdims=True), rb - rb.mean(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (ra * rb).sum(axis=1) / np.sqrt((ra**2).sum(axis=1) * (rb**2).sum(axis=1))
+
+
+def seed_resampled(measure: np.ndarray, score: np.ndarray, seeds: np.ndarray, resamples: int = 2000,
+                   seed: int = 0) -> Correlation | None:
+    """Spearman's ρ of (measure, score) over runs and its interval from resampling seeds with replacement (a
+    cluster bootstrap: a resampled seed brings all of its runs). Deterministic (`seed`)."""
+    rho = _spearman(measure, score)
+    if rho is None:
+        return None
+    distinct = np.unique(seeds)
+    if len(distinct) < 2:
+        return Correlation(rho, len(measure), 1, None)
+    rows = [np.flatnonzero(seeds == s) for s in distinct]
+    picks = np.random.default_rng(seed).integers(len(distinct), size=(resamples, len(distinct)))
+    boot = []
+    # resamples of one size at once (seeds can hold different numbers of runs)
+    sizes = np.array([sum(len(rows[k]) for k in pick) for pick in picks])
+    for size in np.unique(sizes):
+        idx = np.array([np.concatenate([rows[k] for k in pick]) for pick in picks[sizes == size]])
+        values = _spearman_rows(measure[idx], score[idx]) if size >= 3 else np.array([])
+        boot.extend(values[np.isfinite(values)])
+    ci = (tuple(float(q) for q in np.percentile(boot, [2.5, 97.5])) if len(boot) >= 0.95 * resamples else None)
+    return Correlation(rho, len(measure), len(distinct), ci)
 
 
 def auc_score_rank_correlation(records: list[RunRecord], resamples: int = 2000) -> RankCorrelation | None:
-    """Spearman's ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's
-    normalised score; None with fewer than 3 runs or no spread. A protocol that ranks rewards shows ρ clearly
-    above 0: a reward that ranks expert states higher makes RL score higher. The interval resamples runs (scipy's
-    paired bootstrap, seed 0); runs of one env share its expert and demonstrations, so it is, if anything, narrow."""
-    from scipy import stats as sps
-
+    """ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's normalised
+    score, pooled and per env, with seed-resampled intervals (`seed_resampled`); None with fewer than 3 runs or
+    no spread. A protocol that ranks rewards shows ρ clearly above 0: a reward that ranks expert states higher
+    makes RL score higher."""
     ends, _ = reference_scores(records)
-    pairs = [(r.env, auc, normalise(r.score, ends[r.env])) for r in records
-             if r.env in ends and (auc := r.diagnostics.auc_reward_expert_vs_random) is not None]
-    envs = np.array([e for e, _, _ in pairs])
-    auc, score = (np.array([p[i] for p in pairs], dtype=float) for i in (1, 2))
-    rho = _spearman(auc, score)
-    if rho is None:
+    runs = [(r.env, r.seed, auc, normalise(r.score, ends[r.env])) for r in records
+            if r.env in ends and (auc := r.diagnostics.auc_reward_expert_vs_random) is not None]
+    envs = np.array([e for e, *_ in runs])
+    seeds = np.array([s for _, s, *_ in runs])
+    auc, score = (np.array([p[i] for p in runs], dtype=float) for i in (2, 3))
+    pooled = seed_resampled(auc, score, seeds, resamples)
+    if pooled is None:
         return None
+    by_env = {str(e): c for e in sorted(set(envs))
+              if (c := seed_resampled(auc[envs == e], score[envs == e], seeds[envs == e], resamples)) is not None}
+    return RankCorrelation(pooled, by_env)
 
-    def statistic(a: np.ndarray, s: np.ndarray) -> float:
-        value = _spearman(a, s)
-        return np.nan if value is None else value
 
-    with warnings.catch_warnings():  # scipy's own interval is nan where a resample had no ρ; ours skips those
-        warnings.simplefilter("ignore", sps.DegenerateDataWarning)
-        boot = sps.bootstrap((auc, score), statistic, paired=True, vectorized=False, n_resamples=resamples,
-                             method="percentile", random_state=0).bootstrap_distribution
-    ranked = boot[~np.isnan(boot)]  # a resample of tied runs has no ρ; at least 95% must have one
-    ci = (tuple(float(q) for q in np.percentile(ranked, [2.5, 97.5]))
-          if len(ranked) >= 0.95 * resamples else None)
-    by_env = {str(e): (value, int(inside.sum())) for e in sorted(set(envs))
-              if (value := _spearman(auc[inside := envs == e], score[inside])) is not None}
-    return RankCorrelation(rho, len(pairs), ci, by_env)
+def stratified_resamples(x: np.ndarray, reps: int, seed: int) -> np.ndarray:
+    """rliable's stratified bootstrap over runs, vectorised: for each of `reps` resamples, each task's (column's)
+    runs drawn with replacement from that task's runs. x: (runs × tasks) → (reps × runs × tasks).
+
+    rliable draws the same resamples one at a time through arch (2000 Python-level calls per method, per
+    aggregate, per τ of a profile: 100 s of the report's 170 s); this draws them at once."""
+    rng = np.random.default_rng(seed)
+    runs, tasks = x.shape
+    idx = rng.integers(runs, size=(reps, runs, tasks))
+    return np.take_along_axis(np.broadcast_to(x, (reps, runs, tasks)), idx, axis=1)
+
+
+def _iqm(samples: np.ndarray) -> np.ndarray:
+    """Interquartile mean of each resample's scores (rliable's `aggregate_iqm`: scipy's 25% trimmed mean)."""
+    from scipy.stats import trim_mean
+
+    return trim_mean(samples.reshape(len(samples), -1), 0.25, axis=1)
+
+
+def _percentile_ci(boot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.percentile(boot, 2.5, axis=0), np.percentile(boot, 97.5, axis=0)
 
 
 def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, tuple]]:
-    """Mean and IQM of normalised scores with 95% stratified-bootstrap CIs (rliable)."""
-    from rliable import library as rly
+    """Mean and IQM of normalised scores with 95% stratified-bootstrap percentile CIs (rliable's point estimates
+    and interval definition; resamples drawn by `stratified_resamples`, seeded)."""
     from rliable import metrics
 
-    def agg(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_mean(x), metrics.aggregate_iqm(x)])
+    out = {}
+    for k, (m, x) in enumerate(sorted(scores.items())):
+        boot = stratified_resamples(x, reps, seed + k)
+        means = boot.mean(axis=(1, 2))
+        iqms = _iqm(boot)
+        out[m] = {"mean": (float(metrics.aggregate_mean(x)), *map(float, _percentile_ci(means))),
+                  "iqm": (float(metrics.aggregate_iqm(x)), *map(float, _percentile_ci(iqms)))}
+    return out
 
-    # rliable resamples with numpy's global RNG: its `random_state` argument changes nothing (checked: None and
-    # RandomState(0) give the same CIs after one np.random.seed), so the seed goes there and nowhere else.
-    np.random.seed(seed)
-    points, cis = rly.get_interval_estimates(scores, agg, reps=reps)
-    return {m: {"mean": (points[m][0], *cis[m][:, 0]), "iqm": (points[m][1], *cis[m][:, 1])} for m in scores}
 
-
-def performance_profiles(scores: dict[str, np.ndarray], taus: np.ndarray) -> dict[str, np.ndarray]:
-    """Fraction of runs (over seeds and envs) with normalised score > τ, per method."""
+def performance_profiles(scores: dict[str, np.ndarray], taus: np.ndarray, reps: int = 2000, seed: int = 0
+                         ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Fraction of runs (over seeds and envs) with normalised score > τ, per method (rliable's score
+    distribution), and its 95% stratified-bootstrap band: (2 × len(taus)) per method."""
     from rliable import library as rly
 
-    profiles, _ = rly.create_performance_profile(scores, taus)
-    return profiles
+    profiles, bands = {}, {}
+    for k, (m, x) in enumerate(sorted(scores.items())):
+        profiles[m] = rly.score_distributions(x, taus)
+        boot = stratified_resamples(x, reps, seed + k).reshape(reps, -1)
+        fractions = (boot[:, :, None] > taus[None, None, :]).mean(axis=1)
+        bands[m] = np.stack(_percentile_ci(fractions))
+    return profiles, bands

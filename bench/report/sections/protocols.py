@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.report.build import REFERENCE_ROWS, _env_order, _main_runs, _ordered
+from bench.report.records import REFERENCE_ROWS, Report, env_order, main_runs, ordered
 from bench.report.stats import normalise, reference_scores, seed_means
 from bench.run.record import RunRecord
 
@@ -51,16 +51,32 @@ def _ranks(scores: dict[str, float]) -> dict[str, int]:
     return {m: 1 + sum(other > s for other in scores.values()) for m, s in scores.items()}
 
 
+HOW_TO_READ = ("Ranks under `paper` and `fixed`", "Per env, each method's normalised score (against that "
+               "protocol's own expert and random rows; the mean over the seeds it ran under both protocols, so a seed "
+               "run under one alone does not pass for a protocol's effect) and its rank among the methods that ran "
+               "under both protocols at today's settings (the same RL); ranks and ρ are of the scores as printed (two "
+               "decimals), so methods that print the same score tie; a method that falls under `fixed` owed its "
+               "`paper` rank to what termination pays")
+
+
+def render(report: Report) -> list[str]:
+    out = []
+    for budget in report.budgets:
+        if comparison := protocol_comparison(report.got.records, budget):
+            out += [f"## Budget `{budget}`: ranks under `paper` and `fixed`", "", *comparison]
+    return out
+
+
 def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
     """The section's lines for `budget` (empty unless some env has three methods under both protocols)."""
     from scipy import stats as sps
 
-    recs = _main_runs([r for r in records if r.budget == budget])
+    recs = main_runs([r for r in records if r.budget == budget])
     lines = []
-    for env in _env_order({r.env for r in recs}):
+    for env in env_order({r.env for r in recs}):
         paper, fixed, seeds = _paired(*(_seed_scores(recs, p, env) for p in PROTOCOLS))
         paper, fixed = _as_printed(paper), _as_printed(fixed)
-        both = _ordered(seeds)
+        both = ordered(seeds)
         if len(both) < 3:
             continue
         rank_paper, rank_fixed = _ranks(paper), _ranks(fixed)

@@ -15,11 +15,17 @@ from bench.core import demos as demos_mod
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.core.errors import BenchError
+from bench.report.records import Report
 from bench.run.pipeline import DataFiles, data_files
 
 ROLES = {"demonstrations": "demonstrations", "held_out_expert": "held-out expert",
          "random_policy": "random policy"}
 """Each `DataFiles` field as the table names it."""
+
+
+def render(report: Report) -> list[str]:
+    data = data_table([(r.budget, r.protocol, r.env) for r in report.got.records], report.results)
+    return ["## Demonstrations and diagnostic data", "", *data, ""] if data else []
 
 
 def data_table(runs: list[tuple[str, str, str]], results: Path) -> list[str]:

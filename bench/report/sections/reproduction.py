@@ -15,34 +15,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
-from bench.report.build import (
-    CONSTANT_REWARD_STD,
-    _config_changes,
-    _env_order,
-    _envs,
-    _info,
-    budget_deviations,
-    constant_reward,
+from bench.report.fmt import fmt as _f
+from bench.report.fmt import mean_of as _mean
+from bench.report.measures import CONSTANT_REWARD_STD, config_changes, constant_reward, terminated_fraction
+from bench.report.records import (
+    Report,
+    control_method,
+    env_order,
+    envs_in,
+    method_info,
     one_record_per_run,
+    proposed_method,
     run_identity,
-    terminated_fraction,
+    variant,
 )
-from bench.report.build import _fmt as _f
-from bench.report.build import _mean_of as _mean
-from bench.report.settings import method_changes
+from bench.report.settings import budget_deviations
 from bench.run.record import RunRecord
-
-
-def proposed_method() -> str | None:
-    from methods import available
-
-    return next((m for m in sorted(available()) if _info(m).proposed), None)
-
-
-def variant(record: RunRecord) -> str:
-    """What a run changed against its budget's config of the method for its env ("faithful" where nothing): an
-    ablation's own options, without the budget's sizes that every run at that budget shares."""
-    return ", ".join(f"{k}={ran}" for k, (ran, _) in method_changes(record).items()) or "faithful"
 
 
 def _quality_cell(recs: list[RunRecord], scored: set[int]) -> str:
@@ -61,7 +49,7 @@ def _quality_cell(recs: list[RunRecord], scored: set[int]) -> str:
 def quality_table(runs: list[RunRecord], scored: set[int]) -> list[str]:
     """Per budget and protocol (rows) and env: mean over seeds of the AUC of r̃ and of f, then the score of the
     runs in `scored` (those made at today's RL settings: a reward's AUC does not depend on them, its score does)."""
-    envs = _envs(runs)
+    envs = envs_in(runs)
     by = defaultdict(list)
     for r in runs:
         by[(r.budget, r.protocol, r.env)].append(r)
@@ -151,21 +139,23 @@ def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
 def ablation_table(runs: list[RunRecord]) -> list[str]:
     """Rows: method and what the run changed (faithful first); columns: envs; cells: AUC of f and of r̃ and the
     fakes' std ÷ the expert's in the dimension of f's largest lift (each run's own), mean over seeds. Full grid runs
-    of the faithful config count as its row: their reward is the one a reward-only run of the same config learns."""
-    envs = _envs(runs)
-    by = defaultdict(list)
-    for r in runs:
-        by[(r.method, variant(r), r.env)].append(r)
-    rows = sorted({(m, v) for m, v, _ in by}, key=lambda mv: ((_info(mv[0]).order if _info(mv[0]) else 999),
+    of the faithful config count as its row: their reward is the one a reward-only run of the same config learns, so
+    a seed with both counts once (the reward-only run, whose diagnostics are the fuller)."""
+    envs = envs_in(runs)
+    per_seed = defaultdict(dict)
+    for r in sorted(runs, key=lambda r: r.reward_only):  # one run per seed; reward-only last: the same reward
+        per_seed[(r.method, variant(r), r.env)][r.seed] = r
+    by = {k: list(v.values()) for k, v in per_seed.items()}
+    rows = sorted({(m, v) for m, v, _ in by}, key=lambda mv: ((method_info(mv[0]).order if method_info(mv[0]) else 999),
                                                               mv[0], mv[1] != "faithful", mv[1]))
     lines = ["| method | changed | " + " | ".join(f"{e}: AUC f / r̃ / fake÷expert std at f's top dim (seeds)"
                                                   for e in envs) + " |",
              "|---|---|" + "---|" * len(envs)]
     for m, v in rows:
-        metric = _info(m).dispersion_metric if _info(m) else None
+        metric = method_info(m).dispersion_metric if method_info(m) else None
         cells = []
         for e in envs:
-            recs = by[(m, v, e)]
+            recs = by.get((m, v, e), [])
             d = [r.diagnostics for r in recs]
             r_learned = [r.diagnostics.auc_reward_expert_vs_random for r in recs if not r.stage1_only]
             cells.append("–" if not recs else f"{_f(_mean([x.auc_f_expert_vs_random for x in d]))} / "
@@ -219,7 +209,7 @@ def what_holds(runs: list[RunRecord]) -> list[str]:
     quality = _quality_by_variant(runs)
     if not quality:
         return []
-    order = sorted(quality, key=lambda mv: ((_info(mv[0]).order if _info(mv[0]) else 999), mv[0],
+    order = sorted(quality, key=lambda mv: ((method_info(mv[0]).order if method_info(mv[0]) else 999), mv[0],
                                             mv[1] != "faithful", mv[1]))
     lines = [f"What holds, read from the table: a reward ranks an env's states where its mean AUC over seeds is "
              f"above {CHANCE}, a constant r̃ (std below {CONSTANT_REWARD_STD:g}) counting as {CHANCE}; a variant "
@@ -229,7 +219,7 @@ def what_holds(runs: list[RunRecord]) -> list[str]:
         envs, faithful = quality[(m, v)], quality.get((m, "faithful"), {})
         parts = []
         for part in ("f", "r̃"):
-            measured = [e for e in _env_order(set(envs)) if envs[e].ranks(part) is not None]
+            measured = [e for e in env_order(set(envs)) if envs[e].ranks(part) is not None]
             if not measured:
                 parts.append(f"{part} not trained")
                 continue
@@ -305,7 +295,7 @@ def survival_table(records: list[RunRecord], method: str, survival_control: str 
     """Per env: the paper's score of the method, what survival alone can earn in the true reward, what our
     survival control (a constant +1 reward) scored under the `paper` protocol, and whether the paper's number
     needs a reward with real signal."""
-    paper_row = _info(method).paper_row
+    paper_row = method_info(method).paper_row
     control = defaultdict(list)
     for r in records:
         if r.method == survival_control and r.protocol == "paper" and r.sweep is None:
@@ -337,7 +327,7 @@ def deviation_lines(runs: list[RunRecord]) -> list[str]:
     groups = defaultdict(list)
     for r in runs:
         pipeline = budget_deviations([r.budget], r.env)
-        key = (r.method, r.budget, r.protocol, _config_changes(r), pipeline[0] if pipeline else "")
+        key = (r.method, r.budget, r.protocol, config_changes(r), pipeline[0] if pipeline else "")
         groups[key].append(r)
     lines = []
     for (m, b, p, changes, pipeline), recs in sorted(groups.items()):
@@ -349,6 +339,11 @@ def deviation_lines(runs: list[RunRecord]) -> list[str]:
     return lines
 
 
+def render(report: Report) -> list[str]:
+    return reproduction_section(report.got.records, report.got.reward_only, control_method("survival"),
+                                [r for r, other in report.got.other_settings if other.rl_only])
+
+
 def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord], survival_control: str | None,
                          rl_elsewhere: list[RunRecord] = ()) -> list[str]:
     """`records`: the runs at today's settings; `rl_elsewhere`: runs at other RL settings only, whose learned
@@ -356,7 +351,7 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
     method = proposed_method()
     if method is None:
         return []
-    info = _info(method)
+    info = method_info(method)
     scored = {id(r) for r in records}
     today = {run_identity(r) for r in records}  # a run at today's settings counts before one at other RL settings
     with_rewards = [*records, *one_record_per_run([r for r in rl_elsewhere if run_identity(r) not in today])[0]]
@@ -364,7 +359,7 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
     ours = [r for r in grid if variant(r) == "faithful"]
     if not ours and not reward_only:
         return []
-    lmdp = {m for m in {r.method for r in records + reward_only} if (i := _info(m)) and i.kind == "lmdp"}
+    lmdp = {m for m in {r.method for r in records + reward_only} if (i := method_info(m)) and i.kind == "lmdp"}
     ablations = [r for r in reward_only if r.method in lmdp]
     budgets_of_ablations = {(r.budget, r.protocol) for r in ablations}
     faithful_beside = [r for r in with_rewards if r.method in {a.method for a in ablations} and r.sweep is None
@@ -394,7 +389,7 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
                 "un-inverts the reward where the faithful method inverts it.", "",
                 *ablation_table(ablations + faithful_beside), "", *what_holds(ablations + faithful_beside), ""]
         if any("noise_std=" in variant(r) for r in ablations):
-            out += [faithful_noise([e for e in _envs(ablations + faithful_beside) if e in SPECS]), ""]
+            out += [faithful_noise([e for e in envs_in(ablations + faithful_beside) if e in SPECS]), ""]
         if decay := weight_decay_table(ablations + faithful_beside):
             out += ["The reward under weight decay (Adam's L2 term at the paper's 1e-3, decoupled AdamW, or none): "
                     "does the decay, not the data, make r̃ constant?", "", *decay, ""]

@@ -1,0 +1,68 @@
+"""How the report prints numbers, cells and figures. Shared by every section; imports no section."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bench.run.record import RunRecord
+
+
+def cell(recs: list[RunRecord], score=lambda r: r.eval.mean) -> str:
+    if not recs:
+        return "–"
+    means = np.array([score(r) for r in recs])
+    eps = "/".join(str(e) for e in sorted({r.eval.n_episodes for r in recs}))
+    if len(recs) == 1:  # a spread over one seed is undefined, not zero
+        return f"{means[0]:.2f} (n=1×{eps})"
+    return f"{means.mean():.2f} ± {means.std():.2f} (n={len(recs)}×{eps})"
+
+
+def with_ci(point_low_high: np.ndarray, seeds: int) -> str:
+    point, low, high = point_low_high
+    return f"{point:.2f} [{low:.2f}, {high:.2f}]" if seeds > 1 else f"{point:.2f} [–]"
+
+
+def fmt(x) -> str:
+    return f"{x:.2f}" if isinstance(x, int | float) else "–"
+
+
+FIGDIR = "{FIGDIR}"
+
+
+def img(path: Path, figures: Path, alt: str) -> str:
+    """A Markdown image; `write_report` makes the folder relative to REPORT.md."""
+    return f"![{alt}]({FIGDIR}/{path.name})"
+
+
+def mean_of(values: list[float | None]) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+PROSE_WIDTH = 118
+"""Prose lines of REPORT.md are wrapped to this width (Markdown joins them): no paragraph is one long line."""
+
+
+def wrapped(text: str) -> str:
+    """`text` with every prose line longer than `PROSE_WIDTH` wrapped; table rows, headings, images, HTML and
+    code are left as they are (wrapping would break them). A list item's continuation lines are indented."""
+    import textwrap
+
+    out = []
+    fenced = False
+    for line in text.split("\n"):
+        if line.startswith("```"):
+            fenced = not fenced
+        if fenced or len(line) <= PROSE_WIDTH or line.lstrip().startswith(("|", "#", "![", "<")):
+            out.append(line)
+            continue
+        lead = len(line) - len(line.lstrip())
+        bullet = line.lstrip().startswith(("- ", "* ", "> "))
+        indent = " " * lead + ("  " if bullet else "")
+        if line.lstrip().startswith("> "):
+            indent = " " * lead + "> "
+        out.append(textwrap.fill(line, PROSE_WIDTH, subsequent_indent=indent, break_long_words=False,
+                                 break_on_hyphens=False))
+    return "\n".join(out)

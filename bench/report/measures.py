@@ -1,0 +1,163 @@
+"""Quantities the report derives from one record (or a few): survival paid, episodes the env ended, what RL was
+paid, a collapsed reward, the controls' acceptance bounds. Shared by every section; imports no section."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from gymnasium import spec as gym_spec
+
+from bench.core.config import config_dict
+from bench.core.envs import SPECS, get_spec
+from bench.core.errors import BenchError
+from bench.report.records import method_info
+from bench.run.record import RunRecord
+
+UPRIGHT_SHARE = 0.5
+"""A ceiling policy healthy on less than this share of the steps the expert is healthy on moves like no expert."""
+
+
+CONTROL_CEILING = 0.15
+"""The most the survival control may score, normalised, under a protocol where survival pays nothing."""
+
+
+RL_FLOOR = 0.7
+"""The least the RL-budget ceiling (RL on the true reward) must score, normalised, under `fixed`: the RL learns the
+task at this budget, so a learned reward's score is not capped by the RL."""
+
+
+@dataclass(frozen=True)
+class ControlCheck:
+    """A control's normalised score on one env against its acceptance bound: the bound is on the mean over seeds;
+    the seeds past it are named, so that a mean that holds cannot hide one."""
+
+    value: float
+    holds: bool
+    outside: list[tuple[int, float]]
+    """(seed, normalised score) of each seed past the bound, where there are several seeds."""
+
+
+def control_check(kind: Literal["survival", "ceiling"], runs: list[RunRecord], ends: tuple[float, float]
+                  ) -> ControlCheck:
+    """The survival control must stay at or below `CONTROL_CEILING`, the ceiling reach `RL_FLOOR` (normalised
+    against the env's (expert, random) means `ends`)."""
+    from bench.report.stats import normalise
+
+    def holds(v: float) -> bool:
+        return v <= CONTROL_CEILING if kind == "survival" else v >= RL_FLOOR
+
+    value = normalise(float(np.mean([r.score for r in runs])), ends)
+    seeds = [(r.seed, normalise(r.score, ends)) for r in sorted(runs, key=lambda r: r.seed)]
+    return ControlCheck(value, holds(value), [(s, v) for s, v in seeds if len(seeds) > 1 and not holds(v)])
+
+
+def beyond_survival(record: RunRecord) -> float | None:
+    """Mean over evaluation episodes of return − the healthy bonus it paid: the bonus the evaluation summed where
+    the record has it (either protocol), else healthy_reward × steps paid the bonus (under `paper`: every step but
+    the one that ended the episode); None where the env has no such bonus, or under `fixed` without the sum (the
+    bonus is then paid only on healthy steps, which the length does not count)."""
+    bonus = healthy_reward(record.env)
+    if bonus is None or (record.eval.survival_paid is None and record.protocol != "paper"):
+        return None
+    return float(np.mean(record.eval.returns)) - bonus * upright_steps(record)
+
+
+def upright_steps(record: RunRecord) -> float:
+    """Mean number of evaluation steps the healthy bonus was paid on: the bonus summed ÷ its size where the record
+    has the sum, else (under `paper`) every step but the one that ended the episode."""
+    ev = record.eval
+    if ev.survival_paid is not None:
+        return float(np.mean(ev.survival_paid)) / healthy_reward(record.env)
+    return float(np.mean(np.array(ev.lengths) - terminated_flags(record)))
+
+
+def healthy_reward(env: str) -> float | None:
+    return SPECS[env].healthy_reward if env in SPECS else None
+
+
+def terminated_fraction(record: RunRecord) -> float:
+    """Share of the evaluation episodes the env ended (fell, left the track) rather than its time limit."""
+    return float(np.mean(terminated_flags(record)))
+
+
+def terminated_flags(record: RunRecord) -> np.ndarray:
+    """Per evaluation episode: did the env end it (rather than its time limit)? Read from the record's flags, or for
+    runs recorded before they were logged, from lengths short of the time limit."""
+    ev = record.eval
+    if ev.terminated is not None:
+        return np.array(ev.terminated, dtype=bool)
+    return np.array(ev.lengths) < gym_spec(record.env).max_episode_steps
+
+
+def policy_ended(recs: list[RunRecord]) -> str:
+    """"terminated share (mean episode length)" of the runs' evaluation episodes, means over the runs: on an env
+    that ends episodes early the length says how much of a score is survival. Where episodes absorb (`fixed`
+    BipedalWalker) the share of their steps spent absorbing follows: how soon the policy fell."""
+    share = np.mean([terminated_fraction(r) for r in recs])
+    absorbed = [np.sum(r.eval.absorbing_steps) / np.sum(r.eval.lengths) for r in recs
+                if r.eval.absorbing_steps is not None]
+    tail = f", {np.mean(absorbed):.0%} absorbing" if absorbed and np.mean(absorbed) > 0 else ""
+    return f"{share:.0%} ({mean_length(recs):.0f}{tail})"
+
+
+def rl_paid(record: RunRecord) -> str:
+    """"absorbing share of RL's training steps (mean reward RL was given on live / absorbing steps)": a learner
+    that spends most of its samples absorbing, at a reward that does not vary there, gets little signal. Where the
+    absorbing state is bootstrapped instead (`fixed_env` in the run key), the falls and the mean value paid at each."""
+    tally = record.cost.rl.tally if record.cost.rl is not None else None
+    if tally is None:
+        return "–"
+    absorbing = f"{tally.reward_mean_absorbing:.3g}" if tally.absorbing_steps else "–"
+    out = f"{tally.absorbing_share:.0%} ({tally.reward_mean_live:.3g} / {absorbing})"
+    if record.config.get("fixed_env") and tally.terminations is not None:
+        per_fall = f"{tally.absorbing_value_sum / tally.terminations:.3g}" if tally.terminations else "–"
+        out += f"; {tally.terminations:,} falls bootstrapped ({per_fall} each)"
+    return out
+
+
+def mean_length(recs: list[RunRecord]) -> float:
+    """Mean evaluation-episode length, a mean over the runs of each run's mean."""
+    return float(np.mean([np.mean(r.eval.lengths) for r in recs]))
+
+
+CONSTANT_REWARD_STD = 1e-5
+"""A learned reward whose std over the diagnostic states is below this is constant: what varies is float rounding
+or weight decay's residue (LogReg-IRL on BipedalWalker-v3, seeds 0-2: 2.3e-7 to 6.7e-7), where the smallest learned
+reward that ranks states here varies by 3e-4."""
+
+
+def constant_reward(record: RunRecord) -> bool:
+    """A learned reward with no spread over the diagnostic states (the controls excepted: `constant` is one by
+    design, `env-reward` is CartPole's +1): a network that collapsed to its output bias."""
+    std = record.diagnostics.reward_std_expert_and_random
+    info = method_info(record.method)
+    return (info is None or info.control is None) and std is not None and std < CONSTANT_REWARD_STD
+
+
+def spec_noise_std(env: str) -> float | None:
+    """The one Normal σ of an env's SOLO-IRL noise spec (paper App. B.1), or None where dims differ (BipedalWalker's
+    Table 5): where a grid run of the swept method sits on Fig. 8's x axis."""
+    from bench.core.envs import NormalNoise
+
+    try:
+        dims = get_spec(env).noise.dims
+    except BenchError:  # an env this installation cannot build: no default point
+        return None
+    stds = {d.std for d in dims if isinstance(d, NormalNoise)}
+    return stds.pop() if len(stds) == 1 and all(isinstance(d, NormalNoise) for d in dims) else None
+
+
+def config_changes(record: RunRecord) -> str:
+    """The method-config fields a run set away from its method's defaults (what an ablation changed)."""
+    from methods import available
+
+    cls = available().get(record.method)
+    cfg = record.config.get("method", {})
+    if cls is None:
+        return "–"
+    default = config_dict(cls.config_cls())
+    changed = [f"{k}={v}" for k, v in sorted(cfg.items()) if (list(d) if isinstance(d := default.get(k), tuple)
+                                                                else d) != v]
+    return ", ".join(changed) or "defaults"

@@ -1,0 +1,168 @@
+"""Findings: the report's answers first, every sentence made from the records by a rule stated here.
+
+Per budget × protocol: the best method by IQM of normalised scores (controls excluded and named), the methods
+whose interval overlaps it, whether the protocol ranks rewards (`stats.RANKS_RULE`), and the controls' status;
+then one verdict on whether the paper's own method reproduces, with the numbers it rests on."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from bench.core.envs import SPECS
+from bench.report import stats
+from bench.report.fmt import mean_of
+from bench.report.measures import CONTROL_CEILING, RL_FLOOR, control_check
+from bench.report.records import (
+    REFERENCE_ROWS,
+    Part,
+    Report,
+    envs_in,
+    method_info,
+    one_record_per_run,
+    ordered,
+    paper_row,
+    proposed_method,
+    run_identity,
+    variant,
+)
+from bench.run.record import RunRecord
+
+REPRODUCES_SHARE = 0.9
+"""The paper's method reproduces a Table 1 cell where its `paper`-budget score reaches this share of the paper's
+(above the paper's Random row, so that the share is of what the method earned)."""
+CHANCE = 0.5
+
+
+def render(report: Report) -> list[str]:
+    lines = ["## Findings", ""]
+    for part in report.parts:
+        lines += [f"- **{part.title}**:", *[f"  - {sentence}" for sentence in part_findings(report.runs(part), part)]]
+    if verdict := reproduction_verdict(report):
+        lines += [f"- **Does {proposed_method()} reproduce?** {verdict}"]
+    return [*lines, ""] if len(lines) > 2 else []
+
+
+def _controls(recs: list[RunRecord]) -> set[str]:
+    return {r.method for r in recs if (i := method_info(r.method)) is not None and i.control is not None}
+
+
+def _interval(agg: tuple) -> str:
+    point, low, high = agg
+    return f"{point:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def part_findings(recs: list[RunRecord], part: Part) -> list[str]:
+    """The sentences of one budget × protocol."""
+    scores, covered = stats.normalised(recs)
+    controls = _controls(recs)
+    out = []
+    methods = {m: s for m, s in scores.items() if m not in controls}
+    if methods:
+        widest = max(len(covered[m]) for m in methods)
+        # compared: the methods that cover the most envs (rows over other envs are not comparable)
+        compared = {m: s for m, s in methods.items() if len(covered[m]) == widest}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            agg = stats.aggregates(compared)
+        best = max(compared, key=lambda m: (agg[m]["iqm"][0], m))
+        seeds = compared[best].shape[0]
+        overlap = [m for m in ordered(compared) if m != best and agg[m]["iqm"][2] >= agg[best]["iqm"][1]]
+        envs = ", ".join(covered[best])
+        if seeds > 1:
+            others = ", ".join(f"{m} {_interval(agg[m]['iqm'])}" for m in overlap)
+            out.append(f"Best by IQM of normalised scores over {envs} ({seeds} seeds): **{best}** "
+                       f"{_interval(agg[best]['iqm'])}; "
+                       + (f"its interval overlaps {others}, so these are not separated from it." if overlap
+                          else "no other method's interval overlaps it."))
+        else:
+            out.append(f"Highest IQM of normalised scores over {envs}: **{best}** {agg[best]['iqm'][0]:.2f}, "
+                       "from one seed: no interval, so no method is separated from another.")
+    if controls:
+        out.append(f"Controls, not ranked: {', '.join(ordered(controls))}.")
+    out += _ranking_sentence(recs)
+    if part.protocol == "fixed":
+        out += _control_status(recs)
+    return out
+
+
+def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
+    rank = stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS
+                                             or ((i := method_info(r.method)) is not None and i.learns_reward)])
+    if rank is None or not rank.by_env:
+        return []
+    ranked = [e for e, c in rank.by_env.items() if c.ranks]
+    unranked = [e for e in rank.by_env if e not in ranked]
+    cis = "; ".join(f"{e} {c.rho:.2f}" + (f" [{c.ci95[0]:.2f}, {c.ci95[1]:.2f}]" if c.ci95 else " [–]")
+                    for e, c in rank.by_env.items())
+    verdict = (f"it ranks rewards on {', '.join(ranked)}" if ranked else "it ranks rewards on no env")
+    return [f"By ρ(reward AUC, score) within each env ({cis}), {verdict}"
+            + (f", not on {', '.join(unranked)}." if unranked and ranked else ".")]
+
+
+def _control_status(recs: list[RunRecord]) -> list[str]:
+    """Under `fixed`: each control against its acceptance bound on each env (`measures.control_check`: the bound is
+    on the mean over seeds, a seed past it is named)."""
+    ends, _ = stats.reference_scores(recs)
+    out = []
+    for kind, bound in (("survival", f"≤ {CONTROL_CEILING}"), ("ceiling", f"≥ {RL_FLOOR}")):
+        control = next((m for m in _controls(recs) if method_info(m).control == kind), None)
+        envs = [e for e in envs_in([r for r in recs if r.method == control]) if e in ends]
+        if control is None or not envs:
+            continue
+        checks = {e: control_check(kind, [r for r in recs if r.method == control and r.env == e], ends[e])
+                  for e in envs}
+        failing = [f"{e} ({c.value:.2f})" for e, c in checks.items() if not c.holds]
+        outside = [f"{e} seed {s} ({v:.2f})" for e, c in checks.items() if c.holds for s, v in c.outside]
+        out.append(f"`{control}` {bound} normalised (mean over seeds) on {', '.join(envs)}: "
+                   + ("holds" if not failing else f"FAILS on {', '.join(failing)}")
+                   + (f"; alone past the bound: {', '.join(outside)}" if outside else "") + ".")
+    return out
+
+
+def faithful_runs(report: Report, method: str) -> tuple[list[RunRecord], list[RunRecord]]:
+    """The faithful grid runs of `method` whose reward counts (today's settings, and other RL settings only: the
+    same reward) and, of those, the ones scored at today's settings."""
+    today = [r for r in report.got.records if r.method == method and r.sweep is None and variant(r) == "faithful"]
+    seen = {run_identity(r) for r in today}
+    elsewhere = [r for r, other in report.got.other_settings if other.rl_only and r.method == method
+                 and r.sweep is None and variant(r) == "faithful" and run_identity(r) not in seen]
+    return [*today, *one_record_per_run(elsewhere)[0]], today
+
+
+def reproduction_verdict(report: Report) -> str | None:
+    """One sentence: the proposed method reproduces where its faithful reward ranks expert states above random ones
+    (mean AUC of r̃ over its seeds above chance) on every env it was learned on, and its `paper`-budget Table 1
+    score reaches `REPRODUCES_SHARE` of the paper's on every env with such a run (under the paper's protocol)."""
+    method = proposed_method()
+    if method is None:
+        return None
+    rewards, scored = faithful_runs(report, method)
+    if not rewards:
+        return None
+    aucs = {e: mean_of([r.diagnostics.auc_reward_expert_vs_random for r in rewards if r.env == e])
+            for e in envs_in(rewards)}
+    aucs = {e: a for e, a in aucs.items() if a is not None}
+    inverted = [e for e, a in aucs.items() if a <= CHANCE]
+    row = paper_row(method)
+    cells = []
+    for e in envs_in(scored):
+        runs = [r for r in scored if r.env == e and r.budget == "paper" and r.protocol == "paper"]
+        paper = SPECS[e].paper_scores if e in SPECS else {}
+        if runs and row in paper:
+            mean, random = float(np.mean([r.score for r in runs])), paper.get("Random", 0.0)
+            share = (mean - random) / (paper[row] - random) if paper[row] > random else None
+            cells.append((e, mean, paper[row], share, len(runs)))
+    short = [c for c in cells if c[3] is None or c[3] < REPRODUCES_SHARE]
+    auc_text = ", ".join(f"{e} {a:.2f}" for e, a in aucs.items())
+    score_text = "; ".join(f"{e} {m:.2f} against the paper's {p:.2f} (n={n})" for e, m, p, _, n in cells)
+    reproduces = not inverted and not short and bool(cells)
+    verdict = ("**Yes**" if reproduces else "**No**" if inverted or short else "**Not yet decided**")
+    because = [f"mean AUC of its faithful reward r̃ (held-out expert vs random states): {auc_text}"
+               + (f" — at or below chance on {', '.join(inverted)}" if inverted else "")]
+    because.append(f"`paper`-budget Table 1 score: {score_text}" if cells
+                   else "no `paper`-budget run scored at today's settings")
+    rule = (f"(the rule: r̃'s AUC above {CHANCE} on every env and, on every env with a `paper`-budget run, a score "
+            f"of at least {REPRODUCES_SHARE:.0%} of the paper's above its Random row)")
+    return f"{verdict}: " + "; ".join(because) + f" {rule}."

@@ -1,0 +1,85 @@
+"""Normalised scores with rliable aggregates, whether the protocol ranks rewards, and the performance profile."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from bench.report import stats
+from bench.report.fmt import (
+    img,
+    with_ci,
+)
+from bench.report.palette import style
+from bench.report.records import (
+    REFERENCE_ROWS,
+    Part,
+    Report,
+    method_info,
+    ordered,
+)
+from bench.report.stats import RANKS_RULE, Correlation
+from bench.run.record import RunRecord
+
+HOW_TO_READ = ("Normalised scores", "Each run's (mean return − random) / (expert − random), expert and random being "
+               "the env's means over their seeds of the Expert and Random rows; aggregated over the envs each method "
+               "ran on, with the seeds it ran on all of them (compare rows only where they cover the same envs). "
+               "Intervals are 95% stratified-bootstrap confidence intervals (rliable, 2000 resamples, seeded): they "
+               "resample seeds, so they reflect seed-to-seed variation of reward learning and RL only (one expert, "
+               "one demonstration set per env); with one seed there is nothing to resample and they print –. "
+               "\"Does this protocol rank rewards?\": Spearman's ρ between a learned reward's ROC-AUC (held-out "
+               "expert vs random states) and its run's normalised score, over the runs of the reward-learning "
+               f"methods (controls left out), pooled and within each env, each with a seed-resampled interval; "
+               f"{RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
+               "rliable's 95% bands")
+
+
+def render(report: Report, part: Part) -> list[str]:
+    lines = normalised_section(report.runs(part), part, report.figures)
+    return ["### Normalised scores", "", *lines, ""] if lines else []
+
+
+def _correlation(c: Correlation) -> str:
+    ci = f"[{c.ci95[0]:.2f}, {c.ci95[1]:.2f}]" if c.ci95 is not None else "[–]"
+    return f"{c.rho:.2f} {ci} ({c.runs} runs, {c.seeds} seed{'s' if c.seeds > 1 else ''})"
+
+
+def normalised_section(recs: list[RunRecord], part: Part, figures: Path) -> list[str]:
+    from bench.report import plots
+
+    scores, covered = stats.normalised(recs)
+    _, unusable = stats.reference_scores(recs)
+    left_out = [f"{e} – ({why})" for e, why in unusable.items() if any(r.env == e for r in recs)]
+    if not scores:
+        return [f"Normalised scores: – for {'; '.join(left_out)}."] if left_out else []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable: its random_state deprecation
+        agg = stats.aggregates(scores)
+    lines = ([f"Left out, where expert ≤ random makes a normalised score meaningless: {'; '.join(left_out)}.", ""]
+             if left_out else [])
+    lines += ["| method | envs | seeds × envs | mean [95% CI] | IQM [95% CI] |", "|---|---|---|---|---|"]
+    for m in ordered(scores):
+        seeds = scores[m].shape[0]
+        mean, iqm = (with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
+        control = " (control)" if (i := method_info(m)) is not None and i.control else ""
+        lines.append(f"| {m}{control} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
+    rank = reward_rank_correlation(recs)
+    if rank is not None:
+        ranked = [e for e, c in rank.by_env.items() if c.ranks]
+        within = "; ".join(f"{env} {_correlation(c)}" for env, c in rank.by_env.items())
+        lines += ["", f"Does this protocol rank rewards? ρ(AUC, normalised score), pooled: {_correlation(rank.pooled)}"
+                      + (f"; within each env: {within}" if within else "") + ". By the rule in How to read it ranks "
+                      + (f"rewards on {', '.join(ranked)}" if ranked else "rewards on no env") + "."]
+    taus = np.linspace(-0.25, 1.25, 61)
+    profiles, bands = stats.performance_profiles(scores, taus)
+    path = plots.performance_profile(taus, profiles, bands, {m: style(m) for m in profiles},
+                                     f"Performance profile, {part.title}", figures / f"profile-{part.key}.png")
+    return [*lines, "", img(path, figures, f"Performance profile, {part.title}")]
+
+
+def reward_rank_correlation(recs: list[RunRecord]) -> stats.RankCorrelation | None:
+    """ρ(AUC, normalised score) over the reward-learning methods' runs (the reference rows normalise them)."""
+    return stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS
+                                             or ((i := method_info(r.method)) is not None and i.learns_reward)])

@@ -1,0 +1,92 @@
+"""How good each learned reward is without RL: a summary per method and env (mean AUC over seeds), and the per-run
+diagnostics in a collapsed table."""
+
+from __future__ import annotations
+
+from bench.report.fmt import fmt, mean_of
+from bench.report.measures import (
+    constant_reward,
+    policy_ended,
+    rl_paid,
+)
+from bench.report.records import (
+    Part,
+    Report,
+    envs_in,
+    main_runs,
+    ordered,
+    section_key,
+)
+from bench.run.record import RunRecord
+
+HOW_TO_READ = ("Reward quality without RL", "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between "
+               "held-out expert and random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman "
+               "with the env's reward over expert, random and noisy-expert transitions (– where the true reward is "
+               "constant); ρ distance: Spearman of the reward with a state's standardised distance from the training "
+               "demos, over held-out expert and random states (+1: the reward grows with novelty, i.e. inverted). "
+               "γ-return: the mean discounted learned-reward return (RL's γ) of a held-out expert episode, of a "
+               "random-policy episode, and of the trained policy's evaluation episodes — where a random-policy "
+               "episode earns more than the expert's, RL on this reward is not pushed toward the expert's behaviour, "
+               "whatever the AUC says; where the policy's is above the expert's, the reward's optimum is not the "
+               "expert's behaviour. Policy terminated: the share of its evaluation episodes the env ended before the "
+               "time limit, their mean length, and under `fixed` the share of their steps spent absorbing. RL steps "
+               "absorbing: the share of RL's training steps in an absorbing state and the mean reward RL was given on "
+               "live and absorbing steps (before VecNormalize's scaling); where the absorbing state is bootstrapped, "
+               "how many falls were and the mean absorbing value paid at each. – for runs made before a column was "
+               "logged. The \"dimension lifts\" figures say which state dimensions a reward rewards: per dimension, "
+               "how much the score of held-out expert states changes when that dimension alone takes random-policy "
+               "values, in units of the score's std")
+
+
+def render(report: Report, part: Part) -> list[str]:
+    runs = [r for r in report.runs(part) if r.diagnostics.auc_reward_expert_vs_random is not None]
+    if not runs:
+        return []
+    return ["### Reward quality without RL", "", *summary(runs), "",
+            "<details><summary>Every run's reward diagnostics</summary>", "",
+            reward_quality(report.got.records, part.key), "", "</details>", ""]
+
+
+def summary(runs: list[RunRecord]) -> list[str]:
+    """Per method and env: the mean over seeds of the reward's AUC (and f's), with the seeds counted."""
+    envs = envs_in(runs)
+    lines = ["| method | " + " | ".join(f"{e} AUC r (f)" for e in envs) + " |", "|---|" + "---|" * len(envs)]
+    for m in ordered(r.method for r in runs):
+        cells = []
+        for e in envs:
+            rs = [r for r in runs if r.method == m and r.env == e]
+            auc = mean_of([r.diagnostics.auc_reward_expert_vs_random for r in rs])
+            f = mean_of([r.diagnostics.auc_f_expert_vs_random for r in rs])
+            cells.append("–" if auc is None else f"{auc:.2f}" + (f" ({f:.2f})" if f is not None else "")
+                         + f" n={len(rs)}")
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def reward_quality(records: list[RunRecord], budget: str) -> str:
+    recs = [r for r in main_runs(records) if section_key(r) == budget and r.diagnostics.auc_reward_expert_vs_random is not None]
+    if not recs:
+        return ""
+    lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
+             "γ-return random | γ-return policy | policy terminated (mean length) | RL steps absorbing (reward "
+             "live / absorbing) | Pearson | Spearman | ρ distance |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rank = {m: i for i, m in enumerate(ordered(r.method for r in recs))}
+    for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
+        d = r.diagnostics
+        lines.append(
+            f"| {r.method} | {r.env} | {r.seed} | {fmt(d.auc_reward_expert_vs_random)} | "
+            f"{fmt(d.auc_f_expert_vs_random)} | {fmt(d.mean_reward_expert)} | "
+            f"{fmt(d.mean_reward_random)} | {fmt(d.discounted_return_expert)} | "
+            f"{fmt(d.discounted_return_random)} | {fmt(d.discounted_return_policy)} | "
+            f"{policy_ended([r])} | {rl_paid(r)} | "
+            f"{fmt(d.pearson_true_reward)} | "
+            f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} |"
+        )
+    flat = [f"{r.method} on {r.env} seed {r.seed}" for r in recs if constant_reward(r)]
+    if flat:
+        lines += ["", "Learned rewards that came out constant (the same value on every expert and random state): "
+                  f"{', '.join(flat)}. A constant reward ranks nothing: where it is positive, RL on it earns what the "
+                  "`constant` row earns (survival alone, on an env that ends episodes early); where negative, it "
+                  "pays for ending episodes."]
+    return "\n".join(lines)

@@ -1,0 +1,196 @@
+"""REPORT.md's Findings (every sentence made by a rule; records for which each verdict flips), and the report's
+shape: each thing said once, every figure written is referenced, a report of other records never overwrites the
+project's, and the defects an independent check found (sweep points in a grid cell, a seed counted twice)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+from fakes import record, unwrapped, write_record
+
+from bench.core.envs import SPECS
+from bench.report.build import build
+
+
+def _write(root, method, env, seed, mean, budget="quick", protocol="paper", auc=None, **extra):
+    name = f"seed{seed}-{protocol}" + (f"-{extra['stages']}" if "stages" in extra else "")
+    if auc is not None:
+        extra["diagnostics"] = {"auc_reward_expert_vs_random": auc}
+    write_record(root / "runs" / method / env / budget / name, method, env, seed, mean, budget, protocol=protocol,
+                 **extra)
+
+
+def _findings(root, budgets=("quick", "paper")) -> str:
+    text = unwrapped(build(root, root / "figures", budgets)[0])
+    return text.split("## Findings")[1].split("## How to read")[0]
+
+
+def _grid(root, scores: dict[str, list[float]], env="CartPole-v1", protocol="paper", budget="quick", aucs=None):
+    """Expert 100, random 0 on `env`; each method's seeds score the given returns (so normalised = return/100)."""
+    for seed in range(max(len(v) for v in scores.values())):
+        _write(root, "expert", env, seed, 100.0, budget, protocol)
+        _write(root, "random", env, seed, 0.0, budget, protocol)
+    for m, returns in scores.items():
+        for seed, v in enumerate(returns):
+            _write(root, m, env, seed, v, budget, protocol, auc=None if aucs is None else aucs[m][seed])
+
+
+def test_the_best_method_is_the_one_with_the_highest_iqm_and_flips_with_the_scores(tmp_path):
+    _grid(tmp_path / "a", {"bc": [90.0, 92.0, 94.0], "gail": [10.0, 12.0, 14.0]})
+    _grid(tmp_path / "b", {"bc": [10.0, 12.0, 14.0], "gail": [90.0, 92.0, 94.0]})
+    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
+    assert "**bc** 0.92 [0.90, 0.94]; no other method's interval overlaps it" in a
+    assert "**gail** 0.92 [0.90, 0.94]; no other method's interval overlaps it" in b
+
+
+def test_methods_whose_interval_overlaps_the_best_are_named_and_controls_never_win(tmp_path):
+    _grid(tmp_path, {"bc": [50.0, 90.0, 95.0], "gail": [40.0, 85.0, 60.0], "red": [0.0, 1.0, 2.0],
+                     "env-reward": [100.0, 100.0, 100.0]})
+    text = _findings(tmp_path)
+    assert "**bc**" in text and "its interval overlaps gail" in text and "red" not in text.split("Controls")[0]
+    assert "Controls, not ranked: env-reward." in text  # the best score, and not the best method
+
+
+def test_one_seed_gives_no_interval_and_separates_nothing(tmp_path):
+    _grid(tmp_path, {"bc": [90.0], "gail": [10.0]})
+    assert "**bc** 0.90, from one seed: no interval, so no method is separated from another." in _findings(tmp_path)
+
+
+def test_the_protocol_ranks_rewards_where_the_seed_resampled_interval_of_rho_is_above_zero(tmp_path):
+    """Six learned-reward runs per seed on three seeds. Where a better AUC goes with a better score the protocol
+    ranks rewards; where the scores are reversed it does not; the sentence flips with them."""
+    methods = ["solo-irl", "logreg-irl", "red", "gail", "airl"]
+    aucs = {m: [0.1 + 0.2 * i + 0.01 * s for s in range(3)] for i, m in enumerate(methods)}
+    agreeing = {m: [10.0 + 20 * i + s for s in range(3)] for i, m in enumerate(methods)}
+    reversed_ = {m: [90.0 - 20 * i + s for s in range(3)] for i, m in enumerate(methods)}
+    _grid(tmp_path / "a", agreeing, aucs=aucs)
+    _grid(tmp_path / "b", reversed_, aucs=aucs)
+    assert "it ranks rewards on CartPole-v1." in _findings(tmp_path / "a")
+    assert "it ranks rewards on no env." in _findings(tmp_path / "b")
+
+
+def _solo(root, aucs: dict[str, float], paper_score: float | None):
+    """Faithful solo-irl on each env (quick, 3 seeds) with the given reward AUC, and a `paper`-budget CartPole run."""
+    for env, auc in aucs.items():
+        for seed in range(3):
+            _write(root, "solo-irl", env, seed, 10.0, "quick", auc=auc)
+    if paper_score is not None:
+        _write(root, "solo-irl", "CartPole-v1", 0, paper_score, "paper", auc=max(aucs.values()))
+
+
+def test_the_reproduction_verdict_flips_with_the_reward_auc_and_with_the_paper_budget_score(tmp_path):
+    paper = SPECS["CartPole-v1"].paper_scores  # solo-irl's cell: 449.11, Random 22.50
+    good = paper["Random"] + 0.95 * (paper["SOLO-IRL"] - paper["Random"])
+    short = paper["Random"] + 0.5 * (paper["SOLO-IRL"] - paper["Random"])
+    cases = {"yes": ({"CartPole-v1": 0.9, "Hopper-v5": 0.8}, good),
+             "inverted": ({"CartPole-v1": 0.9, "Hopper-v5": 0.2}, good),
+             "short": ({"CartPole-v1": 0.9, "Hopper-v5": 0.8}, short),
+             "undecided": ({"CartPole-v1": 0.9, "Hopper-v5": 0.8}, None)}
+    verdicts = {}
+    for name, (aucs, score) in cases.items():
+        _solo(tmp_path / name, aucs, score)
+        verdicts[name] = _findings(tmp_path / name).split("reproduce?**")[1]
+    assert verdicts["yes"].startswith(" **Yes**") and f"CartPole-v1 {good:.2f} against the paper's 449.11" \
+        in verdicts["yes"]
+    assert verdicts["inverted"].startswith(" **No**") and "at or below chance on Hopper-v5" in verdicts["inverted"]
+    assert verdicts["short"].startswith(" **No**") and f"CartPole-v1 {short:.2f}" in verdicts["short"]
+    assert verdicts["undecided"].startswith(" **Not yet decided**")
+    assert "no `paper`-budget run scored" in verdicts["undecided"]
+
+
+def test_findings_are_short(tmp_path):
+    methods = ["solo-irl", "logreg-irl", "bc", "red", "gail", "airl", "constant", "env-reward"]
+    for protocol in ("paper", "fixed"):
+        for env in ("CartPole-v1", "BipedalWalker-v3"):
+            _grid(tmp_path, {m: [10.0 * i + s for s in range(3)] for i, m in enumerate(methods)}, env=env,
+                  protocol=protocol, aucs={m: [0.1 * i + 0.01 * s for s in range(3)] for i, m in enumerate(methods)})
+    text = build(tmp_path, tmp_path / "figures")[0]
+    findings = text.split("## Findings")[1].split("## How to read")[0].strip().splitlines()
+    assert 4 <= len(findings) <= 30
+
+
+def _paragraphs(text: str) -> list[str]:
+    return [p for p in unwrapped(text).split("\n\n") if not p.startswith(("|", "#", "!["))]
+
+
+def test_each_explanation_is_said_once_and_no_prose_line_is_long(tmp_path):
+    methods = ["solo-irl", "logreg-irl", "bc", "red", "gail", "airl", "constant", "env-reward"]
+    parts = [(b, p) for b in ("quick", "paper") for p in ("paper", "fixed")]
+    rng = np.random.default_rng(0)
+    for budget, protocol in parts:  # each part its own numbers: a repeat is then prose, not data
+        _grid(tmp_path, {m: list(rng.uniform(0, 100, 3)) for m in methods}, budget=budget, protocol=protocol,
+              aucs={m: list(rng.uniform(0, 1, 3)) for m in methods})
+    text = build(tmp_path, tmp_path / "figures")[0]
+    assert len(re.findall(r"^## Budget `\w+`, protocol", text, flags=re.M)) == 4
+    long = [p for p in _paragraphs(text) if len(p) > 200]
+    repeated = {p[:80] for p in long if long.count(p) > 1}
+    assert not repeated
+    assert not [line for line in text.splitlines() if len(line) > 400 and not line.startswith("|")]
+
+
+def test_a_sweep_point_never_enters_a_grid_cell_at_other_settings(tmp_path):
+    """Grid runs at another expert and, at the same settings, `bench sweep` points: the grid cell is the grid's
+    three seeds; each sweep point has its own row."""
+    from bench.core.config import load_budget
+    from bench.run.pipeline import shared_settings
+
+    older = {**shared_settings(load_budget("quick"), "Walker2d-v5"), "expert": "an-older-expert"}
+    for seed, score in enumerate((10.0, 20.0, 30.0)):
+        _write(tmp_path, "solo-irl", "Walker2d-v5", seed, score, config=older)
+    for value in (0.01, 0.1):
+        write_record(tmp_path / "runs" / "solo-irl" / "Walker2d-v5" / "quick" / f"seed0-sweep{value}", "solo-irl",
+                     "Walker2d-v5", 0, 500.0, "quick", protocol="paper", config=older,
+                     sweep={"param": "noise_std", "value": value})
+    text = unwrapped(build(tmp_path, tmp_path / "figures")[0]).split("## Records at other settings")[1]
+    rows = [line for line in text.splitlines() if line.startswith("| quick | paper | Walker2d-v5")]
+    grid = [r for r in rows if "| solo-irl |" in r]
+    assert len(grid) == 1 and "| 20.00 ± 8.16 (n=3×10) |" in grid[0] and "| 0,1,2 |" in grid[0]
+    assert len([r for r in rows if "noise_std" in r and "500.00 (n=1×10)" in r]) == 2
+
+
+def test_the_ablation_table_counts_a_seed_once_where_a_grid_and_a_reward_only_run_learned_its_reward():
+    from bench.report.sections.reproduction import ablation_table
+
+    grid = [record("solo-irl", "CartPole-v1", s, 10.0, diagnostics={"auc_f_expert_vs_random": 0.2,
+                                                                    "auc_reward_expert_vs_random": 0.3})
+            for s in (0, 1, 2)]
+    reward_only = [record("solo-irl", "CartPole-v1", s, 0.0, stages="reward",
+                          diagnostics={"auc_f_expert_vs_random": 0.4, "auc_reward_expert_vs_random": 0.5})
+                   for s in (0, 1)]
+    row = next(line for line in ablation_table(grid + reward_only) if line.startswith("| solo-irl | faithful"))
+    # seeds 0 and 1: the reward-only runs (AUC f 0.4); seed 2: the grid run (0.2): mean 0.33, three seeds
+    assert "(0, 1, 2)" in row and "0.33 / " in row
+
+
+def test_every_figure_the_report_writes_is_referenced_and_a_stale_one_is_dropped(tmp_path):
+    from bench.report.build import write_report
+
+    _grid(tmp_path, {"bc": [50.0, 60.0, 70.0], "gail": [40.0, 45.0, 60.0]}, protocol="fixed")
+    figures = tmp_path / "figures"
+    figures.mkdir()
+    (figures / "profile-quick-paper-gone.png").write_bytes(b"an earlier report's")
+    (figures / "notes.png").write_bytes(b"not the report's")
+    write_report(tmp_path, tmp_path / "out" / "REPORT.md", figures)
+    text = (tmp_path / "out" / "REPORT.md").read_text()
+    written = sorted(p.name for p in figures.glob("*.png"))
+    assert "profile-quick-fixed.png" in written and "notes.png" in written
+    assert "profile-quick-paper-gone.png" not in written
+    referenced = set(re.findall(r"\]\(\.\./figures/([^)]+\.png)\)", text))
+    assert referenced == set(written) - {"notes.png"}
+
+
+def test_the_sections_are_independent_modules_listed_by_build():
+    """Sections import shared modules, never each other (import-linter checks it in `make lint`; this checks
+    that every module in bench/report/sections/ is listed by build.py, so adding one is one file and one line)."""
+    import pkgutil
+
+    from bench.report import build as build_module
+    from bench.report import sections
+
+    listed = {m.__name__.rsplit(".", 1)[1] for m in
+              (*build_module.OPENING, *build_module.PER_PART, *build_module.CLOSING)}
+    assert listed == {m.name for m in pkgutil.iter_modules(sections.__path__)}
+    for name in listed:
+        module = __import__(f"bench.report.sections.{name}", fromlist=["render"])
+        assert callable(module.render)
