@@ -194,3 +194,57 @@ def test_the_sections_are_independent_modules_listed_by_build():
     for name in listed:
         module = __import__(f"bench.report.sections.{name}", fromlist=["render"])
         assert callable(module.render)
+
+
+def test_a_figure_is_drawn_again_only_when_what_it_is_drawn_from_changed(tmp_path, monkeypatch):
+    from bench.report import plots
+    from bench.report.palette import style
+
+    drawn = []
+    save = plots._save
+    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.append(path.name) or save(fig, path))
+    taus = np.linspace(0, 1, 5)
+    args = (taus, {"bc": np.array([1.0, 0.5, 0.5, 0.2, 0.0])}, {"bc": np.zeros((2, 5))}, {"bc": style("bc")})
+    path = tmp_path / "profile.png"
+    plots.performance_profile(*args, "a title", path)
+    first = path.read_bytes()
+    plots.performance_profile(*args, "a title", path)
+    assert drawn == ["profile.png"] and path.read_bytes() == first  # the same inputs: not drawn again
+    plots.performance_profile(*args, "another title", path)
+    assert len(drawn) == 2 and path.read_bytes() != first
+    path.write_bytes(first[:100])  # a damaged PNG (or one drawn before the hash was kept) is drawn again
+    plots.performance_profile(*args, "another title", path)
+    assert len(drawn) == 3
+
+
+def test_every_method_has_its_own_style_and_controls_are_dashed():
+    """11 methods and two reference rows once shared a 10-colour cycle (airl and solo-irl-norm the same blue)."""
+    from bench.report.palette import style
+    from bench.report.records import REFERENCE_ROWS, method_info
+    from methods import available
+
+    names = [*REFERENCE_ROWS, *available()]
+    styles = {n: style(n) for n in names}
+    assert len(set(styles.values())) == len(names)
+    for n in available():
+        control = method_info(n).control is not None
+        assert (styles[n].linestyle == "--") == control, n
+
+
+def test_the_weight_decay_table_counts_a_seed_once_too(tmp_path):
+    import json
+
+    from bench.report.sections.reproduction import WEIGHT_NORM_CURVE, weight_decay_table
+
+    def run(seed, kind, norm):
+        path = write_record(tmp_path / f"seed{seed}-{kind}", "logreg-irl", "CartPole-v1", seed, 10.0,
+                            **({"stages": "reward"} if kind == "reward" else {}),
+                            diagnostics={"reward_std_expert_and_random": 0.5})
+        (path.parent / "curves.json").write_text(json.dumps({f"{WEIGHT_NORM_CURVE}0": [[0, 9.0], [100, norm]]}))
+        return RunRecord.model_validate({**json.loads(path.read_text()), "dir": str(path.parent)})
+
+    from bench.run.record import RunRecord
+
+    runs = [run(0, "grid", 1.0), run(1, "grid", 1.0), run(0, "reward", 3.0)]
+    row = next(line for line in weight_decay_table(runs) if line.startswith("| logreg-irl | faithful"))
+    assert "| 0, 1 |" in row and "9.00 → 2.00" in row  # seed 0's reward-only run (3.0) and seed 1's grid run (1.0)

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextvars
+import functools
+import hashlib
+import pickle
 from pathlib import Path
 
 import matplotlib
@@ -17,10 +21,57 @@ from bench.core.store import atomic_write  # noqa: E402
 sns.set_theme(style="whitegrid", context="paper")
 
 
+INPUTS_KEY = "irl-bench-inputs"
+"""The PNG text chunk that holds the hash of what a figure was drawn from (`drawn_once`)."""
+_inputs: contextvars.ContextVar[str | None] = contextvars.ContextVar("inputs", default=None)
+
+
+@functools.cache
+def _code_hash() -> bytes:
+    """This module's and the palette's source and the plotting libraries' versions: what else decides the pixels."""
+    from bench.report import palette
+
+    parts = [Path(__file__).read_bytes(), Path(palette.__file__).read_bytes(),
+             f"{matplotlib.__version__} {sns.__version__} {np.__version__} {pd.__version__}".encode()]
+    return hashlib.sha256(b"".join(parts)).digest()
+
+
+def _drawn_from(path: Path) -> str | None:
+    from PIL import Image
+
+    try:
+        with Image.open(path) as png:
+            return png.info.get(INPUTS_KEY)
+    except (OSError, ValueError):
+        return None
+
+
+def drawn_once(draw):
+    """Draw the figure unless the PNG at its `path` was drawn from the same inputs by the same plotting code and
+    library versions (their hash, in the PNG's text). Figures are deterministic, so that PNG is already the one this
+    call would draw; a report regenerated after a few runs finish redraws only their figures (drawing is most of a
+    report's time). Delete a figure to have it drawn again."""
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        path = Path(kwargs.get("path", args[-1]))
+        key = hashlib.sha256(pickle.dumps((draw.__name__, args, sorted(kwargs.items())), protocol=4)
+                             + _code_hash()).hexdigest()
+        if path.exists() and _drawn_from(path) == key:
+            return path
+        token = _inputs.set(key)
+        try:
+            return draw(*args, **kwargs)
+        finally:
+            _inputs.reset(token)
+    return wrapper
+
+
 def _save(fig, path: Path) -> Path:
-    """PNG with no metadata that varies (matplotlib's version string only): the same data give the same bytes."""
+    """PNG with no metadata that varies (matplotlib's version string dropped; the inputs' hash, which
+    `drawn_once` reads): the same data give the same bytes."""
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None}))
+    metadata = {"Software": None, **({INPUTS_KEY: key} if (key := _inputs.get()) else {})}
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png", metadata=metadata))
     plt.close(fig)
     return path
 
@@ -34,6 +85,7 @@ def _thinned(points: list) -> list:
     return points[::step]
 
 
+@drawn_once
 def training_dynamics(curves: dict, title: str, path: Path) -> Path:
     """Figs. 6–7: D(true), D(fake) and the reconstruction loss over training, per stage."""
     curves = {k: _thinned(v) for k, v in curves.items()}
@@ -53,17 +105,22 @@ def training_dynamics(curves: dict, title: str, path: Path) -> Path:
     return _save(fig, path)
 
 
+@drawn_once
 def state_distribution(expert: np.ndarray, baseline: np.ndarray, labels: tuple[str, str], title: str,
                        path: Path) -> Path:
-    """Fig. 3: expert (blue) and baseline (black) states on two dimensions."""
+    """Fig. 3: expert and baseline (random-policy) states on two dimensions, in the expert's and random's colours."""
+    from bench.report.palette import style
+
     fig, ax = plt.subplots(figsize=(5, 4.2))
-    ax.scatter(baseline[:, 0], baseline[:, 1], s=3, c="black", alpha=0.3, label="baseline (random policy)")
-    ax.scatter(expert[:, 0], expert[:, 1], s=3, c="tab:blue", alpha=0.3, label="expert")
+    ax.scatter(baseline[:, 0], baseline[:, 1], s=3, color=style("random").color, alpha=0.3,
+               label="baseline (random policy)")
+    ax.scatter(expert[:, 0], expert[:, 1], s=3, color=style("expert").color, alpha=0.3, label="expert")
     ax.set(xlabel=labels[0], ylabel=labels[1], title=title)
     ax.legend(loc="best", markerscale=4)
     return _save(fig, path)
 
 
+@drawn_once
 def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path: Path) -> Path:
     """Figs. 4–5: each method's learned reward over the two dimensions at a start state, over the data's range;
     where a run recorded them (`policy_*`), a second row over the range its trained policy reaches too, with the
@@ -131,6 +188,7 @@ def seed_band(curves: list[list[tuple[int, float]]], smooth: int = 20) -> tuple[
     return grid, values.mean(axis=0), values.min(axis=0), values.max(axis=0)
 
 
+@drawn_once
 def rl_curves(curves: dict[str, list[list[tuple[int, float]]]], styles: dict, title: str, path: Path) -> Path:
     """True episode return against env steps while RL trains on each reward: per method the mean over its seeds
     (each smoothed over 20 episodes) and, with two seeds or more, the band between the lowest and highest seed."""
@@ -150,12 +208,17 @@ def rl_curves(curves: dict[str, list[list[tuple[int, float]]]], styles: dict, ti
     return _save(fig, path)
 
 
-def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: str, path: Path) -> Path:
-    """Fig. 8: score against noise σ (log x) with error bars `err` (what they are: `bars`); the env spec's σ (the
-    grid's run) as a star; `refs` (method: score) as dashed horizontal lines."""
+@drawn_once
+def noise_sweep(points: pd.DataFrame, method: str, refs: dict[str, float], bars: str, title: str,
+                path: Path) -> Path:
+    """Fig. 8: `method`'s score against noise σ (log x) with error bars `err` (what they are: `bars`); the env
+    spec's σ (the grid's run) as a star; `refs` (row or method: score) as horizontal lines, each in its own colour
+    (`palette.style`, the same as in every other figure)."""
+    from bench.report.palette import style
+
     fig, ax = plt.subplots(figsize=(8.5, 4))
     ax.errorbar(points["noise std"], points["score"], yerr=points["err"], marker="o", capsize=3,
-                label=f"score (bars: {bars})")
+                color=style(method).color, label=f"{method} score (bars: {bars})")
     spec = points[points["source"] == "env spec"]
     if len(spec):
         ax.scatter(spec["noise std"], spec["score"], marker="*", s=160, color="black", zorder=3,
@@ -166,16 +229,17 @@ def noise_sweep(points: pd.DataFrame, refs: dict[str, float], bars: str, title: 
     lo = min([float((points["score"] - points["err"]).min()), *refs.values()])
     hi = max([top, *[v for v in refs.values() if v <= 4 * max(top, 0) + 1]])
     pad = 0.08 * (hi - lo) + 1e-9
-    colors = sns.color_palette("muted", len(refs) + 1)[1:]  # the first is the score line's
-    for (name, value), color in zip(refs.items(), colors, strict=True):
+    for name, value in refs.items():
         off = value > hi + pad
-        ax.axhline(value, ls="--", lw=1, color=color, label=f"{name} {value:.0f} (above the plot)" if off else name)
+        ax.axhline(value, ls="--", lw=1, color=style(name).color,
+                   label=f"{name} {value:.0f} (above the plot)" if off else name)
     ax.set_ylim(lo - pad, hi + pad)
     ax.set(xscale="log", title=title, xlabel="noise std σ", ylabel="true return")
     ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     return _save(fig, path)
 
 
+@drawn_once
 def dimension_lifts(df: pd.DataFrame, title: str, path: Path) -> Path:
     """Heatmap: per score (row) and state dimension (column), how much that dimension's random-policy values
     raise the score of held-out expert states, in units of the score's std (red: raises, blue: lowers)."""
@@ -188,6 +252,7 @@ def dimension_lifts(df: pd.DataFrame, title: str, path: Path) -> Path:
     return _save(fig, path)
 
 
+@drawn_once
 def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], bands: dict[str, np.ndarray],
                         styles: dict, title: str, path: Path) -> Path:
     """rliable's performance profile: per method the fraction of runs above each τ and its 95% band."""

@@ -136,16 +136,23 @@ def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
             "dimension: the inversion is then not explained by the fakes' std alone.", "", *lines]
 
 
+def one_run_per_seed(runs: list[RunRecord]) -> dict[tuple[str, str, str], list[RunRecord]]:
+    """(method, variant, env) → one run per seed. A grid run and a reward-only run of one seed and config learned
+    the same reward: the seed counts once, as its reward-only run (the later, with the fuller diagnostics: a grid
+    record made before r̃'s std was logged cannot show that its reward is constant)."""
+    per_seed = defaultdict(dict)
+    for r in sorted(runs, key=lambda r: r.reward_only):  # reward-only last: it replaces the seed's grid run
+        per_seed[(r.method, variant(r), r.env)][r.seed] = r
+    return {k: [v[s] for s in sorted(v)] for k, v in per_seed.items()}
+
+
 def ablation_table(runs: list[RunRecord]) -> list[str]:
     """Rows: method and what the run changed (faithful first); columns: envs; cells: AUC of f and of r̃ and the
     fakes' std ÷ the expert's in the dimension of f's largest lift (each run's own), mean over seeds. Full grid runs
     of the faithful config count as its row: their reward is the one a reward-only run of the same config learns, so
     a seed with both counts once (the reward-only run, whose diagnostics are the fuller)."""
     envs = envs_in(runs)
-    per_seed = defaultdict(dict)
-    for r in sorted(runs, key=lambda r: r.reward_only):  # one run per seed; reward-only last: the same reward
-        per_seed[(r.method, variant(r), r.env)][r.seed] = r
-    by = {k: list(v.values()) for k, v in per_seed.items()}
+    by = one_run_per_seed(runs)
     rows = sorted({(m, v) for m, v, _ in by}, key=lambda mv: ((method_info(mv[0]).order if method_info(mv[0]) else 999),
                                                               mv[0], mv[1] != "faithful", mv[1]))
     lines = ["| method | changed | " + " | ".join(f"{e}: AUC f / r̃ / fake÷expert std at f's top dim (seeds)"
@@ -185,15 +192,9 @@ class _Quality:
 
 
 def _quality_by_variant(runs: list[RunRecord]) -> dict[tuple[str, str], dict[str, _Quality]]:
-    """(method, variant) → env → its reward's quality over seeds, one run per seed: a grid run and a reward-only
-    run of one seed learned the same reward, and the reward-only one, the later, has the fuller diagnostics (a
-    grid record made before r̃'s std was logged cannot show that its reward is constant)."""
-    by = defaultdict(dict)
-    for r in sorted(runs, key=lambda r: r.reward_only):  # reward-only last: it replaces the seed's grid run
-        by[(r.method, variant(r), r.env)][r.seed] = r
+    """(method, variant) → env → its reward's quality over seeds, one run per seed (`one_run_per_seed`)."""
     out = defaultdict(dict)
-    for (m, v, e), per_seed in by.items():
-        recs = list(per_seed.values())
+    for (m, v, e), recs in one_run_per_seed(runs).items():
         out[(m, v)][e] = _Quality(
             _mean([r.diagnostics.auc_f_expert_vs_random for r in recs]),
             _mean([CHANCE if constant_reward(r) else r.diagnostics.auc_reward_expert_vs_random
@@ -270,14 +271,11 @@ def _weight_norms(record: RunRecord) -> list[tuple[float, float]] | None:
 def weight_decay_table(runs: list[RunRecord]) -> list[str]:
     """Per method that logs r̃'s weight norms (LogReg-IRL), variant and env: r̃'s std over held-out expert and
     random states (0: a constant reward) and its weight norm per layer, first → last stage-2 step, mean over the
-    seeds that logged it. Weight decay pulling every layer to 0 leaves r̃ its last bias: the constant reward of
+    seeds that logged it, one run per seed (`one_run_per_seed`). Weight decay pulling every layer to 0 leaves r̃ its last bias: the constant reward of
     the paper-budget run."""
     norms = {id(r): n for r in runs if (n := _weight_norms(r))}
     logged_methods = {r.method for r in runs if id(r) in norms}
-    rows = defaultdict(list)
-    for r in runs:
-        if r.method in logged_methods:
-            rows[(r.method, variant(r), r.env)].append(r)
+    rows = {k: recs for k, recs in one_run_per_seed(runs).items() if k[0] in logged_methods}
     if not rows:
         return []
     lines = ["| method | changed | env | seeds | std of r̃ over expert and random states | r̃'s weight norm per "

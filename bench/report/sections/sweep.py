@@ -84,7 +84,7 @@ def sweep_section(records: list[RunRecord], figures: Path, settings: str | None 
         same = [r for r in grid if r.env == env and section_key(r) == budget]
         refs = {m: float(np.mean(v)) for m in sweep_references()
                 if (v := [r.eval.mean for r in same if r.method == m])}
-        p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), refs, bars,
+        p = plots.noise_sweep(pd.DataFrame(rows).drop(columns=["runs", "scores"]), method, refs, bars,
                               f"{method} on {env} ({budget}{', other settings' if settings else ''}): score vs {param}",
                               figures / f"sweep-{method}-{env}-{budget}{'-other-settings' if settings else ''}.png")
         n_spec = sum(row["source"] == "env spec" for row in rows)
