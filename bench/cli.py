@@ -425,7 +425,9 @@ def report(
     from bench.core.config import budget_names
     from bench.report.build import write_report
 
-    if results.exists() and not results.is_dir():
+    if not results.exists():
+        raise BenchError(f"--results {results} does not exist: no runs to report")
+    if not results.is_dir():
         raise BenchError(f"--results {results} is not a directory")
     if out is None:
         out = Path("REPORT.md") if results.resolve() == Path("results").resolve() else results / "REPORT.md"

@@ -62,6 +62,43 @@ def _bad_demos(tmp_path, cartpole_demos, kind):
     elif kind == "text":
         path.write_text("obs,next_obs\n0.1,0.2\n")
         return path
+    elif kind == "scalar-rewards":
+        arrays["rewards"] = np.float64(1.0)
+    elif kind == "half-terminated":
+        arrays["terminated"] = np.full(len(cartpole_demos), 0.5)
+    elif kind == "terminated-2d":
+        arrays["terminated"] = np.stack([arrays["terminated"]] * 2, axis=1)
+    elif kind == "rewards-2d":
+        arrays["rewards"] = np.stack([arrays["rewards"]] * 2, axis=1)
+    elif kind == "starts-disagree":
+        starts = np.zeros(len(cartpole_demos), dtype=bool)
+        starts[0] = True  # one episode, where episode_lengths says several
+        arrays["episode_starts"] = starts
+    elif kind == "half-starts":
+        arrays.pop("episode_lengths")
+        arrays["episode_starts"] = np.full(len(cartpole_demos), 0.5)
+    elif kind == "scaled":
+        arrays["obs"], arrays["next_obs"] = arrays["obs"] * 1e29, arrays["next_obs"] * 1e29
+        for k in ("obs", "next_obs"):  # only the unbounded velocities: x and θ stay inside CartPole's bounds
+            arrays[k][:, [0, 2]] = getattr(cartpole_demos, k)[:, [0, 2]]
+    elif kind == "huge-header":
+        import io
+        import zipfile
+
+        with zipfile.ZipFile(path, "w") as archive:
+            for k, v in arrays.items():
+                buf = io.BytesIO()
+                if k == "obs":  # a header claiming 2.5e9 rows over a few bytes: 37 GiB if believed
+                    np.lib.format.write_array_header_1_0(buf, {"descr": "<f4", "fortran_order": False,
+                                                              "shape": (2_500_000_000, 4)})
+                    buf.write(b"\0" * 64)
+                else:
+                    np.lib.format.write_array(buf, np.asarray(v))
+                archive.writestr(f"{k}.npy", buf.getvalue())
+        return path
+    elif kind == "fifo":
+        os.mkfifo(path)
+        return path
     with open(path, "wb") as fh:
         np.savez(fh, allow_pickle=True, **arrays)
     if kind == "truncated":
@@ -127,6 +164,11 @@ def test_results_directory_that_cannot_be_created(tmp_path):
     ("out-of-bounds", "obs dimension 2 is 1e+30 at transition 0, outside CartPole-v1's observation bounds"),
     ("pickle", "pickle"), ("truncated", "truncated or corrupt"),
     ("npy", "not a .npz file (a single .npy array)"), ("text", "not a .npz file (not a zip archive)"),
+    ("scalar-rewards", "array 'rewards' is a single value"), ("half-terminated", "'terminated' must be boolean"),
+    ("terminated-2d", "array 'terminated' has shape"), ("rewards-2d", "rewards have shape"),
+    ("starts-disagree", "episode_lengths and episode_starts both given and they disagree"),
+    ("half-starts", "episode_starts must be boolean"), ("scaled", "array 'obs' has values beyond ±1e+15"),
+    ("huge-header", "array 'obs' claims shape (2500000000, 4)"), ("fifo", "not a regular file"),
 ])
 def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, message):
     path = _bad_demos(tmp_path, cartpole_demos, kind)
@@ -138,6 +180,40 @@ def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, messa
     assert _snapshot(results) == before  # failed before training any expert
     check = runner.invoke(app, ["demos", "CartPole-v1", "--check", str(path), "--results", str(results)])
     assert check.exit_code == 2 and message in check.stderr and len(check.stderr.strip().splitlines()) == 1
+
+
+def test_flags_as_numbers_0_and_1_are_accepted_and_a_file_past_the_size_cap_is_not(tmp_path, results, cartpole_demos,
+                                                                                   monkeypatch):
+    from bench.core import demos
+
+    path = tmp_path / "float-flags.npz"
+    arrays = {k: getattr(cartpole_demos, k) for k in ("obs", "next_obs", "acts", "rewards", "episode_lengths")}
+    np.savez(path, terminated=cartpole_demos.terminated.astype(np.float32),
+             truncated=cartpole_demos.truncated.astype(np.int64), **arrays)
+    check = runner.invoke(app, ["demos", "CartPole-v1", "--check", str(path), "--results", str(results)])
+    assert check.exit_code == 0, check.output
+    monkeypatch.setattr(demos, "MAX_FILE_BYTES", 1000)  # this file's arrays are ~30 kB uncompressed
+    check = runner.invoke(app, ["demos", "CartPole-v1", "--check", str(path), "--results", str(results)])
+    assert check.exit_code == 2 and "a demonstrations file may hold" in check.stderr
+
+
+def test_a_user_file_overwritten_with_other_data_is_another_run(tmp_path, cartpole_demos):
+    """The run key holds a hash of a user file's bytes, not only its path: the same path with other data is not
+    the finished run it once was."""
+    from bench.core.config import load_budget
+    from bench.run.pipeline import Job, job_dir, prepare
+
+    path = tmp_path / "mine.npz"
+    cartpole_demos.save(path)
+    budget = load_budget("smoke")
+    first = job_dir(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
+                    tmp_path / "r")[2]
+    np.savez(path, **{k: getattr(cartpole_demos, k) for k in ("obs", "next_obs", "acts", "terminated",
+                                                               "truncated", "episode_lengths")},
+             rewards=cartpole_demos.rewards * 2)
+    second = job_dir(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
+                     tmp_path / "r")[2]
+    assert first != second
 
 
 def test_check_accepts_a_plain_npy_name_only_as_an_error(tmp_path, results):
@@ -237,16 +313,18 @@ def test_a_report_of_another_results_directory_never_overwrites_the_projects(tmp
     assert res.exit_code == 0 and "| bc |" in (tmp_path / "REPORT.md").read_text()
 
 
-@pytest.mark.parametrize("case", ["results is a file", "out is a directory", "out under a file"])
+@pytest.mark.parametrize("case", ["results is a file", "results does not exist", "out is a directory",
+                                  "out under a file"])
 def test_report_refuses_paths_it_cannot_use_in_one_line(tmp_path, results, case):
     blocker = tmp_path / "a-file"
     blocker.write_text("kept")
     args = {"results is a file": ["--results", str(blocker)],
+            "results does not exist": ["--results", str(tmp_path / "no-such-results")],
             "out is a directory": ["--results", str(results), "--out", str(tmp_path)],
             "out under a file": ["--results", str(results), "--out", str(blocker / "REPORT.md")]}[case]
     before = _snapshot(tmp_path)
     res = runner.invoke(app, ["report", *args])
     assert res.exit_code == 2, res.output
-    assert len(res.stderr.strip().splitlines()) == 1 and ("not a directory" in res.stderr or "cannot write" in res.stderr
-                                                          or "is a directory" in res.stderr)
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert any(m in res.stderr for m in ("not a directory", "cannot write", "is a directory", "does not exist"))
     assert _snapshot(tmp_path) == before

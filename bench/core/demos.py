@@ -9,6 +9,8 @@ User-supplied demonstrations load through the same validator as our own.
 
 from __future__ import annotations
 
+import hashlib
+import stat
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +27,13 @@ from bench.core.seeding import BASELINE_SEED_BASE, DEMO_SEED_BASE, episode_seeds
 from bench.core.store import locked, write_npz
 
 ARRAYS = ("obs", "next_obs", "acts", "rewards", "terminated", "truncated")
+
+MAX_FILE_BYTES = 2**30
+"""The most a demonstrations file may hold, uncompressed (1 GiB: the paper budget's 1000 Walker2d episodes are about
+a third of it). Checked from the archive's headers before any array is read, so a zip bomb costs nothing."""
+MAX_MAGNITUDE = 1e15
+"""No env's state or action is this large; a finite value beyond it (obs scaled by 1e29) turns every network's
+output into NaN."""
 
 
 @dataclass(frozen=True)
@@ -128,11 +137,14 @@ def load(path: Path, spec: EnvSpec) -> Demonstrations:
         raise BenchError(f"{where}: demonstrations file not found")
     if path.is_dir():
         raise BenchError(f"{where}: is a directory, not a .npz file")
+    if not stat.S_ISREG(path.stat().st_mode):  # a FIFO or a device would block or never end
+        raise BenchError(f"{where}: not a regular file")
     with open(path, "rb") as fh:
         head = fh.read(6)
     if not head.startswith(b"PK"):  # np.load would read a .npy or text file as something else, not as a .npz
         kind = "a single .npy array" if head == b"\x93NUMPY" else "not a zip archive"
         raise BenchError(f"{where}: not a .npz file ({kind}); save named arrays with numpy.savez")
+    _check_sizes(path, where)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -145,19 +157,75 @@ def load(path: Path, spec: EnvSpec) -> Demonstrations:
     missing = [k for k in ARRAYS if k not in arrays]
     if missing:
         raise BenchError(f"{where}: missing array(s) {', '.join(missing)} (needs {', '.join(ARRAYS)})")
-    if "episode_lengths" in arrays:
-        lengths = arrays["episode_lengths"]
-    elif "episode_starts" in arrays:
-        lengths = _lengths_from_starts(arrays["episode_starts"], where)
-    else:
+    if "episode_lengths" not in arrays and "episode_starts" not in arrays:
         raise BenchError(f"{where}: needs episode_lengths or episode_starts")
+    lengths = arrays.get("episode_lengths")
+    if "episode_starts" in arrays:
+        from_starts = _lengths_from_starts(arrays["episode_starts"], where)
+        if lengths is not None and not np.array_equal(np.asarray(lengths), from_starts):
+            raise BenchError(f"{where}: episode_lengths and episode_starts both given and they disagree")
+        lengths = from_starts
+    for name in ("terminated", "truncated"):
+        arrays[name] = _flags(arrays[name], name, where)
     demos = Demonstrations(**{k: arrays[k] for k in ARRAYS}, episode_lengths=np.asarray(lengths))
     validate(demos, spec, where)
     return demos
 
 
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _check_sizes(path: Path, where: str) -> None:
+    """Each member's .npy header against the bytes the archive holds for it, and the total against
+    `MAX_FILE_BYTES`, before anything is decompressed: a header that claims 2.5e9 rows in a 5 kB file would
+    otherwise allocate 100 GiB."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = [m for m in archive.infolist() if m.filename.endswith(".npy")]
+            total = sum(m.file_size for m in members)
+            if total > MAX_FILE_BYTES:
+                raise BenchError(f"{where}: holds {total / 2**30:.1f} GiB uncompressed, more than the "
+                                 f"{MAX_FILE_BYTES / 2**30:.0f} GiB a demonstrations file may hold")
+            for m in members:
+                with archive.open(m) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                                   else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read_header(fh)
+                    claimed = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+                    if claimed > m.file_size:
+                        name = m.filename.removesuffix(".npy")
+                        raise BenchError(f"{where}: array '{name}' claims shape {shape} ({claimed:,} bytes) but "
+                                         f"holds {m.file_size:,}: truncated or corrupt")
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+        raise BenchError(f"{where}: not a readable .npz file, truncated or corrupt ({e})") from None
+
+
+def _flags(values: np.ndarray, name: str, where: str) -> np.ndarray:
+    """terminated/truncated as booleans: bool, or numbers that are all 0 or 1; one per transition."""
+    values = np.asarray(values)
+    if values.ndim != 1:
+        raise BenchError(f"{where}: array '{name}' has shape {values.shape}, needs one flag per transition (N,)")
+    if values.dtype != bool:
+        if not np.issubdtype(values.dtype, np.number) or not np.isin(values, (0, 1)).all():
+            raise BenchError(f"{where}: array '{name}' must be boolean (or 0/1)")
+        values = values.astype(bool)
+    return values
+
+
 def _lengths_from_starts(starts: np.ndarray, where: str) -> np.ndarray:
-    starts = np.asarray(starts).astype(bool).ravel()
+    starts = np.asarray(starts)
+    if starts.ndim != 1:
+        raise BenchError(f"{where}: episode_starts has shape {starts.shape}, needs one flag per transition (N,)")
+    if starts.dtype != bool and (not np.issubdtype(starts.dtype, np.number) or not np.isin(starts, (0, 1)).all()):
+        raise BenchError(f"{where}: episode_starts must be boolean (or 0/1)")
+    starts = starts.astype(bool)
     if len(starts) == 0 or not starts[0]:
         raise BenchError(f"{where}: episode_starts must be true at the first transition")
     idx = np.flatnonzero(starts)
@@ -174,6 +242,8 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
         arr = getattr(d, name)
         if arr.dtype == object:
             raise BenchError(f"{where}: array '{name}' has dtype object")
+        if arr.ndim == 0:
+            raise BenchError(f"{where}: array '{name}' is a single value, needs one row per transition")
         if len(arr) != n:
             raise BenchError(f"{where}: array '{name}' has {len(arr)} rows, obs has {n}")
     for name in ("obs", "next_obs"):
@@ -199,8 +269,16 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
         if not np.all(np.isfinite(arr)):
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0])
             raise BenchError(f"{where}: array '{name}' has NaN or inf values (first at transition {bad})")
+    if d.rewards.ndim != 1:
+        raise BenchError(f"{where}: rewards have shape {d.rewards.shape}, need one per transition (N,)")
     for name in ("obs", "next_obs"):
         _check_bounds(getattr(d, name), obs_space, f"{where}: {name}", spec)
+    for name in ("obs", "next_obs", "acts", "rewards"):  # finite, within unbounded spaces, and still absurd
+        arr = getattr(d, name)
+        if np.any(np.abs(arr) > MAX_MAGNITUDE):
+            bad = int(np.flatnonzero((np.abs(arr.reshape(n, -1)) > MAX_MAGNITUDE).any(axis=1))[0])
+            raise BenchError(f"{where}: array '{name}' has values beyond ±{MAX_MAGNITUDE:g} (first at transition "
+                             f"{bad}): no env's states or actions are that large")
     if isinstance(act_space, gym.spaces.Box) and (
         np.any(d.acts < act_space.low - 1e-6) or np.any(d.acts > act_space.high + 1e-6)
     ):

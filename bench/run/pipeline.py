@@ -87,6 +87,9 @@ class Inputs:
     expert_name: str
     demos: Demonstrations
     demos_source: str
+    demos_digest: str | None = None
+    """SHA-256 of a user-supplied demonstrations file's bytes (None for the harness's own, which are named by how
+    they were collected): in the run key, so a file overwritten with other data is another run, not a finished one."""
 
 
 def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
@@ -96,15 +99,16 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
     key = expert_key(spec, budget)
     expert = ensure_expert(key, results, _eval_episodes(spec, budget))  # trains under the expert's lock
+    digest = None
     if user_demos is not None:
-        demos, source = user_demos, str(demos_file)
+        demos, source, digest = user_demos, str(demos_file), demos_mod.file_digest(demos_file)
     else:
         path = _demonstrations_path(results, env_id, budget, key)
         demos = demos_mod.ensure(
             path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
         )
         source = str(path.relative_to(results))
-    return Inputs(spec, budget, expert, key.name, demos, source)
+    return Inputs(spec, budget, expert, key.name, demos, source, digest)
 
 
 def _collected_as(source: str, budget: Budget, env_id: str) -> str:
@@ -409,6 +413,7 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
         "eval_episodes": _eval_episodes(inputs.spec, budget),
         "expert": inputs.expert_name,
         "demos": inputs.demos_source,
+        **({"demos_sha256": inputs.demos_digest} if inputs.demos_digest else {}),  # user files only: old keys stay
         "demo_transitions": len(inputs.demos),
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
         **(_rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
