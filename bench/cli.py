@@ -86,13 +86,18 @@ def _writable(results: Path) -> Path:
     return results
 
 
+SEED_LIMIT = 2**31
+"""Seeds below this: numpy's and gymnasium's seeds must be below 2**32, and each run derives its streams from its
+seed plus offsets (`bench.core.seeding`)."""
+
+
 def _seeds(arg: str) -> list[int]:
     try:
         seeds = [int(s) for s in arg.split(",") if s.strip()]
     except ValueError:
         raise BenchError(f"--seeds expects comma-separated integers, got '{arg}'") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise BenchError(f"--seeds expects non-negative integers, got '{arg}'")
+    if not seeds or any(s < 0 or s >= SEED_LIMIT for s in seeds):
+        raise BenchError(f"--seeds expects integers from 0 to {SEED_LIMIT - 1:,}, got '{arg}'")
     if len(set(seeds)) != len(seeds):
         raise BenchError(f"--seeds lists a seed twice: '{arg}' (each seed is one run)")
     return seeds
@@ -112,6 +117,9 @@ def _setup(
     from bench.core.cpu import configure
     from bench.core.store import attempt
 
+    if threads < 0:
+        print(f"bench: error: --threads (BENCH_THREADS) must be ≥ 0 (0: all cores), got {threads}", file=sys.stderr)
+        raise typer.Exit(2)
     configure(threads)
     attempt()  # the commit and dirty flag of the code this process imported, read now
     logging.basicConfig(

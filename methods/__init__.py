@@ -72,4 +72,7 @@ def resolve_methods(arg: str) -> list[str]:
         raise BenchError("no method given: use --methods all or a comma-separated list (see `bench list`)")
     for name in names:
         get_method(name)
+    if len(set(names)) != len(names):
+        twice = sorted({x for x in names if names.count(x) > 1})
+        raise BenchError(f"--methods names {', '.join(twice)} twice (each method is one set of runs)")
     return names

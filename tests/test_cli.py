@@ -124,6 +124,11 @@ BAD = {
     "noise σ below 0": (["run", "--set", "methods.solo-irl.noise_std=-0.5"], "noise_std must be ≥ 0"),
     "rl-length of no run": (["rl-length", "no/such/run", "--timesteps", "1000"], "is not a finished run"),
     "rl-length steps": (["rl-length", "no/such/run", "--timesteps", "-5"], "positive step counts"),
+    "seed past numpy's": (["run", "--seeds", "4294967296"], "--seeds expects integers from 0 to"),
+    "a method twice": (["run", "--methods", "bc,bc"], "--methods names bc twice"),
+    "an env twice": (["run", "--envs", "Hopper-v5,Hopper-v5"], "--envs names Hopper-v5 twice"),
+    "threads below 0": (["--threads", "-4", "run"], "--threads (BENCH_THREADS) must be ≥ 0"),
+    "config a directory": (["run", "--config", "."], "is a directory: name a .toml file"),
 }
 
 

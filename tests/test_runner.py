@@ -159,3 +159,17 @@ def test_the_dirty_flag_counts_the_code_not_results(tmp_path):
     (tmp_path / "bench" / "code.py").write_text("x = 2\n")
     assert git_dirty(tmp_path / "bench") is True
     assert git_dirty(tmp_path.parent / "not-a-checkout-at-all") is None
+
+
+def test_a_score_that_is_not_a_number_never_reaches_a_record(tmp_path):
+    """Data scaled so far that BC's actions come out NaN once wrote `"mean": NaN` (not JSON); now no record."""
+    from fakes import record
+
+    from bench.core.errors import BenchError
+
+    bad = record("bc", mean=float("nan"))
+    with pytest.raises(BenchError, match="not all finite"):
+        bad.write(tmp_path)
+    assert not (tmp_path / "record.json").exists()
+    record("bc", mean=1.0).write(tmp_path)
+    assert (tmp_path / "record.json").exists()

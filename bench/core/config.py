@@ -114,6 +114,8 @@ def read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise BenchError(f"config file not found: {path}") from None
+    except IsADirectoryError:
+        raise BenchError(f"config file {path} is a directory: name a .toml file") from None
     except tomllib.TOMLDecodeError as e:
         raise BenchError(f"config file {path} does not parse as TOML: {e}") from None
 

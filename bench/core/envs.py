@@ -447,4 +447,7 @@ def resolve_envs(arg: str) -> list[str]:
         raise BenchError("no env given: use --envs all or a comma-separated list of gymnasium ids")
     for env_id in ids:
         get_spec(env_id)
+    if len(set(ids)) != len(ids):
+        twice = sorted({x for x in ids if ids.count(x) > 1})
+        raise BenchError(f"--envs names {', '.join(twice)} twice (each env is one set of runs)")
     return ids

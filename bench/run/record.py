@@ -11,8 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from bench.core.errors import BenchError
 from bench.core.store import RECORD, read_json, write_json
 from bench.stages.evaluate import EvalResult
 
@@ -228,6 +230,11 @@ class RunRecord(_Part):
         return cls.model_validate({**data, "dir": run_dir})
 
     def write(self, run_dir: Path) -> None:
+        """Refuses a score that is not a number (a policy whose actions went NaN): no such record is ever
+        written, so no table averages one in."""
+        if self.eval is not None and not np.isfinite([self.eval.mean, *self.eval.returns]).all():
+            raise BenchError(f"{run_dir}: the evaluation's returns are not all finite (NaN or inf: the policy's "
+                             "actions or the env's states left the numbers); no record written")
         write_json(run_dir / RECORD, self.to_json())
 
     def to_json(self) -> dict[str, Any]:
