@@ -71,7 +71,27 @@ def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: st
     overrides = deep_merge(overrides, parse_set(sets or []))
     if protocol is not None:
         overrides["protocol"] = protocol
-    return load_budget(name, overrides)
+    budget = load_budget(name, overrides)
+    _check_names(overrides, config or "--set")
+    return budget
+
+
+def _check_names(overrides: dict[str, Any], where: Any) -> None:
+    """The methods, envs and RL algorithms an override names exist, and each RL hyperparameter is one the
+    algorithm takes (a misspelt name would otherwise be ignored, or fail after hours of reward learning)."""
+    from bench.core.agents import check_hyperparams
+    from bench.core.envs import get_spec
+    from methods import get_method
+
+    tables = [overrides, *[t for t in (overrides.get("envs") or {}).values() if isinstance(t, dict)]]
+    for env_id in overrides.get("envs") or {}:
+        get_spec(env_id)
+    for table in tables:
+        for method in table.get("methods") or {}:
+            get_method(method)
+        for algo, hp in (table.get("rl_hyperparams") or {}).items():
+            if isinstance(hp, dict):
+                check_hyperparams(algo, hp, f"{where}: rl_hyperparams")
 
 
 def _writable(results: Path) -> Path:

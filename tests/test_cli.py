@@ -129,6 +129,15 @@ BAD = {
     "an env twice": (["run", "--envs", "Hopper-v5,Hopper-v5"], "--envs names Hopper-v5 twice"),
     "threads below 0": (["--threads", "-4", "run"], "--threads (BENCH_THREADS) must be ≥ 0"),
     "config a directory": (["run", "--config", "."], "is a directory: name a .toml file"),
+    "learning rate below 0": (["run", "--set", "methods.bc.lr=-1"], "field 'lr' must be > 0, got -1.0"),
+    "no epochs": (["run", "--set", "methods.bc.epochs=-3"], "field 'epochs' must be > 0"),
+    "empty batch": (["run", "--set", "methods.bc.batch_size=0"], "field 'batch_size' must be > 0"),
+    "a method nobody has": (["run", "--set", "methods.nosuch.lr=1"], "unknown method 'nosuch'"),
+    "an env nobody has": (["run", "--set", "envs.NoSuchEnv-v0.rl_timesteps=5"], "unknown env 'NoSuchEnv-v0'"),
+    "a PPO keyword PPO lacks": (["run", "--set", "rl_hyperparams.PPO.not_a_kwarg=3"],
+                                "PPO takes no parameter 'not_a_kwarg'"),
+    "a learning rate that is a word": (["run", "--set", "rl_hyperparams.PPO.learning_rate=abc"],
+                                       "PPO's 'learning_rate' must be a number"),
 }
 
 
@@ -333,3 +342,21 @@ def test_report_refuses_paths_it_cannot_use_in_one_line(tmp_path, results, case)
     assert len(res.stderr.strip().splitlines()) == 1
     assert any(m in res.stderr for m in ("not a directory", "cannot write", "is a directory", "does not exist"))
     assert _snapshot(tmp_path) == before
+
+
+def test_every_budgets_own_rl_hyperparameters_pass_the_check_overrides_get():
+    """The check refuses what SB3 would; it must not refuse what the project's own budgets and RL setups use."""
+    from bench.core.agents import check_hyperparams
+    from bench.core.config import budget_names, load_budget
+    from bench.core.envs import RL_SETUPS, SPECS
+
+    for name in budget_names():
+        budget = load_budget(name)
+        for env in SPECS:
+            for algo, hp in budget.for_env(env).rl_hyperparams.items():
+                check_hyperparams(algo, hp, name)
+    for env, spec in SPECS.items():
+        check_hyperparams(spec.rl.algo, spec.rl.hyperparams, env)
+        check_hyperparams(spec.expert.algo, spec.expert.hyperparams, env)
+    for setup in RL_SETUPS.values():
+        check_hyperparams(setup.algo, setup.hyperparams, "setup")

@@ -5,6 +5,8 @@ Used by expert training and, later, RL on learned rewards, so both train with th
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +21,36 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from bench.core.envs import AlgoSpec, EnvSpec
+from bench.core.errors import BenchError
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"PPO": PPO, "TD3": TD3, "SAC": SAC}
+
+
+HARNESS_KEYS = {"action_noise_std"}
+"""Hyperparameters the harness turns into constructor arguments itself (`resolve_hyperparams`)."""
+
+
+def check_hyperparams(algo: str, hyperparams: Mapping[str, Any], where: str) -> None:
+    """One line for an RL algorithm the harness has not, a keyword its constructor does not take, or a value of the
+    wrong kind for a numeric parameter — when the budget is built, not after reward learning has run."""
+    if algo not in ALGOS:
+        raise BenchError(f"{where}: unknown RL algorithm '{algo}' (choose from {', '.join(ALGOS)})")
+    params = inspect.signature(ALGOS[algo].__init__).parameters
+    for key, value in hyperparams.items():
+        if key in HARNESS_KEYS:
+            continue
+        if key not in params or key in ("self", "policy", "env"):
+            raise BenchError(f"{where}: {algo} takes no parameter '{key}'")
+        default = params[key].default
+        numeric = isinstance(default, int | float) and not isinstance(default, bool)
+        schedule = isinstance(value, str) and value.startswith("lin_")
+        if numeric and not schedule and (not isinstance(value, int | float) or isinstance(value, bool)):
+            raise BenchError(f"{where}: {algo}'s '{key}' must be a number (or lin_<x>), got {value!r}")
+        if schedule:
+            try:
+                float(value[4:])
+            except ValueError:
+                raise BenchError(f"{where}: {algo}'s '{key}': lin_<x> needs a number x, got {value!r}") from None
 
 
 def resolve_hyperparams(algo: AlgoSpec, action_space: gym.Space, timesteps: int) -> dict[str, Any]:

@@ -8,6 +8,7 @@ settings; a budget overrides them under `methods.<name>`.
 from __future__ import annotations
 
 import dataclasses
+import re
 import sys
 import types
 import typing
@@ -188,9 +189,27 @@ def build_config(cls: type[C], values: Mapping[str, Any], where: str) -> C:
     values = {k: None if k in placeholders and v == placeholders[k] else v for k, v in values.items()}
     kwargs = {k: _coerce(v, hints[k], f"{where}: field '{k}'") for k, v in values.items()}
     try:
-        return cls(**kwargs)
-    except ValueError as e:  # a config's own check of its values (__post_init__)
+        built = cls(**kwargs)
+    except ValueError as e:  # a config's own check of its values (__post_init__), whose message says more
         raise BenchError(f"{where}: {e}") from None
+    for k, v in kwargs.items():
+        _check_range(k, v, where)
+    return built
+
+
+POSITIVE_FIELD = re.compile(r"(^|_)(lr|learning_rate|epochs?|batch_size|hidden|width|latent|dim|steps|timesteps|"
+                            r"n_envs|n_epochs|capacity|updates|rounds|every|episodes)(_|$)")
+"""Config fields that are sizes, counts or learning rates, by name: each must be > 0 (a learning rate of −1 or a
+batch of 0 is a config error, said before any work, not a traceback from torch or a run of 0 epochs)."""
+
+
+def _check_range(name: str, value: Any, where: str) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return
+    if POSITIVE_FIELD.search(name) and not value > 0:
+        raise BenchError(f"{where}: field '{name}' must be > 0, got {value!r}")
+    if name == "gamma" and not 0 < value <= 1:
+        raise BenchError(f"{where}: field 'gamma' must be in (0, 1], got {value!r}")
 
 
 def _coerce(value: Any, hint: Any, where: str) -> Any:
