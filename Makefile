@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 BUDGET ?= quick
 SEEDS  ?= 0
 PROTOCOL ?= paper
-export BENCH_THREADS ?= 0
+export BENCH_THREADS ?= 1
 
 .PHONY: setup bench test test-fast mutants keep-mutants ablations smoke report lint clean
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import errno
 import functools
 import logging
 import os
@@ -59,6 +60,13 @@ def guarded(fn: F) -> F:
             return fn(*args, **kwargs)
         except BenchError as e:
             print(f"bench: error: {e}", file=sys.stderr)
+            raise typer.Exit(2) from None
+        except OSError as e:
+            if e.errno not in (errno.ENOSPC, errno.EDQUOT):
+                raise
+            # files are written whole or not at all (store.atomic_write): what finished before is intact
+            print(f"bench: error: no space left to write {e.filename or 'the results'}; nothing half-written "
+                  "was kept: free space and rerun (finished work is not redone)", file=sys.stderr)
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
@@ -131,8 +139,9 @@ if quiet():
 def _setup(
     verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
     threads: Annotated[
-        int, typer.Option(envvar="BENCH_THREADS", help="Torch CPU threads (0: all cores). Use 1 beside other jobs.")
-    ] = 0,
+        int, typer.Option(envvar="BENCH_THREADS", help="Torch CPU threads per job (default 1, which cannot "
+                          "oversubscribe a machine shared with other jobs; 0: all cores, for one job alone).")
+    ] = 1,
 ) -> None:
     from bench.core.cpu import configure
     from bench.core.store import attempt

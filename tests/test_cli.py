@@ -360,3 +360,19 @@ def test_every_budgets_own_rl_hyperparameters_pass_the_check_overrides_get():
         check_hyperparams(spec.expert.algo, spec.expert.hyperparams, env)
     for setup in RL_SETUPS.values():
         check_hyperparams(setup.algo, setup.hyperparams, "setup")
+
+
+def test_a_full_disk_is_one_line_and_exit_2(tmp_path, results, monkeypatch):
+    import errno as errno_
+
+    from bench.run import runner as runner_mod
+
+    def full(*args, **kwargs):
+        raise OSError(errno_.ENOSPC, "No space left on device", str(results / "runs" / "x" / "record.json"))
+
+    monkeypatch.setattr(runner_mod, "run_grid", full)
+    before = _snapshot(results)
+    res = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                              "--results", str(results)])
+    assert res.exit_code == 2 and "no space left to write" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert _snapshot(results) == before

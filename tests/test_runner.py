@@ -173,3 +173,33 @@ def test_a_score_that_is_not_a_number_never_reaches_a_record(tmp_path):
     assert not (tmp_path / "record.json").exists()
     record("bc", mean=1.0).write(tmp_path)
     assert (tmp_path / "record.json").exists()
+
+
+def test_a_record_that_does_not_read_is_one_line_and_is_kept(tmp_path):
+    """A truncated record.json (half of it) was a JSONDecodeError traceback; it may be a finished run's only copy,
+    so it is named and left in place, never overwritten."""
+    from bench.core.errors import BenchError
+    from bench.run.pipeline import _once
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "record.json").write_text('{"method": "bc", "env": "Cart')
+    with pytest.raises(BenchError, match="record.json is not a readable run record"):
+        _once(out, lambda: pytest.fail("a broken record must not start the run again"))
+    assert (out / "record.json").read_text() == '{"method": "bc", "env": "Cart'
+
+
+def test_the_env_s_own_data_is_never_rejected_for_leaving_its_declared_bounds(cartpole_demos):
+    """LunarLander-v3's own rollout leaves its declared ±2.5 and was rejected; the bounds check is for user files."""
+    import dataclasses
+
+    from bench.core.demos import validate
+    from bench.core.envs import get_spec
+    from bench.core.errors import BenchError
+
+    obs = cartpole_demos.obs.copy()
+    obs[0, 2] = 0.5  # θ past CartPole's declared ±0.418
+    outside = dataclasses.replace(cartpole_demos, obs=obs)
+    validate(outside, get_spec("CartPole-v1"), "rollout", user_supplied=False)
+    with pytest.raises(BenchError, match="outside CartPole-v1's observation bounds"):
+        validate(outside, get_spec("CartPole-v1"), "a user's file")

@@ -116,7 +116,7 @@ def from_episodes(episodes: list) -> Demonstrations:
 
 def collect(policy: Policy, spec: EnvSpec, n_episodes: int, seeds: list[int]) -> Demonstrations:
     demos = from_episodes(rollout(policy, spec, seeds[:n_episodes], record=True))
-    validate(demos, spec, where=f"{spec.env_id} rollout")
+    validate(demos, spec, where=f"{spec.env_id} rollout", user_supplied=False)
     return demos
 
 
@@ -130,8 +130,10 @@ def collect_baseline(spec: EnvSpec, n_episodes: int, seed: int) -> Demonstration
     return collect(policy, spec, n_episodes, episode_seeds(BASELINE_SEED_BASE, seed, n_episodes))
 
 
-def load(path: Path, spec: EnvSpec) -> Demonstrations:
-    """Load and validate a demonstrations file; any defect is a one-line BenchError naming the file."""
+def load(path: Path, spec: EnvSpec, user_supplied: bool = True) -> Demonstrations:
+    """Load and validate a demonstrations file; any defect is a one-line BenchError naming the file.
+    `user_supplied=False` for the harness's own files (collected from the env): `validate`'s bounds check is
+    skipped for them."""
     where = str(path)
     if not path.exists():
         raise BenchError(f"{where}: demonstrations file not found")
@@ -168,7 +170,7 @@ def load(path: Path, spec: EnvSpec) -> Demonstrations:
     for name in ("terminated", "truncated"):
         arrays[name] = _flags(arrays[name], name, where)
     demos = Demonstrations(**{k: arrays[k] for k in ARRAYS}, episode_lengths=np.asarray(lengths))
-    validate(demos, spec, where)
+    validate(demos, spec, where, user_supplied)
     return demos
 
 
@@ -232,8 +234,10 @@ def _lengths_from_starts(starts: np.ndarray, where: str) -> np.ndarray:
     return np.diff(np.append(idx, len(starts)))
 
 
-def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
-    """Shapes against the env's spaces, finite values, episode bookkeeping, consecutive obs chaining."""
+def validate(d: Demonstrations, spec: EnvSpec, where: str, user_supplied: bool = True) -> None:
+    """Shapes against the env's spaces, finite values, episode bookkeeping, consecutive obs chaining; for a
+    user's file also the observation bounds. Data the env produced is never rejected for leaving the bounds its
+    observation space declares: gymnasium envs may (LunarLander-v3's x reaches 2.51 of its declared ±2.5)."""
     obs_space, act_space = spec.spaces
     n = len(d.obs)
     if n == 0:
@@ -271,7 +275,7 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str) -> None:
             raise BenchError(f"{where}: array '{name}' has NaN or inf values (first at transition {bad})")
     if d.rewards.ndim != 1:
         raise BenchError(f"{where}: rewards have shape {d.rewards.shape}, need one per transition (N,)")
-    for name in ("obs", "next_obs"):
+    for name in ("obs", "next_obs") if user_supplied else ():
         _check_bounds(getattr(d, name), obs_space, f"{where}: {name}", spec)
     for name in ("obs", "next_obs", "acts", "rewards"):  # finite, within unbounded spaces, and still absurd
         arr = getattr(d, name)
@@ -341,10 +345,10 @@ def demo_path(results: Path, env_id: str, source: str, n_episodes: int, seed: in
 def ensure(path: Path, spec: EnvSpec, make: Any) -> Demonstrations:
     """Load the cached file, or make and save it (demonstrations are shared by every method and run seed)."""
     if path.exists():
-        return load(path, spec)
+        return load(path, spec, user_supplied=False)
     with locked(path.with_name(path.name + ".lock")):  # a concurrent runner makes it once, the other loads it
         if path.exists():
-            return load(path, spec)
+            return load(path, spec, user_supplied=False)
         demos = make()
         demos.save(path)
         return demos

@@ -215,6 +215,8 @@ def _start_attempt(out: Path, protocol: str) -> list[dict]:
     write_json(path, attempts)
     if attempts[-1]["git_dirty"]:
         log.warning("%s: the code has uncommitted changes; the record will say so (git_dirty)", out)
+    if len(attempts) > 1:  # a killed run continues from its checkpoints: say so, and since when
+        log.warning("%s: resuming (attempt %d; the first started %s)", out, len(attempts), attempts[0]["started_at"])
     return attempts
 
 
@@ -240,7 +242,16 @@ def _record(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], **parts) 
 
 
 def _finished(out: Path) -> RunRecord | None:
-    return RunRecord.load(out) if (out / RECORD).exists() else None
+    """The run's record, None if it has none; a record that does not read (truncated, edited) is one line, and
+    stays where it is: it may be the only copy of a finished run, so it is never overwritten by a rerun."""
+    if not (out / RECORD).exists():
+        return None
+    try:
+        return RunRecord.load(out)
+    except ValueError as e:
+        reason = str(e).strip().splitlines()[0]
+        raise BenchError(f"{out / RECORD} is not a readable run record ({reason}); restore it from git, or move it "
+                         "away to run the job again") from None
 
 
 def _once(out: Path, work: Callable[[], RunRecord]) -> RunRecord:
@@ -279,7 +290,7 @@ def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
     path = _demonstrations_path(results, env_id, budget, key)
     if not (key.dir(results) / "model.zip").exists() or not path.exists():
         return None
-    return Inputs(spec, budget, load_expert(key, results), key.name, demos_mod.load(path, spec),
+    return Inputs(spec, budget, load_expert(key, results), key.name, demos_mod.load(path, spec, user_supplied=False),
                   str(path.relative_to(results)))
 
 

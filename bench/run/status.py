@@ -86,7 +86,7 @@ def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:
     if missing := [p for p in paths if not p.exists()]:
         return (f"no {missing[0].relative_to(results)} yet: `bench demos {env_id} --budget {budget} "
                 f"--protocol {protocol}` collects it")
-    held_out, random = (torch.as_tensor(demos.load(p, spec).obs, dtype=torch.float32) for p in paths)
+    held_out, random = (torch.as_tensor(demos.load(p, spec, user_supplied=False).obs, dtype=torch.float32) for p in paths)
     nets = Checkpoint.networks(u.file)
     return {name: auc(np.asarray(nets[name](held_out)), np.asarray(nets[name](random)))
             for name in ("f", "r") if name in nets}

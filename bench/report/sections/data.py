@@ -53,7 +53,7 @@ def data_table(runs: list[tuple[str, str, str]], results: Path) -> list[str]:
 
 def _describe(path: Path, env: str, protocol: str) -> str:
     try:
-        d = demos_mod.load(path, get_spec(env).under(protocol))
+        d = demos_mod.load(path, get_spec(env).under(protocol), user_supplied=False)
     except BenchError as e:
         return f"unreadable: {e} | | | |"
     info = demos_mod.summary(d)

@@ -72,8 +72,8 @@ def figures_section(recs: list[RunRecord], part: Part, results: Path, figures: P
         base_src = next((r.baseline_source for r in irl if r.baseline_source), None)
         if irl and base_src and (results / base_src).exists():
             i, j = spec.map_dims
-            expert = load_demos(results / irl[0].demos.source, spec).obs[:, [i, j]]
-            base = load_demos(results / base_src, spec).obs[:, [i, j]]
+            expert = load_demos(results / irl[0].demos.source, spec, user_supplied=False).obs[:, [i, j]]
+            base = load_demos(results / base_src, spec, user_supplied=False).obs[:, [i, j]]
             p = plots.state_distribution(expert, base, spec.map_labels, f"{where}: expert vs baseline states",
                                          figures / f"states-{budget}-{env}.png")
             out.append(img(p, figures, f"Fig 3: expert and baseline states, {where}"))
