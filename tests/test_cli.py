@@ -130,7 +130,7 @@ BAD = {
     "threads below 0": (["--threads", "-4", "run"], "--threads (BENCH_THREADS) must be ≥ 0"),
     "config a directory": (["run", "--config", "."], "is a directory: name a .toml file"),
     "learning rate below 0": (["run", "--set", "methods.bc.lr=-1"], "field 'lr' must be > 0, got -1.0"),
-    "no epochs": (["run", "--set", "methods.bc.epochs=-3"], "field 'epochs' must be > 0"),
+    "epochs below 0": (["run", "--set", "methods.bc.epochs=-3"], "field 'epochs' must be ≥ 0"),
     "empty batch": (["run", "--set", "methods.bc.batch_size=0"], "field 'batch_size' must be > 0"),
     "a method nobody has": (["run", "--set", "methods.nosuch.lr=1"], "unknown method 'nosuch'"),
     "an env nobody has": (["run", "--set", "envs.NoSuchEnv-v0.rl_timesteps=5"], "unknown env 'NoSuchEnv-v0'"),

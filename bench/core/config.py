@@ -197,10 +197,12 @@ def build_config(cls: type[C], values: Mapping[str, Any], where: str) -> C:
     return built
 
 
-POSITIVE_FIELD = re.compile(r"(^|_)(lr|learning_rate|epochs?|batch_size|hidden|width|latent|dim|steps|timesteps|"
-                            r"n_envs|n_epochs|capacity|updates|rounds|every|episodes)(_|$)")
-"""Config fields that are sizes, counts or learning rates, by name: each must be > 0 (a learning rate of −1 or a
-batch of 0 is a config error, said before any work, not a traceback from torch or a run of 0 epochs)."""
+POSITIVE_FIELD = re.compile(r"(^|_)(lr|learning_rate|batch_size|hidden|width|latent|dim|n_envs|capacity)(_|$)")
+"""Config fields that are sizes or learning rates, by name: each must be > 0 (a learning rate of −1 or a batch of
+0 is a config error, said before any work, not a traceback from torch)."""
+COUNT_FIELD = re.compile(r"(^|_)(epochs?|steps|timesteps|n_epochs|updates|rounds|every|episodes)(_|$)")
+"""Config fields that count, by name: each must be ≥ 0 (0 can mean "none": `epochs_stage2 = 0` is a stage-1-only
+ablation, `checkpoint_rounds = 0` no checkpoints)."""
 
 
 def _check_range(name: str, value: Any, where: str) -> None:
@@ -208,6 +210,8 @@ def _check_range(name: str, value: Any, where: str) -> None:
         return
     if POSITIVE_FIELD.search(name) and not value > 0:
         raise BenchError(f"{where}: field '{name}' must be > 0, got {value!r}")
+    if COUNT_FIELD.search(name) and not value >= 0:
+        raise BenchError(f"{where}: field '{name}' must be ≥ 0, got {value!r}")
     if name == "gamma" and not 0 < value <= 1:
         raise BenchError(f"{where}: field 'gamma' must be in (0, 1], got {value!r}")
 

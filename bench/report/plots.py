@@ -53,9 +53,10 @@ def drawn_once(draw):
     report's time). Delete a figure to have it drawn again."""
     @functools.wraps(draw)
     def wrapper(*args, **kwargs):
-        path = Path(kwargs.get("path", args[-1]))
-        key = hashlib.sha256(pickle.dumps((draw.__name__, args, sorted(kwargs.items())), protocol=4)
-                             + _code_hash()).hexdigest()
+        path = Path(kwargs["path"] if "path" in kwargs else args[-1])
+        what = (args if "path" in kwargs else args[:-1], sorted((k, v) for k, v in kwargs.items() if k != "path"))
+        # where the figure goes is not what it shows: the same inputs give the same bytes in any directory
+        key = hashlib.sha256(pickle.dumps((draw.__name__, *what), protocol=4) + _code_hash()).hexdigest()
         if path.exists() and _drawn_from(path) == key:
             return path
         token = _inputs.set(key)
