@@ -96,6 +96,9 @@ def _bad_demos(tmp_path, cartpole_demos, kind):
                     np.lib.format.write_array(buf, np.asarray(v))
                 archive.writestr(f"{k}.npy", buf.getvalue())
         return path
+    elif kind == "one-state":
+        arrays["obs"] = np.zeros_like(arrays["obs"]) + 0.01
+        arrays["next_obs"] = arrays["obs"].copy()
     elif kind == "fifo":
         os.mkfifo(path)
         return path
@@ -183,6 +186,7 @@ def test_results_directory_that_cannot_be_created(tmp_path):
     ("starts-disagree", "episode_lengths and episode_starts both given and they disagree"),
     ("half-starts", "episode_starts must be boolean"), ("scaled", "array 'obs' has values beyond ±1e+15"),
     ("huge-header", "array 'obs' claims shape (2500000000, 4)"), ("fifo", "not a regular file"),
+    ("one-state", "every state is the same"),
 ])
 def test_malformed_demonstrations(tmp_path, results, cartpole_demos, kind, message):
     path = _bad_demos(tmp_path, cartpole_demos, kind)

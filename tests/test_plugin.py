@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 from fakes import unwrapped
@@ -74,3 +75,51 @@ def test_an_entry_point_method_gets_every_section_a_builtin_of_its_kind_gets(plu
     assert {args[1].split(",")[0] for args in drawn["training_dynamics"]} == {"solo-irl", "plug-solo"}  # Figs 6-7
     assert "plug-solo reads Eq. 23 its own way." in text  # its ambiguities, in the deviations section
     assert text.index("| solo-irl |") < text.index("| plug-solo |")  # its declared order
+
+
+UNSAVED = textwrap.dedent('''
+    import numpy as np
+
+    from methods.base import Learned, ReportInfo
+    from methods.constant import Constant
+
+
+    class Halves:
+        """A reward held in a closure-free object with no save(): nothing the harness can keep."""
+
+        def reward(self, obs, acts, next_obs):
+            return np.full(len(obs), 0.5)
+
+
+    class PlugUnsaved(Constant):
+        name = "plug-unsaved"
+        config_from = "constant"
+        description = "a third-party method whose reward does not save"
+        report = ReportInfo("reward", order=30)
+
+        def fit(self, task, cfg, log, work_dir=None):
+            return Learned(reward=Halves())
+''')
+
+
+def test_rl_length_reruns_a_third_party_reward_that_saves_and_refuses_one_that_does_not(plugin, tmp_path):
+    from bench.core.errors import BenchError
+    from bench.run.pipeline import run_on_saved_reward
+
+    site = next(p for p in sys.path if p.endswith("site"))
+    (Path(site) / "plugunsaved").mkdir()
+    (Path(site) / "plugunsaved" / "__init__.py").write_text(UNSAVED)
+    dist = Path(site) / "plugunsaved-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugunsaved\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[bench.methods]\nplug-unsaved = plugunsaved:PlugUnsaved\n")
+    results = tmp_path / "results"
+    records = {r.method: r for r in run_grid(["plug-solo", "plug-unsaved"], ["CartPole-v1"], [0],
+                                             load_budget("smoke"), results)}
+    again = run_on_saved_reward(records["plug-solo"].dir, 300, results)
+    assert again.stages == "rl" and again.reward_from and again.cost.rl.env_steps >= 300
+    with pytest.raises(BenchError, match="is not on this machine"):
+        run_on_saved_reward(records["plug-unsaved"].dir, 300, results)
+    with pytest.raises(BenchError, match="'plug-unsaved' learns a reward that is not saved"):
+        run_on_saved_reward(records["plug-unsaved"].dir, 300, results, relearn=True)
+    sys.modules.pop("plugunsaved", None)

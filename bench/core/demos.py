@@ -273,6 +273,9 @@ def validate(d: Demonstrations, spec: EnvSpec, where: str, user_supplied: bool =
         if not np.all(np.isfinite(arr)):
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0])
             raise BenchError(f"{where}: array '{name}' has NaN or inf values (first at transition {bad})")
+    if n > 1 and not np.ptp(d.obs.reshape(n, -1), axis=0).any():
+        raise BenchError(f"{where}: every state is the same (obs has no variance in any dimension): nothing tells "
+                         "one state from another, and methods that standardise states divide by zero")
     if d.rewards.ndim != 1:
         raise BenchError(f"{where}: rewards have shape {d.rewards.shape}, need one per transition (N,)")
     for name in ("obs", "next_obs") if user_supplied else ():

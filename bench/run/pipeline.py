@@ -626,10 +626,18 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
                      and machines != [cpu_name()] else "another commit or machine?")
             raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
                              f"not the same reward ({where}); nothing kept")
+    if not (scratch / REWARD_FILE).exists():
+        shutil.rmtree(source.dir / "work", ignore_errors=True)
+        raise BenchError(_never_saved(source))
     (scratch / REWARD_FILE).replace(source.dir / REWARD_FILE)
     if (scratch / KEPT_REWARD_FILE).exists() and not (source.dir / KEPT_REWARD_FILE).exists():
         (scratch / KEPT_REWARD_FILE).replace(source.dir / KEPT_REWARD_FILE)  # a paper run's, made before it was kept
     shutil.rmtree(source.dir / "work", ignore_errors=True)
+
+
+def _never_saved(source: RunRecord) -> str:
+    return (f"{source.dir.name}: '{source.method}' learns a reward that is not saved (not a "
+            "methods.base.SavableReward), so there is none to train RL on again")
 
 
 def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_stage: StageHook = _no_stage,
@@ -641,8 +649,9 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
     source = RunRecord.load(source_dir)
     reward_file = source_dir / REWARD_FILE
     if not reward_file.exists() and not relearn:
-        raise BenchError(f"{reward_file} is not on this machine (git-ignored): `bench rl-length {source_dir} "
-                         f"--relearn …` learns it again (checked against the record's AUCs) before RL")
+        raise BenchError(f"{reward_file} is not on this machine (git-ignored, or never saved where the method's "
+                         f"reward is not a SavableReward): `bench rl-length {source_dir} --relearn …` learns it "
+                         "again (checked against the record's AUCs) before RL, or says it saves none")
     inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
     if not reward_file.exists():
         relearn_reward(source, inputs, results, on_stage)
