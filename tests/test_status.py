@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +74,12 @@ def test_status_shows_killed_reward_learning_and_rl(tmp_path, monkeypatch):
     out = CliRunner().invoke(app, ["status", "--results", str(results)])
     assert out.exit_code == 0, out.output
     assert "stage2" in out.output and "(83%)" in out.output and "unreadable" in out.output
+
+    # the learner's run moves on to RL: its last reward-learning checkpoint stays, but RL is the stage running
+    shutil.copytree(rl_run / "work" / "rl", run / "work" / "rl")
+    rows = {u.where: u for u in unfinished(results)}
+    assert rows[str(run.relative_to(results))].kind == "RL"
+    assert [u.kind for u in unfinished(results) if u.where == str(run.relative_to(results))] == ["RL"]
 
 
 def test_status_of_an_empty_results_dir(tmp_path):

@@ -61,7 +61,8 @@ def unfinished(results: Path) -> list[Unfinished]:
         rows.append(_read("expert", f.parent.parent, results, f,
                           lambda p: ("training", *resumable.progress(p.parent))))
     for f in sorted(results.glob("runs/*/*/*/*/work/*.pt")):
-        if not (f.parent.parent / "record.json").exists():
+        # once RL has begun, reward learning is over: its last checkpoint stays, but the RL row is the stage running
+        if not (f.parent.parent / "record.json").exists() and not (f.parent / "rl" / "progress.json").exists():
             rows.append(_read("reward learning", f.parent.parent, results, f, Checkpoint.progress))
     for f in sorted(results.glob(f"runs/*/*/*/*/work/*/{CHECKPOINT}")):
         if not (f.parent.parent.parent / "record.json").exists():
