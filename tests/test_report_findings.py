@@ -248,3 +248,10 @@ def test_the_weight_decay_table_counts_a_seed_once_too(tmp_path):
     runs = [run(0, "grid", 1.0), run(1, "grid", 1.0), run(0, "reward", 3.0)]
     row = next(line for line in weight_decay_table(runs) if line.startswith("| logreg-irl | faithful"))
     assert "| 0, 1 |" in row and "9.00 → 2.00" in row  # seed 0's reward-only run (3.0) and seed 1's grid run (1.0)
+
+
+def test_the_report_counts_the_runs_that_keep_their_learned_reward(tmp_path):
+    _grid(tmp_path, {"solo-irl": [10.0, 20.0], "bc": [50.0, 60.0]})
+    (tmp_path / "runs" / "solo-irl" / "CartPole-v1" / "quick" / "seed1-paper" / "reward-fp16.pt").write_bytes(b"x")
+    text = build(tmp_path, tmp_path / "figures")[0].split("## Learned rewards kept")[1]
+    assert "| `quick` | `paper` | 2 | 1 | 1 |" in text  # bc learns no reward: not counted
