@@ -1,0 +1,88 @@
+"""EPIC and ladder agreement (bench/stages/epic.py) against closed forms on a tabular MDP, and the invariances
+that make EPIC the right distance for rewards defined up to shaping and scale."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.stages.epic import canonical, coverage, epic_distance, ladder_agreement
+
+S, A, GAMMA = 5, 3, 0.9
+
+
+def _table_reward(table: np.ndarray):
+    """A tabular R(s, a, s′); obs holds the state's index in column 0."""
+    def reward(obs, acts, next_obs):
+        return table[obs[:, 0].astype(int), np.asarray(acts).astype(int).ravel(), next_obs[:, 0].astype(int)]
+    return reward
+
+
+def _every_triple():
+    """Every (s, a, s′) once: as transitions, and as a coverage sample whose S, A, S′ are uniform and independent
+    (each (a, s′) pair equally often), so the sampled expectations are the exact ones."""
+    s, a, s2 = np.meshgrid(np.arange(S), np.arange(A), np.arange(S), indexing="ij")
+    return s.reshape(-1, 1).astype(float), a.ravel(), s2.reshape(-1, 1).astype(float)
+
+
+def _closed_form(table: np.ndarray) -> np.ndarray:
+    """C(R)[s, a, s′] = R[s, a, s′] + γ E_{A,S′} R[s′, A, S′] − E_{A,S′} R[s, A, S′] − γ E R[S, A, S′] under
+    uniform, independent D_S and D_A."""
+    from_state = table.mean(axis=(1, 2))
+    return table + GAMMA * from_state[None, None, :] - from_state[:, None, None] - GAMMA * table.mean()
+
+
+def test_canonical_equals_the_closed_form_on_a_tabular_mdp():
+    table = np.random.default_rng(0).normal(size=(S, A, S))
+    triples = _every_triple()
+    got = canonical(_table_reward(table), *triples, triples, GAMMA)
+    assert got == pytest.approx(_closed_form(table).ravel(), abs=1e-12)
+
+
+@pytest.mark.parametrize("broken", ["no γ on the next state's term", "no constant", "current state's term dropped"])
+def test_each_term_of_the_canonical_form_matters(broken):
+    """Each term made wrong in turn no longer equals the closed form (so the test above can fail)."""
+    table = np.random.default_rng(0).normal(size=(S, A, S))
+    from_state = table.mean(axis=(1, 2))
+    wrong = {"no γ on the next state's term": table + from_state[None, None, :] - from_state[:, None, None]
+             - GAMMA * table.mean(),
+             "no constant": table + GAMMA * from_state[None, None, :] - from_state[:, None, None],
+             "current state's term dropped": table + GAMMA * from_state[None, None, :] - GAMMA * table.mean()}[broken]
+    triples = _every_triple()
+    got = canonical(_table_reward(table), *triples, triples, GAMMA)
+    assert np.abs(got - wrong.ravel()).max() > 1e-3
+
+
+def test_epic_of_a_reward_and_its_shaped_rescaled_copy_is_zero_and_of_its_negation_is_one():
+    rng = np.random.default_rng(1)
+    table = rng.normal(size=(S, A, S))
+    potential = rng.normal(size=S) * 5
+    shaped = 3.0 * (table + GAMMA * potential[None, None, :] - potential[:, None, None]) + 7.0
+    triples = _every_triple()
+    assert epic_distance(_table_reward(table), _table_reward(shaped), *triples, triples, GAMMA) == pytest.approx(
+        0.0, abs=1e-6)
+    assert epic_distance(_table_reward(table), _table_reward(-table), *triples, triples, GAMMA) == pytest.approx(
+        1.0, abs=1e-6)
+    other = rng.normal(size=(S, A, S))
+    assert 0.3 < epic_distance(_table_reward(table), _table_reward(other), *triples, triples, GAMMA) < 0.9
+    # canonicalised with another γ than the shaping's, shaping is not removed: the distance is no longer 0
+    assert epic_distance(_table_reward(table), _table_reward(shaped), *triples, triples, GAMMA / 2) > 0.05
+    # and the Pearson ρ of the raw rewards, without canonicalising, is fooled by the shaping
+    raw = np.corrcoef(table.ravel(), shaped.ravel())[0, 1]
+    assert np.sqrt((1 - raw) / 2) > 0.1
+
+
+def test_coverage_draws_s_a_and_s_prime_independently():
+    states = np.arange(1000, dtype=float).reshape(-1, 1)
+    actions = np.arange(1000)
+    s, a, s2 = coverage(states, actions, seed=0)
+    assert sorted(s[:, 0]) == sorted(s2[:, 0]) == list(range(1000))  # the same states, in other orders
+    assert abs(np.corrcoef(s[:, 0], s2[:, 0])[0, 1]) < 0.1 and abs(np.corrcoef(s[:, 0], a)[0, 1]) < 0.1
+
+
+def test_ladder_agreement_is_one_for_the_same_order_and_minus_one_for_the_reverse():
+    true = np.array([10.0, 50.0, 120.0, 300.0, 480.0, 500.0])
+    assert ladder_agreement(true, true * 0.01 + 3) == pytest.approx(1.0)
+    assert ladder_agreement(true, -true) == pytest.approx(-1.0)
+    assert ladder_agreement(true, np.ones(6)) is None
+    assert 0 < ladder_agreement(true, np.array([1.0, 2.0, 4.0, 3.0, 5.0, 6.0])) < 1
