@@ -132,7 +132,7 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
     for col, (method, grid) in enumerate(maps.items()):
         ax = axes[0, col]
         mesh = ax.pcolormesh(grid["x"], grid["y"], grid["reward"], shading="auto", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label="learned reward (this panel's scale)")
+        _reward_colorbar(fig, mesh, ax)
         _value_range(ax, grid["reward"])
         ax.set(xlabel=labels[0], ylabel=labels[1], title=f"{method}: learned reward")
         if not policy_row:
@@ -143,7 +143,7 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
             continue
         mesh = ax.pcolormesh(grid["policy_x"], grid["policy_y"], grid["policy_reward"], shading="auto",
                              cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label="learned reward (this panel's scale)")
+        _reward_colorbar(fig, mesh, ax)
         _value_range(ax, grid["policy_reward"])
         ax.scatter(grid["policy_states"][:, 0], grid["policy_states"][:, 1], s=2, c="white", alpha=0.5,
                    label="trained policy's states")
@@ -153,6 +153,14 @@ def reward_maps(maps: dict[str, dict], labels: tuple[str, str], title: str, path
         ax.legend(loc="upper right", fontsize=7, markerscale=4)
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def _reward_colorbar(fig, mesh, ax) -> None:
+    """A colourbar with plain tick labels: matplotlib's offset notation ("1e-7 − 3.477e-3") sits over the panel's
+    title when a reward is nearly constant; the printed range says how narrow it is instead."""
+    from matplotlib.ticker import FormatStrFormatter
+
+    fig.colorbar(mesh, ax=ax, label="learned reward (this panel's scale)", format=FormatStrFormatter("%.4g"))
 
 
 def _value_range(ax, values: np.ndarray) -> None:
