@@ -203,3 +203,16 @@ def test_the_env_s_own_data_is_never_rejected_for_leaving_its_declared_bounds(ca
     validate(outside, get_spec("CartPole-v1"), "rollout", user_supplied=False)
     with pytest.raises(BenchError, match="outside CartPole-v1's observation bounds"):
         validate(outside, get_spec("CartPole-v1"), "a user's file")
+
+
+def test_a_resumed_run_says_it_resumes(tmp_path, caplog):
+    """A killed run that resumed said nothing about it; its second attempt now names itself and the first."""
+    import logging
+
+    from bench.run.pipeline import _start_attempt
+
+    with caplog.at_level(logging.WARNING, logger="bench.run.pipeline"):
+        _start_attempt(tmp_path, "paper")
+        assert "resuming" not in caplog.text
+        attempts = _start_attempt(tmp_path, "paper")
+    assert len(attempts) == 2 and f"resuming (attempt 2; the first started {attempts[0]['started_at']})" in caplog.text
