@@ -31,8 +31,11 @@ HOW_TO_READ = ("Normalised scores", "Each run's (mean return − random) / (expe
                "one demonstration set per env); with one seed there is nothing to resample and they print –. "
                "\"Does this protocol rank rewards?\": Spearman's ρ between a learned reward's ROC-AUC (held-out "
                "expert vs random states) and its run's normalised score, over the runs of the reward-learning "
-               f"methods (controls left out), pooled and within each env, each with a seed-resampled interval; "
-               f"{RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
+               f"methods (controls left out), pooled and within each env, each with a seed-resampled interval (all "
+               "runs of a resampled seed together: they share its RNG stream, so runs are not independent, seeds "
+               "are). Three seeds allow only 10 distinct resamples up to order, so these intervals are coarse, and "
+               "where seeds hold unequal numbers of runs (seed 0 on every env, seeds 1–2 on one) a point estimate "
+               f"can sit at an interval's edge; {RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
                "rliable's 95% bands")
 
 
