@@ -255,3 +255,11 @@ def test_the_report_counts_the_runs_that_keep_their_learned_reward(tmp_path):
     (tmp_path / "runs" / "solo-irl" / "CartPole-v1" / "quick" / "seed1-paper" / "reward-fp16.pt").write_bytes(b"x")
     text = build(tmp_path, tmp_path / "figures")[0].split("## Learned rewards kept")[1]
     assert "| `quick` | `paper` | 2 | 1 | 1 |" in text  # bc learns no reward: not counted
+
+
+def test_overlap_is_of_the_intervals_not_of_a_point_with_an_interval(tmp_path):
+    """red's point (0.38) is far below bc's interval, but red's interval reaches into it (a seed at 0.85): red is
+    named as not separated. A rule comparing red's point with bc's interval would leave it out."""
+    _grid(tmp_path, {"bc": [80.0, 90.0, 100.0], "red": [10.0, 20.0, 85.0]})
+    text = _findings(tmp_path)
+    assert "**bc** 0.90 [0.80, 1.00]; its interval overlaps red 0.38 [0.10, 0.85]" in text
