@@ -86,3 +86,31 @@ def test_ladder_agreement_is_one_for_the_same_order_and_minus_one_for_the_revers
     assert ladder_agreement(true, -true) == pytest.approx(-1.0)
     assert ladder_agreement(true, np.ones(6)) is None
     assert 0 < ladder_agreement(true, np.array([1.0, 2.0, 4.0, 3.0, 5.0, 6.0])) < 1
+
+
+def test_ladder_diagnostics_order_the_rungs_by_the_reward_they_are_scored_with(cartpole_pd):
+    """CartPole's ladder: the PD controller with ε-greedy noise up to the random policy. The true reward orders the
+    rungs as their true returns do (τ = 1); its negation reverses them (τ = −1); a constant orders nothing."""
+    from bench.core.demos import collect
+    from bench.core.envs import get_spec
+    from bench.core.policies import RandomPolicy
+    from bench.stages.diagnostics import LADDER, ladder_diagnostics, ladder_policy
+
+    spec = get_spec("CartPole-v1")
+    space = spec.spaces[1]
+    rungs = [collect(ladder_policy(cartpole_pd, RandomPolicy(space, k), space, noise, k), spec, 3,
+                     list(range(100 * k, 100 * k + 3))) for k, noise in enumerate(LADDER)]
+
+    class TrueReward:
+        def __init__(self, sign):
+            self.sign = sign
+
+        def reward(self, obs, acts, next_obs):  # CartPole pays +1 a step: the episode's length
+            return self.sign * np.ones(len(obs))
+
+    true = ladder_diagnostics(TrueReward(1.0), rungs, 0.99)
+    assert true["ladder_true_return"][0] == 500.0 and true["ladder_true_return"][-1] < 50
+    assert true["ladder_learned_return"] == true["ladder_true_return"]
+    assert true["ladder_tau"] == pytest.approx(1.0) and true["ladder_tau_discounted"] == pytest.approx(1.0)
+    assert ladder_diagnostics(TrueReward(-1.0), rungs, 0.99)["ladder_tau"] == pytest.approx(-1.0)
+    assert ladder_diagnostics(TrueReward(0.0), rungs, 0.99)["ladder_tau"] is None

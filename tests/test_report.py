@@ -70,6 +70,10 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     assert write_report(tmp_path, out, budgets=("smoke",)) == []
     text = out.read_text()
     solo = next(r for r in records if r.method == "solo-irl")
+    # the policy ladder: six rungs, the expert's first, the random policy's last (a 500-scoring smoke expert aside)
+    ladder = solo.diagnostics.ladder_true_return
+    assert len(ladder) == 6 and len(solo.diagnostics.ladder_learned_return) == 6
+    assert len(list((tmp_path / "demos" / "CartPole-v1").glob("ladder*.npz"))) == 6
     row = next(line for line in text.splitlines() if line.startswith("| solo-irl |"))
     assert f"| {solo.score:.2f} (n=1×3) |" in row and "449.11" in row
     section = text.split("### Normalised scores")[1].split("###")[0]

@@ -263,3 +263,19 @@ def test_overlap_is_of_the_intervals_not_of_a_point_with_an_interval(tmp_path):
     _grid(tmp_path, {"bc": [80.0, 90.0, 100.0], "red": [10.0, 20.0, 85.0]})
     text = _findings(tmp_path)
     assert "**bc** 0.90 [0.80, 1.00]; its interval overlaps red 0.38 [0.10, 0.85]" in text
+
+
+def test_the_ladder_measure_gets_its_own_rank_correlation_and_quality_column(tmp_path):
+    methods = ["solo-irl", "logreg-irl", "red", "gail", "airl"]
+    for seed in range(3):
+        _write(tmp_path, "expert", "CartPole-v1", seed, 100.0)
+        _write(tmp_path, "random", "CartPole-v1", seed, 0.0)
+        for i, m in enumerate(methods):
+            write_record(tmp_path / "runs" / m / "CartPole-v1" / "quick" / f"seed{seed}-paper", m, "CartPole-v1",
+                         seed, 10.0 + 20 * i + seed, "quick", protocol="paper",
+                         diagnostics={"auc_reward_expert_vs_random": 0.9 - 0.2 * i + 0.01 * seed,
+                                      "ladder_tau": -0.8 + 0.4 * i + 0.01 * seed, "ladder_tau_discounted": 0.5})
+    text = unwrapped(build(tmp_path, tmp_path / "figures")[0])
+    assert "ρ(AUC, normalised score), pooled: -" in text  # the AUC runs against the score here
+    assert "ρ(ladder τ, normalised score), pooled: 0.9" in text or "ρ(ladder τ, normalised score), pooled: 1.0" in text
+    assert "| solo-irl | 0.91 n=3" not in text and ", τ -0.79 n=3" in text

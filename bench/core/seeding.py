@@ -14,6 +14,8 @@ BASELINE_SEED_BASE = 3_000_000
 HELD_OUT_SEED_BASE = 4_000_000
 SELECTION_SEED_BASE = 5_000_000
 """Episodes that choose between expert candidates: no demonstration, diagnostic or grid evaluation uses them."""
+LADDER_SEED_BASE = 6_000_000
+"""The policy ladder's episodes (`bench.stages.diagnostics.LADDER`): seeds no other data uses."""
 EPISODES_PER_SEED = 100_000
 
 

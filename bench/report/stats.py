@@ -146,14 +146,15 @@ def seed_resampled(measure: np.ndarray, score: np.ndarray, seeds: np.ndarray, re
     return Correlation(rho, len(measure), len(distinct), ci)
 
 
-def auc_score_rank_correlation(records: list[RunRecord], resamples: int = 2000) -> RankCorrelation | None:
-    """ρ over runs between a learned reward's AUC (held-out expert vs random states) and the run's normalised
-    score, pooled and per env, with seed-resampled intervals (`seed_resampled`); None with fewer than 3 runs or
-    no spread. A protocol that ranks rewards shows ρ clearly above 0: a reward that ranks expert states higher
-    makes RL score higher."""
+def auc_score_rank_correlation(records: list[RunRecord], resamples: int = 2000,
+                               measure: str = "auc_reward_expert_vs_random") -> RankCorrelation | None:
+    """ρ over runs between a measure of the learned reward computed without RL (by default its AUC, held-out
+    expert vs random states; `ladder_tau` its order of the policy ladder) and the run's normalised score, pooled and
+    per env, with seed-resampled intervals (`seed_resampled`); None with fewer than 3 runs or no spread. A protocol
+    that ranks rewards shows ρ clearly above 0: a reward that ranks expert states higher makes RL score higher."""
     ends, _ = reference_scores(records)
-    runs = [(r.env, r.seed, auc, normalise(r.score, ends[r.env])) for r in records
-            if r.env in ends and (auc := r.diagnostics.auc_reward_expert_vs_random) is not None]
+    runs = [(r.env, r.seed, value, normalise(r.score, ends[r.env])) for r in records
+            if r.env in ends and (value := getattr(r.diagnostics, measure)) is not None]
     envs = np.array([e for e, *_ in runs])
     seeds = np.array([s for _, s, *_ in runs])
     auc, score = (np.array([p[i] for p in runs], dtype=float) for i in (2, 3))

@@ -26,7 +26,13 @@ from bench.core.demos import Demonstrations
 from bench.core.envs import EnvSpec, get_spec
 from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
-from bench.core.seeding import EPISODES_PER_SEED, HELD_OUT_SEED_BASE, episode_seeds, seed_everything
+from bench.core.seeding import (
+    EPISODES_PER_SEED,
+    HELD_OUT_SEED_BASE,
+    LADDER_SEED_BASE,
+    episode_seeds,
+    seed_everything,
+)
 from bench.core.store import (
     KEPT_REWARD_FILE,
     RECORD,
@@ -56,7 +62,14 @@ from bench.run.record import (
     StageCost,
     Sweep,
 )
-from bench.stages.diagnostics import NoisyPolicy, reward_diagnostics, reward_map
+from bench.stages.diagnostics import (
+    LADDER,
+    NoisyPolicy,
+    ladder_diagnostics,
+    ladder_policy,
+    reward_diagnostics,
+    reward_map,
+)
 from bench.stages.evaluate import EvalResult, evaluate
 from bench.stages.experts import ExpertKey, ensure_expert, expert_key, load_expert
 from bench.stages.reward_env import AsTrained
@@ -196,6 +209,18 @@ def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
     seed = inputs.budget.expert_seed
     policy = NoisyPolicy(inputs.expert, RandomPolicy(inputs.spec.spaces[1], seed), 0.3, seed)
     return _diagnostic_demos(inputs, results, "noisy", policy, HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2)
+
+
+def policy_ladder(inputs: Inputs, results: Path) -> list[Demonstrations]:
+    """The policy ladder (`diagnostics.LADDER`): per rung a few cached episodes, seeds of their own range."""
+    seed, space = inputs.budget.expert_seed, inputs.spec.spaces[1]
+    rungs = []
+    for k, noise in enumerate(LADDER):
+        policy = ladder_policy(inputs.expert, RandomPolicy(space, LADDER_SEED_BASE + seed + k), space, noise,
+                               LADDER_SEED_BASE + seed + k)
+        rungs.append(_diagnostic_demos(inputs, results, f"ladder{noise:g}", policy,
+                                       LADDER_SEED_BASE + k * (EPISODES_PER_SEED // len(LADDER))))
+    return rungs
 
 
 def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
@@ -491,6 +516,7 @@ def _diagnose(learned: Learned, inputs: Inputs, results: Path, out: Path, gamma:
     held_out, base = held_out_expert(inputs, results), baseline(inputs, results)
     values = reward_diagnostics(reward, held_out, base, noisy_expert(inputs, results), train=inputs.demos,
                                 gamma=gamma)
+    values |= ladder_diagnostics(reward, policy_ladder(inputs, results), gamma)
     start = held_out.obs[0]  # an initial state the methods never saw
     data = np.concatenate([held_out.obs, base.obs])
     grid = reward_map(reward, inputs.spec, start, inputs.expert, data)

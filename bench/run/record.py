@@ -136,6 +136,14 @@ class Diagnostics(BaseModel):
     discounted_return_expert: float | None = None
     discounted_return_random: float | None = None
     discounted_return_policy: float | None = None
+    ladder_true_return: list[float] | None = None
+    """Per rung of the policy ladder (`bench.stages.diagnostics.LADDER`): the mean true return of its episodes."""
+    ladder_learned_return: list[float] | None = None
+    ladder_discounted_return: list[float] | None = None
+    ladder_tau: float | None = None
+    """Kendall's τ of the rungs' learned-reward returns with their true returns (undiscounted; `_discounted`: at RL's
+    γ)."""
+    ladder_tau_discounted: float | None = None
 
     def metric(self, name: str) -> Any:
         """A method's own metric (e.g. SOLO-IRL's `fake_std_over_expert_std_stage1`), None where not logged."""

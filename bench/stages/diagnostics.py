@@ -34,6 +34,57 @@ class NoisyPolicy:
         return np.where(pick.reshape(-1, *([1] * (a.ndim - 1))), b.astype(a.dtype), a)
 
 
+class GaussianNoisePolicy:
+    """The expert's action plus Gaussian noise of std `scale` × half the action range, clipped to the range: a
+    continuous-action rung of the policy ladder."""
+
+    def __init__(self, expert: Policy, space, scale: float, seed: int) -> None:
+        self.expert, self.space, self.scale = expert, space, scale
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = np.asarray(self.expert.act(obs), dtype=np.float64)
+        half = (self.space.high - self.space.low) / 2
+        noisy = a + self.rng.normal(size=a.shape) * self.scale * half
+        return np.clip(noisy, self.space.low, self.space.high).astype(self.space.dtype)
+
+
+LADDER = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
+"""The policy ladder's rungs: the expert with noise of growing scale, from none to the uniform random policy (1.0):
+ε of ε-greedy for discrete actions, the Gaussian noise's std in half action ranges for continuous ones. Their true
+returns fall down the ladder (mostly: the report shows them), so a reward that orders the rungs as the true reward
+does ranks behaviours, not only states."""
+
+
+def ladder_policy(expert: Policy, random: Policy, space, noise: float, seed: int) -> Policy:
+    """One rung of `LADDER`."""
+    import gymnasium as gym
+
+    if noise >= 1.0:
+        return random
+    if isinstance(space, gym.spaces.Discrete) or noise == 0.0:
+        return NoisyPolicy(expert, random, noise, seed)
+    return GaussianNoisePolicy(expert, space, noise, seed)
+
+
+def ladder_diagnostics(model, rungs: list[Demonstrations], gamma: float) -> dict:
+    """Each rung's mean true return (as collected), mean learned-reward return and mean discounted learned-reward
+    return (RL's γ), and Kendall's τ of each learned one with the true ones (`bench.stages.epic.ladder_agreement`:
+    1 the same order, −1 reversed; None where either has no spread)."""
+    from bench.stages.epic import ladder_agreement
+
+    true = np.array([d.episode_returns.mean() for d in rungs])
+    learned, discounted = [], []
+    for d in rungs:
+        r = model.reward(d.obs, d.acts, d.next_obs)
+        learned.append(np.mean([r[ep].sum() for ep in d.episodes()]))
+        discounted.append(discounted_returns(r, d, gamma).mean())
+    learned, discounted = np.array(learned), np.array(discounted)
+    return {"ladder_true_return": true.tolist(), "ladder_learned_return": learned.tolist(),
+            "ladder_discounted_return": discounted.tolist(), "ladder_tau": ladder_agreement(true, learned),
+            "ladder_tau_discounted": ladder_agreement(true, discounted)}
+
+
 def _correlations(model, sets: list[Demonstrations]) -> dict:
     learned = np.concatenate([model.reward(d.obs, d.acts, d.next_obs) for d in sets])
     true = np.concatenate([d.rewards for d in sets])

@@ -75,6 +75,10 @@ def normalised_section(recs: list[RunRecord], part: Part, figures: Path) -> list
         lines += ["", f"Does this protocol rank rewards? ρ(AUC, normalised score), pooled: {_correlation(rank.pooled)}"
                       + (f"; within each env: {within}" if within else "") + ". By the rule in How to read it ranks "
                       + (f"rewards on {', '.join(ranked)}" if ranked else "rewards on no env") + "."]
+    if (ladder := reward_rank_correlation(recs, "ladder_tau")) is not None:
+        within = "; ".join(f"{env} {_correlation(c)}" for env, c in ladder.by_env.items())
+        lines += ["", f"Which measure predicts the score: ρ(ladder τ, normalised score), pooled: "
+                      f"{_correlation(ladder.pooled)}" + (f"; within each env: {within}" if within else "") + "."]
     taus = np.linspace(-0.25, 1.25, 61)
     profiles, bands = stats.performance_profiles(scores, taus)
     path = plots.performance_profile(taus, profiles, bands, {m: style(m) for m in profiles},
@@ -82,7 +86,9 @@ def normalised_section(recs: list[RunRecord], part: Part, figures: Path) -> list
     return [*lines, "", img(path, figures, f"Performance profile, {part.title}")]
 
 
-def reward_rank_correlation(recs: list[RunRecord]) -> stats.RankCorrelation | None:
-    """ρ(AUC, normalised score) over the reward-learning methods' runs (the reference rows normalise them)."""
+def reward_rank_correlation(recs: list[RunRecord], measure: str = "auc_reward_expert_vs_random"
+                            ) -> stats.RankCorrelation | None:
+    """ρ(measure, normalised score) over the reward-learning methods' runs (the reference rows normalise them)."""
     return stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS
-                                             or ((i := method_info(r.method)) is not None and i.learns_reward)])
+                                             or ((i := method_info(r.method)) is not None and i.learns_reward)],
+                                            measure=measure)

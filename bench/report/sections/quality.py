@@ -35,7 +35,11 @@ HOW_TO_READ = ("Reward quality without RL", "ROC-AUC of the learned reward (and 
                "how many falls were and the mean absorbing value paid at each. – for runs made before a column was "
                "logged. The \"dimension lifts\" figures say which state dimensions a reward rewards: per dimension, "
                "how much the score of held-out expert states changes when that dimension alone takes random-policy "
-               "values, in units of the score's std")
+               "values, in units of the score's std. Ladder τ: Kendall's τ between the true returns of a ladder of "
+               "policies (the expert with noise growing to the random policy: ε-greedy for discrete actions, "
+               "Gaussian noise for continuous ones; a few episodes each, seeds of their own) and their returns "
+               "under the learned reward, undiscounted and at RL's γ: 1 when the reward orders behaviours as the "
+               "true reward does, −1 reversed; the summary gives the undiscounted one, mean over seeds")
 
 
 def render(report: Report, part: Part) -> list[str]:
@@ -50,15 +54,17 @@ def render(report: Report, part: Part) -> list[str]:
 def summary(runs: list[RunRecord]) -> list[str]:
     """Per method and env: the mean over seeds of the reward's AUC (and f's), with the seeds counted."""
     envs = envs_in(runs)
-    lines = ["| method | " + " | ".join(f"{e} AUC r (f)" for e in envs) + " |", "|---|" + "---|" * len(envs)]
+    lines = ["| method | " + " | ".join(f"{e} AUC r (f), ladder τ" for e in envs) + " |",
+             "|---|" + "---|" * len(envs)]
     for m in ordered(r.method for r in runs):
         cells = []
         for e in envs:
             rs = [r for r in runs if r.method == m and r.env == e]
             auc = mean_of([r.diagnostics.auc_reward_expert_vs_random for r in rs])
             f = mean_of([r.diagnostics.auc_f_expert_vs_random for r in rs])
+            tau = mean_of([r.diagnostics.ladder_tau for r in rs])
             cells.append("–" if auc is None else f"{auc:.2f}" + (f" ({f:.2f})" if f is not None else "")
-                         + f" n={len(rs)}")
+                         + (f", τ {tau:.2f}" if tau is not None else "") + f" n={len(rs)}")
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return lines
 
@@ -69,8 +75,8 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
              "γ-return random | γ-return policy | policy terminated (mean length) | RL steps absorbing (reward "
-             "live / absorbing) | Pearson | Spearman | ρ distance |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "live / absorbing) | Pearson | Spearman | ρ distance | ladder τ (γ) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rank = {m: i for i, m in enumerate(ordered(r.method for r in recs))}
     for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
         d = r.diagnostics
@@ -81,7 +87,8 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
             f"{fmt(d.discounted_return_random)} | {fmt(d.discounted_return_policy)} | "
             f"{policy_ended([r])} | {rl_paid(r)} | "
             f"{fmt(d.pearson_true_reward)} | "
-            f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} |"
+            f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} | "
+            f"{fmt(d.ladder_tau)} ({fmt(d.ladder_tau_discounted)}) |"
         )
     flat = [f"{r.method} on {r.env} seed {r.seed}" for r in recs if constant_reward(r)]
     if flat:
