@@ -337,6 +337,20 @@ def rl_length(
         console.print(f"{rec.method} {rec.env} seed {rec.seed}, RL {n:,} steps on {rec.reward_from}: {rec.score:.2f}")
 
 
+@app.command("backfill")
+@guarded
+def backfill(results: Results = Path("results")) -> None:
+    """Add diagnostics introduced after a run finished (the policy ladder) to its record, from its stored reward,
+    without relearning anything; runs whose reward is not stored here are counted, not changed."""
+    from bench.run.pipeline import backfill_ladder
+
+    if not (results / "runs").is_dir():
+        raise BenchError(f"{results} holds no runs/ directory")
+    done = backfill_ladder(results)
+    console.print(f"ladder diagnostics added to {len(done.added)} runs; {len(done.no_reward)} lack a stored reward "
+                  f"(relearn with `bench rl-length RUN --relearn`); {len(done.other_expert)} used another expert")
+
+
 @app.command("demos")
 @guarded
 def demos_cmd(

@@ -216,3 +216,41 @@ def test_a_resumed_run_says_it_resumes(tmp_path, caplog):
         assert "resuming" not in caplog.text
         attempts = _start_attempt(tmp_path, "paper")
     assert len(attempts) == 2 and f"resuming (attempt 2; the first started {attempts[0]['started_at']})" in caplog.text
+
+
+def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path):
+    """A smoke run diagnoses its reward on the policy ladder; with those fields taken out of its record, `bench
+    backfill` puts back the same numbers from the stored reward, names where they came from, changes nothing else,
+    and leaves a run without a stored reward as it is."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from bench.cli import app
+    from bench.core.config import load_budget
+    from bench.run.pipeline import backfill_ladder
+    from bench.run.record import RunRecord
+    from bench.run.runner import run_grid
+
+    run = next(r for r in run_grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path)
+               if r.method == "logreg-irl")
+    path = run.dir / "record.json"
+    original = json.loads(path.read_text())
+    ladder = {k: v for k, v in original["diagnostics"].items() if k.startswith("ladder_") and k != "ladder_from"}
+    assert len(ladder["ladder_true_return"]) == 6
+    stripped = {**original, "diagnostics": {k: v for k, v in original["diagnostics"].items() if k not in ladder}}
+    path.write_text(json.dumps(stripped))
+    done = backfill_ladder(tmp_path)
+    assert done.added == [run.dir] and not done.no_reward
+    back = json.loads(path.read_text())
+    for k, v in ladder.items():
+        assert back["diagnostics"][k] == (pytest.approx(v) if v is not None else None), k
+    assert back["diagnostics"]["ladder_from"] == "reward.pt"
+    assert {k: v for k, v in back.items() if k != "diagnostics"} == {k: v for k, v in original.items()
+                                                                      if k != "diagnostics"}
+    assert backfill_ladder(tmp_path).added == []  # done once
+    path.write_text(json.dumps(stripped))
+    (run.dir / "reward.pt").unlink()
+    res = CliRunner().invoke(app, ["backfill", "--results", str(tmp_path)])
+    assert res.exit_code == 0 and "added to 0 runs; 1 lack a stored reward" in res.stdout
+    assert RunRecord.load(run.dir).diagnostics.ladder_tau is None

@@ -661,6 +661,46 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
     shutil.rmtree(source.dir / "work", ignore_errors=True)
 
 
+@dataclass(frozen=True)
+class Backfill:
+    """What `backfill_ladder` did: the runs it added the ladder to, those whose reward is not stored here, and
+    those it left because their expert is not the one the budget gives today, or is not on this machine (the
+    ladder is that expert's; a backfill trains nothing)."""
+
+    added: list[Path]
+    no_reward: list[Path]
+    other_expert: list[Path]
+
+
+def backfill_ladder(results: Path) -> Backfill:
+    """The policy-ladder diagnostics (`ladder_diagnostics`) for every finished run with a diagnosed learned reward
+    that lacks them, from its stored reward (`reward.pt`, else the half-precision `reward-fp16.pt`: the record then
+    names it in `ladder_from`). Only the diagnostics gain fields; the rest of the record is written back as it was
+    (atomically: a record is never half-written)."""
+    added, no_reward, other_expert = [], [], []
+    for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
+        record = RunRecord.load(path.parent)
+        d = record.diagnostics
+        if d.auc_reward_expert_vs_random is None or d.ladder_true_return is not None or d.gamma is None:
+            continue
+        stored = next((f for f in (REWARD_FILE, KEPT_REWARD_FILE) if (path.parent / f).exists()), None)
+        if stored is None:
+            no_reward.append(path.parent)
+            continue
+        inputs = peek(record.env, load_budget(record.budget, {"protocol": record.protocol}), results)
+        if inputs is None or record.config.get("expert") != inputs.expert_name:  # never trains an expert
+            other_expert.append(path.parent)
+            continue
+        source = (record.cost.rl.reward_source if record.cost.rl and record.cost.rl.reward_source
+                  else record.config.get("method", {}).get("reward_source", "r"))
+        reward = AsTrained(load_reward(path.parent / stored), source)
+        values = ladder_diagnostics(reward, policy_ladder(inputs, results), d.gamma)
+        diagnostics = d.model_copy(update={**values, "ladder_from": stored})
+        record.model_copy(update={"diagnostics": diagnostics}).write(path.parent)
+        added.append(path.parent)
+    return Backfill(added, no_reward, other_expert)
+
+
 def _never_saved(source: RunRecord) -> str:
     return (f"{source.dir.name}: '{source.method}' learns a reward that is not saved (not a "
             "methods.base.SavableReward), so there is none to train RL on again")

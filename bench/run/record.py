@@ -144,6 +144,9 @@ class Diagnostics(BaseModel):
     """Kendall's τ of the rungs' learned-reward returns with their true returns (undiscounted; `_discounted`: at RL's
     γ)."""
     ladder_tau_discounted: float | None = None
+    ladder_from: str | None = None
+    """Where `bench backfill` added the ladder after the run: the stored reward it read (reward.pt, or the half-
+    precision reward-fp16.pt); None where the run computed it."""
 
     def metric(self, name: str) -> Any:
         """A method's own metric (e.g. SOLO-IRL's `fake_std_over_expert_std_stage1`), None where not logged."""
