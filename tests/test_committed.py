@@ -94,3 +94,19 @@ def test_no_checkpoint_of_unfinished_work_is_committed():
     tracked = subprocess.run(["git", "ls-files", "results"], cwd=RESULTS.parent, capture_output=True, text=True,
                              check=True).stdout.splitlines()
     assert [p for p in tracked if "/work/" in p or "/checkpoint/" in p] == []
+
+
+def test_the_committed_report_says_each_thing_once_and_shows_exactly_the_committed_figures():
+    """REPORT.md at the repository's root: no paragraph of over 200 characters twice, no prose line over 400, and
+    its figure links are the PNGs under results/figures/, each of which exists."""
+    import re
+    from collections import Counter
+
+    from fakes import unwrapped
+
+    text = (RESULTS.parent / "REPORT.md").read_text()
+    paragraphs = [p for p in unwrapped(text).split("\n\n") if not p.startswith(("|", "#", "!["))]
+    assert not [p[:80] for p, n in Counter(p for p in paragraphs if len(p) > 200).items() if n > 1]
+    assert not [line for line in text.splitlines() if len(line) > 400 and not line.startswith("|")]
+    linked = set(re.findall(r"\]\(results/figures/([^)]+\.png)\)", text))
+    assert linked == {p.name for p in (RESULTS / "figures").glob("*.png")}
