@@ -691,14 +691,19 @@ def backfill_ladder(results: Path) -> Backfill:
         if inputs is None or record.config.get("expert") != inputs.expert_name:  # never trains an expert
             other_expert.append(path.parent)
             continue
-        source = (record.cost.rl.reward_source if record.cost.rl and record.cost.rl.reward_source
-                  else record.config.get("method", {}).get("reward_source", "r"))
-        reward = AsTrained(load_reward(path.parent / stored), source)
+        reward = AsTrained(load_reward(path.parent / stored), _trained_on(record))
         values = ladder_diagnostics(reward, policy_ladder(inputs, results), d.gamma)
         diagnostics = d.model_copy(update={**values, "ladder_from": stored})
         record.model_copy(update={"diagnostics": diagnostics}).write(path.parent)
         added.append(path.parent)
     return Backfill(added, no_reward, other_expert)
+
+
+def _trained_on(record: RunRecord) -> str:
+    """The quantity of its learned reward a finished run's RL trained on (r̃, shaped, logit): as its RL logged it,
+    else as its method config says (records made before RL logged it)."""
+    return (record.cost.rl.reward_source if record.cost.rl and record.cost.rl.reward_source
+            else record.config.get("method", {}).get("reward_source", "r"))
 
 
 def _never_saved(source: RunRecord) -> str:
@@ -724,8 +729,7 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
     key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
     # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
     inputs = dataclasses.replace(inputs, budget=dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps))
-    trained_on = (source.cost.rl.reward_source if source.cost.rl and source.cost.rl.reward_source
-                  else source.config.get("method", {}).get("reward_source", "r"))
+    trained_on = _trained_on(source)
 
     def load() -> tuple[Learned, RunLog]:
         seed_everything(source.seed)  # where `_learn` seeds before fitting: RL then starts as in any run
