@@ -108,9 +108,7 @@ class RankCorrelation:
 def _spearman(auc: np.ndarray, score: np.ndarray) -> float | None:
     if len(auc) < 3 or np.ptp(auc) == 0 or np.ptp(score) == 0:
         return None  # nothing to rank by: no ρ, not ρ = nan
-    from scipy.stats import rankdata
-
-    return float(np.corrcoef(rankdata(auc), rankdata(score))[0, 1])
+    return float(_spearman_rows(auc[None], score[None])[0])
 
 
 def _spearman_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
