@@ -177,3 +177,27 @@ def test_mujoco_envs_bootstrap_under_fixed_only(env_id):
     rl_env.reset(seed=0)
     rl_env.action_space.seed(0)
     assert any(rl_env.step(rl_env.action_space.sample())[2] for _ in range(200))
+
+
+def test_a_budget_chooses_how_rl_meets_the_absorbing_state_and_the_scored_env_stays_the_same():
+    """`absorbing_in_rl`: BipedalWalker (absorbing in the env under `fixed`) can bootstrap instead, and Hopper
+    (bootstrapping) can step through the tail; the env a policy is scored in is the absorbing env either way, and
+    an env whose `fixed` env never ends (CartPole's seals env) has no such choice."""
+    from bench.core.errors import BenchError
+
+    bipedal = get_spec("BipedalWalker-v3").under("fixed").with_absorbing_in_rl("bootstrapped")
+    assert bipedal.bootstraps_absorbing and bipedal.rl_absorbing_override == "bootstrapped"
+    hopper = get_spec("Hopper-v5").under("fixed").with_absorbing_in_rl("stepped")
+    assert not hopper.bootstraps_absorbing and hopper.absorbing_in_rl == "stepped"
+    assert get_spec("Hopper-v5").under("fixed").with_absorbing_in_rl("bootstrapped").rl_absorbing_override is None
+    assert not get_spec("BipedalWalker-v3").with_absorbing_in_rl("bootstrapped").bootstraps_absorbing  # `paper`
+    for spec, terminates in ((hopper, False), (get_spec("Hopper-v5").under("fixed"), True)):
+        rl_env = spec.make_for_rl()
+        rl_env.reset(seed=0)
+        rl_env.action_space.seed(0)
+        assert any(rl_env.step(rl_env.action_space.sample())[2] for _ in range(200)) == terminates
+        scored = spec.make()
+        scored.reset(seed=0)
+        assert not any(scored.step(scored.action_space.sample())[2] for _ in range(200))
+    with pytest.raises(BenchError, match="never ends an episode"):
+        get_spec("CartPole-v1").under("fixed").with_absorbing_in_rl("bootstrapped")

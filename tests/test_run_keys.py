@@ -46,3 +46,24 @@ def test_a_reward_only_run_is_not_keyed_by_rl_settings_it_never_uses(protocol):
 def test_a_method_that_returns_a_policy_is_not_keyed_by_rl_settings(protocol, method):
     assert _dir(method, protocol, **TD3) == _dir(method, protocol, **PPO)
     assert _dir("airl-transfer", protocol, **TD3) != _dir("airl-transfer", protocol, **PPO)  # RL on its reward
+
+
+def _bipedal_dir(method: str, protocol: str = "fixed", **env) -> Path:
+    from bench.run.pipeline import env_spec
+
+    budget = load_budget("quick", {"protocol": protocol, "envs": {"BipedalWalker-v3": env}}).for_env("BipedalWalker-v3")
+    inputs = Inputs(env_spec("BipedalWalker-v3", budget), budget, None, "td3-1000000-seed0", _Demos(),
+                    "demos/BipedalWalker-v3/expert.npz")
+    return job_dir(Job(method, "BipedalWalker-v3", 0), inputs, Path("results"))[2]
+
+
+def test_bootstrapping_bipedalwalkers_absorbing_state_rekeys_exactly_the_runs_whose_rl_it_changes():
+    """BipedalWalker absorbs in the env under `fixed`; a budget that bootstraps it instead changes the RL of a
+    reward method and of the ceiling, not a policy method's run or anything under `paper`; choosing the env's own
+    treatment changes no key (the committed runs stay finished)."""
+    for method in ("red", "env-reward", "airl-transfer"):
+        assert _bipedal_dir(method, absorbing_in_rl="bootstrapped") != _bipedal_dir(method)
+        assert _bipedal_dir(method, absorbing_in_rl="stepped") == _bipedal_dir(method)
+        assert _bipedal_dir(method, "paper", absorbing_in_rl="bootstrapped") == _bipedal_dir(method, "paper")
+    for method in ("bc", "gail"):
+        assert _bipedal_dir(method, absorbing_in_rl="bootstrapped") == _bipedal_dir(method)

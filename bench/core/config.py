@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from bench.core.envs import AlgoSpec, EnvSpec, rl_setup
+from bench.core.envs import AbsorbingInRL, AlgoSpec, EnvSpec, rl_setup
 from bench.core.errors import BenchError
 
 if sys.version_info >= (3, 11):
@@ -53,6 +53,12 @@ class Budget:
     rl_algo: str | None = None
     """A named RL setup for RL on learned rewards (`bench.core.envs.RL_SETUPS`); None: the env spec's (paper
     Tables 2–3)."""
+    absorbing_in_rl: AbsorbingInRL | None = None
+    """Under `fixed`, on an env that absorbs after its own end: whether RL on a learned reward steps through the
+    absorbing tail ("stepped") or ends at the termination with the absorbing state's value bootstrapped
+    ("bootstrapped"); None: the env spec's own (`bench.core.envs.AbsorbingInRL`). Set per env
+    (`[quick.envs.BipedalWalker-v3]`, or `--set envs.BipedalWalker-v3.absorbing_in_rl=bootstrapped`); it changes
+    only the RL, so it enters the run keys of the runs that run RL, and only where it differs from the env's own."""
     expert_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Overrides of the expert's hyperparameters, by algorithm: {"TD3": {"batch_size": 64}}."""
     rl_hyperparams: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)

@@ -218,11 +218,13 @@ class AbsorbingBootstrapped:
     def make(self, env_id: str, **kwargs: Any) -> gym.Env:
         return AbsorbAfterDone().make(env_id, **kwargs)
 
-    def make_for_rl(self, env_id: str, **kwargs: Any) -> gym.Env:
-        return gym.make(env_id, **kwargs)
-
 
 FixedHorizon = SealsEnv | NoTermination | AbsorbAfterDone | AbsorbingBootstrapped
+
+AbsorbingInRL = Literal["stepped", "bootstrapped"]
+"""How RL on a learned reward meets the absorbing state of an env that absorbs after its own end under `fixed`:
+"stepped" through the absorbing tail inside the env (`AbsorbAfterDone`), or "bootstrapped" at the termination
+(`AbsorbingBootstrapped`). The episodes that are scored, demonstrated and diagnosed are the same either way."""
 
 
 @dataclass(frozen=True)
@@ -257,6 +259,9 @@ class EnvSpec:
 
     fixed_horizon: FixedHorizon | None = None
     """How this env is built under the `fixed` protocol; None: the default for its kind (`AbsorbAfterDone`)."""
+    rl_absorbing_override: AbsorbingInRL | None = None
+    """How RL treats the absorbing state where a budget chose otherwise than `fixed_horizon` does (its
+    `absorbing_in_rl`, set through `with_absorbing_in_rl`); None: as `fixed_horizon` does."""
     protocol: Protocol = "paper"
     """The protocol this spec builds its env under (`under` picks it; experts always train under `paper`)."""
 
@@ -289,17 +294,39 @@ class EnvSpec:
         return _make(self.env_id, self.protocol, self.fixed_horizon, **kwargs)
 
     @property
+    def absorbing_in_rl(self) -> AbsorbingInRL | None:
+        """How RL meets the absorbing state of this env's `fixed` env (`AbsorbingInRL`): the budget's choice where it
+        made one, else `fixed_horizon`'s own; None where the `fixed` env has no absorbing state (CartPole's seals
+        env, the first `fixed` grid's `NoTermination`)."""
+        fixed = self.fixed_horizon or AbsorbAfterDone()
+        if not isinstance(fixed, AbsorbAfterDone | AbsorbingBootstrapped):
+            return None
+        return self.rl_absorbing_override or ("bootstrapped" if isinstance(fixed, AbsorbingBootstrapped) else "stepped")
+
+    def with_absorbing_in_rl(self, choice: AbsorbingInRL | None) -> EnvSpec:
+        """This env with RL meeting the absorbing state as a budget chose (None: as `fixed_horizon` does). Only an
+        env whose `fixed` env absorbs has the choice; a choice equal to the env's own changes nothing (and no run
+        key)."""
+        if choice is None:
+            return self
+        own = replace(self, rl_absorbing_override=None).absorbing_in_rl
+        if own is None:
+            raise BenchError(f"absorbing_in_rl: {self.env_id}'s `fixed` env never ends an episode (no absorbing "
+                             "state), so there is nothing to step through or bootstrap")
+        return replace(self, rl_absorbing_override=None if choice == own else choice)
+
+    @property
     def bootstraps_absorbing(self) -> bool:
         """RL on a learned reward trains in the env itself and bootstraps the absorbing state's value at each
-        termination (`AbsorbingBootstrapped`) instead of stepping through the absorbing tail."""
-        return self.is_fixed_horizon and isinstance(self.fixed_horizon, AbsorbingBootstrapped)
+        termination (`AbsorbingBootstrapped`, or a budget's `absorbing_in_rl`) instead of stepping through the
+        absorbing tail."""
+        return self.is_fixed_horizon and self.absorbing_in_rl == "bootstrapped"
 
     def make_for_rl(self, **kwargs: Any) -> gym.Env:
         """The env RL on a learned reward (or on the true reward) trains in: `make`'s, except where the absorbing
         state is bootstrapped (`bootstraps_absorbing`), where it is the env with its own termination."""
         if self.bootstraps_absorbing:
-            assert isinstance(self.fixed_horizon, AbsorbingBootstrapped)
-            return self.fixed_horizon.make_for_rl(self.env_id, **kwargs)
+            return gym.make(self.env_id, **kwargs)
         return self.make(**kwargs)
 
     @property

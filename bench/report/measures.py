@@ -105,16 +105,23 @@ def policy_ended(recs: list[RunRecord]) -> str:
 def rl_paid(record: RunRecord) -> str:
     """"absorbing share of RL's training steps (mean reward RL was given on live / absorbing steps)": a learner
     that spends most of its samples absorbing, at a reward that does not vary there, gets little signal. Where the
-    absorbing state is bootstrapped instead (`fixed_env` in the run key), the falls and the mean value paid at each."""
+    absorbing state is bootstrapped instead (`rl_bootstrapped`), the falls and the mean value paid at each."""
     tally = record.cost.rl.tally if record.cost.rl is not None else None
     if tally is None:
         return "–"
     absorbing = f"{tally.reward_mean_absorbing:.3g}" if tally.absorbing_steps else "–"
     out = f"{tally.absorbing_share:.0%} ({tally.reward_mean_live:.3g} / {absorbing})"
-    if record.config.get("fixed_env") and tally.terminations is not None:
+    if rl_bootstrapped(record) and tally.terminations is not None:
         per_fall = f"{tally.absorbing_value_sum / tally.terminations:.3g}" if tally.terminations else "–"
         out += f"; {tally.terminations:,} falls bootstrapped ({per_fall} each)"
     return out
+
+
+def rl_bootstrapped(record: RunRecord) -> bool:
+    """Its RL bootstrapped the absorbing state at each termination: a budget's `absorbing_in_rl` where its key has
+    one, else the revised `fixed` env of Hopper and Walker2d (`fixed_env` in the key)."""
+    chosen = record.config.get("absorbing_in_rl")
+    return chosen == "bootstrapped" if chosen else bool(record.config.get("fixed_env"))
 
 
 def mean_length(recs: list[RunRecord]) -> float:

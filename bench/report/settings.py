@@ -22,6 +22,10 @@ FIRST_FIXED_ENV = "no termination (terminate_when_unhealthy=False)"
 first ones (Hopper's and Walker2d's, the only envs revised: `bench.core.envs.NoTermination`)."""
 
 
+ENVS_OWN = "the env's own"
+"""What an RL record keyed without `absorbing_in_rl` ran: RL met the absorbing state as its env's `fixed` env does."""
+
+
 @dataclass(frozen=True)
 class OtherSettings:
     """How one record's shared settings differ from those its budget gives its env today."""
@@ -46,6 +50,8 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
             ran, today = ran or "–", today or "–"  # keyed only when named; absent: the env spec's own RL
         if name == "fixed_env" and record.protocol == "fixed":
             ran, today = ran or FIRST_FIXED_ENV, today or FIRST_FIXED_ENV  # keyed only where revised
+        if name == "absorbing_in_rl" and record.protocol == "fixed" and "rl_hyperparams" in record.config:
+            ran, today = ran or ENVS_OWN, today or ENVS_OWN  # keyed only where a budget overrides the env's own
         if ran is not None and (ran := as_written(ran)) != today:
             diffs[name] = _differences(name, ran, today)
     if "rl_algo" in diffs:

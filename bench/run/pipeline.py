@@ -110,7 +110,7 @@ class Inputs:
 def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
     """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
     budget = budget.for_env(env_id)
-    spec = get_spec(env_id).under(budget.protocol)
+    spec = env_spec(env_id, budget)
     user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
     key = expert_key(spec, budget)
     expert = ensure_expert(key, results, _eval_episodes(spec, budget))  # trains under the expert's lock
@@ -124,6 +124,12 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
         )
         source = str(path.relative_to(results))
     return Inputs(spec, budget, expert, key.name, demos, source, digest)
+
+
+def env_spec(env_id: str, budget: Budget) -> EnvSpec:
+    """The env as a run of `budget` (already `for_env`) uses it: under the budget's protocol, and with RL meeting the
+    absorbing state as the budget chose (`Budget.absorbing_in_rl`)."""
+    return get_spec(env_id).under(budget.protocol).with_absorbing_in_rl(budget.absorbing_in_rl)
 
 
 def _collected_as(source: str, budget: Budget, env_id: str) -> str:
@@ -312,7 +318,7 @@ def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
     """The shared inputs of an env where they already exist (expert trained, demonstrations collected), else
     None: what `--dry-run` needs to name each job's run directory, without training or collecting anything."""
     budget = budget.for_env(env_id)
-    spec = get_spec(env_id).under(budget.protocol)
+    spec = env_spec(env_id, budget)
     key = expert_key(spec, budget)
     path = _demonstrations_path(results, env_id, budget, key)
     if not (key.dir(results) / "model.zip").exists() or not path.exists():
@@ -386,12 +392,15 @@ def _rl_key(method, inputs: Inputs) -> dict:
 def _rl_settings(spec: EnvSpec, budget: Budget) -> dict:
     # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys;
     # a named RL setup enters the key only where a budget names one (the records before `rl_algo` keep theirs).
+    # `absorbing_in_rl` only where a budget sets it away from the env's own: every other key stays as it was.
     return {"rl_timesteps": budget.rl_timesteps or 0,
             "rl_hyperparams": dict(budget.rl_for(spec).hyperparams),
-            **({"rl_algo": budget.rl_algo} if budget.rl_algo else {})}
+            **({"rl_algo": budget.rl_algo} if budget.rl_algo else {}),
+            **({"absorbing_in_rl": spec.rl_absorbing_override}
+               if spec.is_fixed_horizon and spec.rl_absorbing_override else {})}
 
 
-SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams", "fixed_env")
+SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams", "fixed_env", "absorbing_in_rl")
 """Run-key fields every method of one env under one budget and protocol shares: the expert (hence the
 demonstrations), the RL on learned rewards, and the env's `fixed` semantics where they were revised (`fixed_env`).
 Scores made with different values are not comparable."""
@@ -401,7 +410,7 @@ def shared_settings(budget: Budget, env_id: str) -> dict:
     """What `SHARED_SETTINGS` a run of `env_id` under `budget` (its protocol included) is keyed with today, as its
     record's config holds them. A finished record with other values was made before the budget changed."""
     budget = budget.for_env(env_id)
-    spec = get_spec(env_id).under(budget.protocol)
+    spec = env_spec(env_id, budget)
     return as_written({"expert": expert_key(spec, budget).name, **_rl_settings(spec, budget), **_fixed_env_key(spec)})
 
 
