@@ -11,6 +11,13 @@ Variable horizons: CartPole, Hopper, Walker2d and BipedalWalker end episodes ear
 positive on average pays the generator to survive (Kostrikov et al. 2019) — compare with the `constant` control.
 Under the `fixed` protocol every episode lasts the full horizon, so imitation runs with its check on
 (`allow_variable_horizon=False`) whatever the config says: a variable-length episode there is a bug.
+On Hopper and Walker2d under `fixed` that env absorbs after a fall, and a generator that falls early spends most of
+its samples absorbing. `generator_absorbing = "bootstrapped"` gives the generator DAC's treatment (Kostrikov et al.
+2019) instead, exactly: it trains with termination on and is paid, at each fall, the absorbing state's value under
+the discriminator's reward, γ·r(s_T, a, s_T)/(1 − γ) with a the policy's own action at s_T (as RL on a learned
+reward is: `bench.stages.reward_env`); the discriminator still sees the absorbing transitions as samples, each
+fallen episode padded to the horizon with (s_T, a ~ π(·|s_T), s_T) — what the absorbing env would have given it —
+so its data, and imitation's fixed-horizon check, are the absorbing env's.
 Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs,
 demo batch 1024, 8 discriminator updates a round); its tuned MuJoCo runs use 10⁷ steps.
 
@@ -31,14 +38,18 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from bench.core.agents import build_agent, make_env
 from bench.core.config import not_in_run_key, option_added_later
 from bench.core.envs import AlgoSpec, rl_setup
+from bench.core.errors import BenchError
 from bench.core.policies import SB3Policy
+from bench.core.rollout import terminated, true_next_obs
 from bench.core.store import atomic_write
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, SavedReward, Task
@@ -62,6 +73,10 @@ class AdversarialConfig:
     allow_variable_horizon: bool = True
     checkpoint_rounds: int = not_in_run_key(10)
     """Save a resumable checkpoint every this many rounds (0: never); a short run never reaches one."""
+    generator_absorbing: Literal["stepped", "bootstrapped"] = option_added_later("stepped")
+    """Under `fixed`, on an env that absorbs after a fall: the generator steps through the absorbing tail in the env
+    ("stepped"), or trains with termination on and the absorbing state bootstrapped, its discriminator data padded
+    to the horizon ("bootstrapped", DAC's; see the module docstring)."""
     generator: str | None = option_added_later(None)
     """An RL setup (`bench.core.envs.RL_SETUPS`, PPO) whose settings, env count and normalisation the generator
     takes in place of the PPO fields above (n_envs … ent_coef, which must then stay at their defaults)."""
@@ -119,14 +134,24 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
 
     torch.manual_seed(seed)
     setup = cfg.generator_setup()
-    venv = make_env(task.spec, setup.n_envs, seed)
+    spec, bootstrapped = task.spec, cfg.generator_absorbing == "bootstrapped"
+    if bootstrapped:
+        if not spec.is_fixed_horizon or spec.absorbing_in_rl is None:
+            raise BenchError(f"generator_absorbing = 'bootstrapped' needs an env that absorbs after its end under "
+                             f"`fixed`; {spec.env_id} under `{spec.protocol}` has no absorbing state")
+        spec = spec.with_absorbing_in_rl("bootstrapped")
+    venv = make_env(spec, setup.n_envs, seed, for_rl=bootstrapped)
     learner = build_agent(setup, venv, cfg.total_timesteps, seed, device="cpu")
     net_cls = BasicRewardNet if algorithm == "gail" else BasicShapedRewardNet
     reward_net = net_cls(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
     workdir = task.workdir / algorithm if task.workdir else None
     trainer_cls = GAIL if algorithm == "gail" else AIRL
+    gamma = setup.hyperparams.get("gamma", 0.99)
+    if bootstrapped:
+        trainer_cls = _absorbing_bootstrapped(trainer_cls, gamma, horizon=_horizon(task.spec.env_id))
     if setup.normalize:
-        trainer_cls = _behind_vecnormalize(trainer_cls, gamma=setup.hyperparams.get("gamma", 0.99))
+        # a bootstrapped value is ~1/(1 − γ) steps' reward in one: unclipped, as in the RL stage
+        trainer_cls = _behind_vecnormalize(trainer_cls, gamma=gamma, clip_reward=np.inf if bootstrapped else 10.0)
     trainer = trainer_cls(
         demonstrations=task.demos.to_trajectories(),
         demo_batch_size=min(cfg.demo_batch_size, len(task.demos)),
@@ -256,7 +281,7 @@ def generator_policy(trainer) -> SB3Policy:
     return SB3Policy(trainer.gen_algo, norm.normalize_obs if norm is not None else None)
 
 
-def _behind_vecnormalize(trainer_cls: type, gamma: float) -> type:
+def _behind_vecnormalize(trainer_cls: type, gamma: float, clip_reward: float = 10.0) -> type:
     """`trainer_cls` whose generator trains behind VecNormalize, above imitation's reward wrapper (observations
     and the discriminator reward normalised for the generator only), and whose log π(a|s) (AIRL's discriminator)
     sees the buffer's raw observations as the generator would."""
@@ -265,7 +290,7 @@ def _behind_vecnormalize(trainer_cls: type, gamma: float) -> type:
     class Normalized(trainer_cls):
         def __init__(self, **kwargs) -> None:
             super().__init__(**kwargs)
-            self.venv_train = VecNormalize(self.venv_wrapped, gamma=gamma)
+            self.venv_train = VecNormalize(self.venv_wrapped, gamma=gamma, clip_reward=clip_reward)
             self.gen_algo.set_env(self.venv_train)
 
         def _get_log_policy_act_prob(self, obs_th: torch.Tensor, acts_th: torch.Tensor):
@@ -274,6 +299,100 @@ def _behind_vecnormalize(trainer_cls: type, gamma: float) -> type:
 
     Normalized.__name__ = f"{trainer_cls.__name__}BehindVecNormalize"
     return Normalized
+
+
+def _horizon(env_id: str) -> int:
+    import gymnasium as gym
+
+    return int(gym.spec(env_id).max_episode_steps)
+
+
+def _absorbing_bootstrapped(trainer_cls: type, gamma: float, horizon: int) -> type:
+    """`trainer_cls` whose generator trains with termination on and the absorbing state bootstrapped at each fall
+    (`DiscriminatorRewardVecEnv`), and whose discriminator data are padded to the horizon (`pad_to_horizon`), so
+    that both are the absorbing env's. imitation's fixed-horizon check stays on and checks the padding."""
+
+    class Bootstrapped(trainer_cls):
+        def __init__(self, **kwargs) -> None:
+            super().__init__(**kwargs)
+            self.venv_wrapped = DiscriminatorRewardVecEnv(self.venv_buffering, self.reward_train.predict_processed,
+                                                          gamma, self.absorbing_actions)
+            self.gen_callback = None  # imitation's callback logs its own reward wrapper, replaced here
+            self.venv_train = self.venv_wrapped
+            self.gen_algo.set_env(self.venv_train)
+
+        def absorbing_actions(self, obs: np.ndarray) -> np.ndarray:
+            """The generator's own actions at absorbing states, sampled (raw observations)."""
+            norm = self.gen_algo.get_vec_normalize_env()
+            return self.gen_algo.predict(norm.normalize_obs(obs) if norm is not None else obs, deterministic=False)[0]
+
+        def train_gen(self, total_timesteps: int | None = None, learn_kwargs=None) -> None:
+            """imitation's `train_gen`, with each fallen episode padded to the horizon before the buffer."""
+            from imitation.data import rollout
+
+            with self.logger.accumulate_means("gen"):
+                self.gen_algo.learn(total_timesteps=total_timesteps or self.gen_train_timesteps,
+                                    reset_num_timesteps=False, callback=self.gen_callback, **(learn_kwargs or {}))
+                self._global_step += 1
+            trajs, ep_lens = self.venv_buffering.pop_trajectories()
+            padded, ep_lens = pad_to_horizon(trajs, ep_lens, horizon, self.absorbing_actions)
+            self._check_fixed_horizon(ep_lens)
+            self._gen_replay_buffer.store(rollout.flatten_trajectories_with_rew(padded))
+
+    Bootstrapped.__name__ = f"{trainer_cls.__name__}AbsorbingBootstrapped"
+    return Bootstrapped
+
+
+def pad_to_horizon(trajs, ep_lens, horizon: int, actions):
+    """BufferingWrapper's trajectories (the finished ones first, `ep_lens` theirs, then the fragments a round's
+    end cut) with each episode that ended before `horizon` (a fall) continued to it in the absorbing state, as the
+    absorbing env continues it: observation s_T frozen, actions the policy's own sampled at s_T, reward 0 (the
+    discriminator reads none). Returns the trajectories and the finished episodes' lengths, now all `horizon`."""
+    from imitation.data.types import TrajectoryWithRew
+
+    out, lengths = [], []
+    for i, traj in enumerate(trajs):
+        n = horizon - ep_lens[i] if i < len(ep_lens) else 0
+        if n > 0:
+            final = np.repeat(traj.obs[-1:], n, axis=0)
+            acts = np.asarray(actions(final)).reshape((n, *traj.acts.shape[1:])).astype(traj.acts.dtype)
+            traj = TrajectoryWithRew(obs=np.concatenate([traj.obs, final]), acts=np.concatenate([traj.acts, acts]),
+                                     infos=None, terminal=True, rews=np.concatenate([traj.rews, np.zeros(n)]))
+        out.append(traj)
+        if i < len(ep_lens):
+            lengths.append(ep_lens[i] + max(n, 0))
+    return out, lengths
+
+
+class DiscriminatorRewardVecEnv(VecEnvWrapper):
+    """The generator's reward, `reward_fn(s, a, s′, done)` (imitation's `predict_processed`), with the absorbing
+    state's value γ·r(s_T, a, s_T)/(1 − γ) added at each fall, a the policy's own at s_T. `done` is the time limit
+    alone: a fall continues in the absorbing env, so AIRL's shaping γh(s′) is paid there as it would be."""
+
+    def __init__(self, venv, reward_fn, gamma: float, absorbing_actions) -> None:
+        super().__init__(venv)
+        self.reward_fn, self.gamma, self.absorbing_actions = reward_fn, gamma, absorbing_actions
+        self.last_obs: np.ndarray | None = None
+        self.last_actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.last_actions = np.asarray(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, _, dones, infos = self.venv.step_wait()
+        next_obs, fell = true_next_obs(obs, dones, infos), terminated(dones, infos)
+        rewards = np.asarray(self.reward_fn(self.last_obs, self.last_actions, next_obs, dones & ~fell), dtype=np.float64)
+        if fell.any():
+            final = next_obs[fell]
+            absorbed = self.reward_fn(final, self.absorbing_actions(final), final, np.zeros(len(final), dtype=bool))
+            rewards[fell] += self.gamma * np.asarray(absorbed, dtype=np.float64) / (1.0 - self.gamma)
+        self.last_obs = obs
+        return obs, rewards.astype(np.float32), dones, infos
 
 
 class _Adversarial:

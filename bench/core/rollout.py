@@ -43,6 +43,23 @@ class Episode:
         return len(self.rewards)
 
 
+def true_next_obs(obs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+    """s_{t+1} of each env's step: at an episode's end SB3 puts the reset observation in `obs` and the true final
+    one in the info."""
+    next_obs = obs.copy()
+    for i, done in enumerate(dones):
+        if done and "terminal_observation" in infos[i]:
+            next_obs[i] = infos[i]["terminal_observation"]
+    return next_obs
+
+
+def terminated(dones: np.ndarray, infos: list[dict]) -> np.ndarray:
+    """Per env: did its episode end by the env's own termination (a fall), not by the time limit? SB3's VecEnvs
+    mark a truncation `TimeLimit.truncated` and bootstrap it themselves, as if the episode went on."""
+    return np.array([bool(d) and not info.get("TimeLimit.truncated", False)
+                     for d, info in zip(dones, infos, strict=True)], dtype=bool)
+
+
 def rollout(
     policy: Policy, spec: EnvSpec, seeds: list[int], record: bool = False, n_envs: int = 8
 ) -> list[Episode]:

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from bench.core.rollout import absorbing
+from bench.core.rollout import absorbing, terminated, true_next_obs
 from methods.base import RewardModel, RewardSource, ShapedRewardModel
 
 
@@ -50,23 +50,6 @@ class AsTrained:
 
     def __getattr__(self, name: str):
         return getattr(self.model, name)
-
-
-def _true_next_obs(obs: np.ndarray, dones: np.ndarray, infos: list[dict]) -> np.ndarray:
-    """s_{t+1} of each env's step: at an episode's end SB3 puts the reset observation in `obs` and the true final
-    one in the info."""
-    next_obs = obs.copy()
-    for i, done in enumerate(dones):
-        if done and "terminal_observation" in infos[i]:
-            next_obs[i] = infos[i]["terminal_observation"]
-    return next_obs
-
-
-def terminated(dones: np.ndarray, infos: list[dict]) -> np.ndarray:
-    """Per env: did its episode end by the env's own termination (a fall), not by the time limit? SB3's VecEnvs
-    mark a truncation `TimeLimit.truncated` and bootstrap it themselves, as if the episode went on."""
-    return np.array([bool(d) and not info.get("TimeLimit.truncated", False)
-                     for d, info in zip(dones, infos, strict=True)], dtype=bool)
 
 
 ABSORBING_VALUE = "absorbing_value"
@@ -103,7 +86,7 @@ class LearnedRewardVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         obs, true_rewards, dones, infos = self.venv.step_wait()
-        next_obs = _true_next_obs(obs, dones, infos)
+        next_obs = true_next_obs(obs, dones, infos)
         rewards = np.asarray(self.model.reward(self.last_obs, self.last_actions, next_obs), dtype=np.float64)
         if self.bootstrap_gamma is not None and (ended := terminated(dones, infos)).any():
             values = self._absorbing_value(next_obs[ended], self.last_actions[ended])
@@ -159,7 +142,7 @@ class TallyingVecEnv(VecEnvWrapper):
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
-        next_obs = _true_next_obs(obs, dones, infos)
+        next_obs = true_next_obs(obs, dones, infos)
         stuck = absorbing(self.last_obs, next_obs)
         t = self.tally
         t.steps += len(stuck)
