@@ -106,11 +106,11 @@ def test_gail_and_airl_train_with_the_fall_ending_the_generators_episode_and_pad
     steps, the discriminator's buffer holds the padded episodes (absorbing transitions s′ = s among them) and
     imitation's fixed-horizon check, left on, passes; the same run stepped in the absorbing env sees 12-step ones."""
     import torch
+    from test_absorbing import _spec
 
     from bench.core import demos
     from methods.adversarial import AdversarialConfig, train_adversarial
     from methods.base import RunLog, Task
-    from test_absorbing import _spec
 
     spec = _spec(5)
     demos_ = demos.collect_baseline(spec, 2, seed=0)  # full-horizon episodes of the absorbing env
