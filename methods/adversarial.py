@@ -42,14 +42,13 @@ from typing import Literal
 
 import numpy as np
 import torch
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from bench.core.agents import build_agent, make_env
 from bench.core.config import not_in_run_key, option_added_later
 from bench.core.envs import AlgoSpec, rl_setup
 from bench.core.errors import BenchError
 from bench.core.policies import SB3Policy
-from bench.core.rollout import terminated, true_next_obs
+from bench.core.rollout import TransitionVecEnv, terminated, true_next_obs
 from bench.core.store import atomic_write
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, SavedReward, Task
@@ -364,7 +363,7 @@ def pad_to_horizon(trajs, ep_lens, horizon: int, actions):
     return out, lengths
 
 
-class DiscriminatorRewardVecEnv(VecEnvWrapper):
+class DiscriminatorRewardVecEnv(TransitionVecEnv):
     """The generator's reward, `reward_fn(s, a, s′, done)` (imitation's `predict_processed`), with the absorbing
     state's value γ·r(s_T, a, s_T)/(1 − γ) added at each fall, a the policy's own at s_T. `done` is the time limit
     alone: a fall continues in the absorbing env, so AIRL's shaping γh(s′) is paid there as it would be."""
@@ -372,16 +371,6 @@ class DiscriminatorRewardVecEnv(VecEnvWrapper):
     def __init__(self, venv, reward_fn, gamma: float, absorbing_actions) -> None:
         super().__init__(venv)
         self.reward_fn, self.gamma, self.absorbing_actions = reward_fn, gamma, absorbing_actions
-        self.last_obs: np.ndarray | None = None
-        self.last_actions: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        self.last_obs = self.venv.reset()
-        return self.last_obs
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self.last_actions = np.asarray(actions)
-        self.venv.step_async(actions)
 
     def step_wait(self):
         obs, _, dones, infos = self.venv.step_wait()

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from bench.core.envs import EnvSpec
 from bench.core.policies import Policy
@@ -58,6 +59,25 @@ def terminated(dones: np.ndarray, infos: list[dict]) -> np.ndarray:
     mark a truncation `TimeLimit.truncated` and bootstrap it themselves, as if the episode went on."""
     return np.array([bool(d) and not info.get("TimeLimit.truncated", False)
                      for d, info in zip(dones, infos, strict=True)], dtype=bool)
+
+
+class TransitionVecEnv(VecEnvWrapper):
+    """A VecEnv wrapper that knows each step's transition: the observations it started from (`last_obs`) and the
+    actions taken (`last_actions`); a subclass's `step_wait` reads them with the step's outcome (`true_next_obs`)
+    and then sets `last_obs` to the observations returned."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.last_obs: np.ndarray | None = None
+        self.last_actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self.last_obs = self.venv.reset()
+        return self.last_obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.last_actions = np.asarray(actions)
+        self.venv.step_async(actions)
 
 
 def rollout(

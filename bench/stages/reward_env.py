@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from bench.core.rollout import absorbing, terminated, true_next_obs
+from bench.core.rollout import TransitionVecEnv, absorbing, terminated, true_next_obs
 from methods.base import RewardModel, RewardSource, ShapedRewardModel
 
 
@@ -56,7 +56,7 @@ ABSORBING_VALUE = "absorbing_value"
 """The info entry of a terminating step that holds the bootstrapped value added to its reward."""
 
 
-class LearnedRewardVecEnv(VecEnvWrapper):
+class LearnedRewardVecEnv(TransitionVecEnv):
     """Replaces rewards with `model.reward(s_t, a_t, s_{t+1})`, one batched call per step.
 
     At an episode end s_{t+1} is the true final observation (SB3 puts the reset observation in `obs`).
@@ -73,16 +73,6 @@ class LearnedRewardVecEnv(VecEnvWrapper):
         self.model = model
         self.bootstrap_gamma = bootstrap_gamma
         self.absorbing_action: Callable[[np.ndarray], np.ndarray] | None = None
-        self.last_obs: np.ndarray | None = None
-        self.last_actions: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        self.last_obs = self.venv.reset()
-        return self.last_obs
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self.last_actions = np.asarray(actions)
-        self.venv.step_async(actions)
 
     def step_wait(self):
         obs, true_rewards, dones, infos = self.venv.step_wait()
