@@ -17,7 +17,8 @@ its samples absorbing. `generator_absorbing = "bootstrapped"` gives the generato
 the discriminator's reward, γ·r(s_T, a, s_T)/(1 − γ) with a the policy's own action at s_T (as RL on a learned
 reward is: `bench.stages.reward_env`); the discriminator still sees the absorbing transitions as samples, each
 fallen episode padded to the horizon with (s_T, a ~ π(·|s_T), s_T) — what the absorbing env would have given it —
-so its data, and imitation's fixed-horizon check, are the absorbing env's.
+and a round's worth of them drawn uniformly for its buffer, so its data (in distribution) and imitation's
+fixed-horizon check are the absorbing env's.
 Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs,
 demo batch 1024, 8 discriminator updates a round); its tuned MuJoCo runs use 10⁷ steps.
 
@@ -34,6 +35,7 @@ states included, then update).
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass
@@ -308,8 +310,9 @@ def _horizon(env_id: str) -> int:
 
 def _absorbing_bootstrapped(trainer_cls: type, gamma: float, horizon: int) -> type:
     """`trainer_cls` whose generator trains with termination on and the absorbing state bootstrapped at each fall
-    (`DiscriminatorRewardVecEnv`), and whose discriminator data are padded to the horizon (`pad_to_horizon`), so
-    that both are the absorbing env's. imitation's fixed-horizon check stays on and checks the padding."""
+    (`DiscriminatorRewardVecEnv`), and whose discriminator data are padded to the horizon (`pad_to_horizon`) and
+    drawn a round at a time (`round_sample`), so that both are the absorbing env's. imitation's fixed-horizon
+    check stays on and checks the padding."""
 
     class Bootstrapped(trainer_cls):
         def __init__(self, **kwargs) -> None:
@@ -336,10 +339,25 @@ def _absorbing_bootstrapped(trainer_cls: type, gamma: float, horizon: int) -> ty
             trajs, ep_lens = self.venv_buffering.pop_trajectories()
             padded, ep_lens = pad_to_horizon(trajs, ep_lens, horizon, self.absorbing_actions)
             self._check_fixed_horizon(ep_lens)
-            self._gen_replay_buffer.store(rollout.flatten_trajectories_with_rew(padded))
+            flat = rollout.flatten_trajectories_with_rew(padded)
+            self._gen_replay_buffer.store(round_sample(flat, self.gen_train_timesteps))
 
     Bootstrapped.__name__ = f"{trainer_cls.__name__}AbsorbingBootstrapped"
     return Bootstrapped
+
+
+def round_sample(transitions, n: int):
+    """`n` of a round's padded transitions, drawn uniformly without replacement (numpy's global RNG, which the
+    round checkpoint keeps), in their order. The absorbing env's round is `n` env steps, absorbing ones included;
+    padded, a round of `n` live steps holds more transitions of the same distribution, and imitation's buffer would
+    keep only the last ones (the last few episodes): a uniform draw of `n` is the absorbing env's round in
+    distribution."""
+    if len(transitions) <= n:
+        return transitions
+    keep = np.sort(np.random.choice(len(transitions), size=n, replace=False))
+    # imitation's Transitions index by int or slice only: the fields are taken one by one
+    return dataclasses.replace(transitions, **{f.name: getattr(transitions, f.name)[keep]
+                                               for f in dataclasses.fields(transitions)})
 
 
 def pad_to_horizon(trajs, ep_lens, horizon: int, actions):
@@ -375,7 +393,8 @@ class DiscriminatorRewardVecEnv(TransitionVecEnv):
     def step_wait(self):
         obs, _, dones, infos = self.venv.step_wait()
         next_obs, fell = true_next_obs(obs, dones, infos), terminated(dones, infos)
-        rewards = np.asarray(self.reward_fn(self.last_obs, self.last_actions, next_obs, dones & ~fell), dtype=np.float64)
+        live = np.asarray(self.reward_fn(self.last_obs, self.last_actions, next_obs, dones & ~fell))
+        rewards = live.astype(np.float64)
         if fell.any():
             final = next_obs[fell]
             absorbed = self.reward_fn(final, self.absorbing_actions(final), final, np.zeros(len(final), dtype=bool))

@@ -17,8 +17,8 @@ from methods.adversarial import DiscriminatorRewardVecEnv, pad_to_horizon
 
 
 def shaped(s, a, s2, done):
-    """AIRL's form g(s, a) + γ(1 − done)h(s′) − h(s), with h ≠ 0 on the fallen state: a `done` at the fall would
-    drop γh(s_T), which the absorbing env pays."""
+    """AIRL's form g(s, a) + γ(1 − done)h(s′) − h(s), with h ≠ 0 on the fallen state: a `done` at the fall
+    would drop γh(s_T), which the absorbing env pays."""
     h = lambda x: 0.5 + 0.2 * x[:, 0] + 0.1 * x[:, 1]  # noqa: E731
     s, s2, a = np.atleast_2d(s), np.atleast_2d(s2), np.asarray(a).reshape(-1)
     return 0.3 * s[:, 1] - 0.4 * a + 0.05 * s[:, 0] + GAMMA * (1 - np.asarray(done, dtype=float)) * h(s2) - h(s)
@@ -125,3 +125,17 @@ def test_gail_and_airl_train_with_the_fall_ending_the_generators_episode_and_pad
         sample = trainer._gen_replay_buffer.sample(96)
         assert np.any(np.all(np.asarray(sample.obs) == np.asarray(sample.next_obs), axis=1))  # absorbing samples
     assert lengths == {"stepped": {HORIZON}, "bootstrapped": {5}}
+
+
+def test_a_rounds_padded_transitions_reach_the_buffer_as_a_uniform_draw_of_a_rounds_worth():
+    """Padding makes a round of n live steps hold far more than n transitions; imitation's buffer keeps the last
+    ones it is given (the round's last few episodes). The draw keeps n, from every part of the round."""
+    from methods.adversarial import round_sample
+
+    flat = rollout.flatten_trajectories_with_rew([_traj(11, start=100.0 * i) for i in range(10)])  # 110, 10 episodes
+    np.random.seed(0)
+    kept = round_sample(flat, 30)
+    assert len(kept) == 30 and np.all(np.diff(kept.obs[:, 0]) > 0)  # in order, no repeats
+    episodes = set((kept.obs[:, 0] // 100).astype(int).tolist())
+    assert len(episodes) >= 8 and 0 in episodes  # the last 30 would come from the last 3 episodes alone
+    assert round_sample(flat, 200) is flat
