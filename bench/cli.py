@@ -91,7 +91,9 @@ def _check_names(overrides: dict[str, Any], where: Any) -> None:
     from bench.core.envs import get_spec
     from methods import get_method
 
-    tables = [overrides, *[t for t in (overrides.get("envs") or {}).values() if isinstance(t, dict)]]
+    env_tables = [t for t in (overrides.get("envs") or {}).values() if isinstance(t, dict)]
+    by_protocol = [t for e in env_tables for t in (e.get("protocols") or {}).values() if isinstance(t, dict)]
+    tables = [overrides, *env_tables, *by_protocol]
     for env_id in overrides.get("envs") or {}:
         get_spec(env_id)
     for table in tables:

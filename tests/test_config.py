@@ -102,3 +102,24 @@ def test_an_override_outranks_what_the_budgets_env_table_sets_and_an_env_overrid
     assert hopper.rl_timesteps == 5000 and hopper.rl_algo == "ppo-normalized" and hopper.expert_seed == 1
     assert quick.for_env("CartPole-v1").rl_timesteps == 7
     assert load_budget("quick").for_env("Hopper-v5").method_overrides("gail")["total_timesteps"] == 2_000_000
+
+
+def test_an_envs_per_protocol_table_applies_under_its_protocol_only_and_user_overrides_outrank_it():
+    """quick's Walker2d-v5 gives GAIL a bootstrapped absorbing state under `fixed` only (the `paper` env has none):
+    the `paper` runs keep their config, hence their run keys; a user's override still wins over the table."""
+    def gail(overrides, protocol, env="Walker2d-v5"):
+        budget = load_budget("quick", {**parse_set(overrides), "protocol": protocol})
+        return budget.for_env(env).method_overrides("gail")
+
+    fixed, paper = gail([], "fixed"), gail([], "paper")
+    assert fixed["generator_absorbing"] == "bootstrapped" and "generator_absorbing" not in paper
+    assert fixed["total_timesteps"] == paper["total_timesteps"] == 1_000_000  # the env's own table still applies
+    assert "generator_absorbing" not in gail([], "fixed", env="BipedalWalker-v3")
+    assert gail(["methods.gail.generator_absorbing=stepped"], "fixed")["generator_absorbing"] == "stepped"
+    assert gail(["envs.Walker2d-v5.methods.gail.generator_absorbing=stepped"], "fixed")["generator_absorbing"] \
+        == "stepped"
+    assert gail(["envs.Walker2d-v5.protocols.paper.methods.gail.n_epochs=3"], "paper")["n_epochs"] == 3
+    with pytest.raises(BenchError, match="`protocols` holds one table per protocol"):
+        load_budget("quick", parse_set(["envs.Hopper-v5.protocols.sideways.rl_timesteps=5"]))
+    with pytest.raises(BenchError, match=r"env 'Hopper-v5' \(paper\): field 'rl_timesteps'"):
+        load_budget("quick", {"protocol": "fixed", **parse_set(["envs.Hopper-v5.protocols.paper.rl_timesteps=x"])})

@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from bench.core.envs import AbsorbingInRL, AlgoSpec, EnvSpec, rl_setup
+from bench.core.envs import PROTOCOLS, AbsorbingInRL, AlgoSpec, EnvSpec, rl_setup
 from bench.core.errors import BenchError
 
 if sys.version_info >= (3, 11):
@@ -80,16 +80,26 @@ class Budget:
         if self.expert_seed < 0:
             raise BenchError(f"budget '{self.name}': expert_seed must be non-negative, got {self.expert_seed}")
         for env_id in self.envs:  # an env's overrides are checked when the budget loads, not when the env runs
-            self.for_env(env_id)
+            for protocol in PROTOCOLS:
+                self._for_env(env_id, protocol)
 
     def for_env(self, env_id: str) -> Budget:
-        """This budget with the env's own overrides applied."""
+        """This budget with the env's own overrides applied, then those the env sets for this budget's protocol
+        (`[quick.envs.Walker2d-v5.protocols.fixed]`: a setting that only one protocol's env can take, such as
+        GAIL's bootstrapped absorbing state, which the `paper` env has none of)."""
+        return self._for_env(env_id, self.protocol)
+
+    def _for_env(self, env_id: str, protocol: str) -> Budget:
         extra = dict(self.envs.get(env_id, {}))
-        if not extra:
-            return dataclasses.replace(self, envs={})
-        merged = deep_merge(_as_dict(self), extra)
+        by_protocol = extra.pop("protocols", None) or {}
+        where = f"budget '{self.name}' env '{env_id}'"
+        if not isinstance(by_protocol, Mapping) or set(by_protocol) - set(PROTOCOLS):
+            raise BenchError(f"{where}: `protocols` holds one table per protocol ({', '.join(PROTOCOLS)}), got "
+                             f"{by_protocol!r}")
+        extra = deep_merge(extra, by_protocol.get(protocol) or {})
+        merged = deep_merge({**_as_dict(self), "protocol": protocol}, extra)
         merged["envs"] = {}
-        return build_config(Budget, merged, where=f"budget '{self.name}' env '{env_id}'")
+        return build_config(Budget, merged, where=where if protocol == self.protocol else f"{where} ({protocol})")
 
     def rl_for(self, spec: EnvSpec) -> AlgoSpec:
         """RL on learned rewards for `spec`'s env under this budget (already `for_env`): the named setup or the
@@ -165,11 +175,25 @@ def load_budget(name: str, overrides: Mapping[str, Any] | None = None) -> Budget
         raise BenchError(f"unknown budget '{name}' (choose from {', '.join(table)})")
     own = dict(table[name])
     top_level = {k: v for k, v in (overrides or {}).items() if k != "envs"}
+    users_envs = (overrides or {}).get("envs") or {}
     if isinstance(own.get("envs"), Mapping):
-        own["envs"] = {env: _without(extra, top_level) for env, extra in own["envs"].items()}
+        own["envs"] = {env: _env_table_less(extra, top_level, users_envs.get(env) or {})
+                       for env, extra in own["envs"].items()}
     data = deep_merge(own, overrides or {})
     data["name"] = name
     return build_config(Budget, data, where=f"budget '{name}'")
+
+
+def _env_table_less(table: Mapping[str, Any], top_level: Mapping[str, Any],
+                    users_env: Mapping[str, Any]) -> dict[str, Any]:
+    """A budget's env table less what the user's overrides set: a top-level override outranks the env table and
+    its per-protocol tables; the user's own override of the env outranks the budget's per-protocol tables."""
+    out = _without(table, top_level)
+    if isinstance(out.get("protocols"), Mapping):
+        users = {k: v for k, v in users_env.items() if k != "protocols"}
+        out["protocols"] = {p: _without(_without(t, top_level), users) if isinstance(t, Mapping) else t
+                            for p, t in out["protocols"].items()}
+    return out
 
 
 def _without(table: Mapping[str, Any], keys: Mapping[str, Any]) -> dict[str, Any]:
