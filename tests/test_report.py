@@ -574,7 +574,7 @@ def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is
     change = {record.dir.name: change for record, change in got.other_settings}
     assert sorted(change) == ["seed0-a", "seed1-c"] and not any(c.rl_only for c in change.values())
     assert change["seed0-a"].text == ("methods.gail.generator: – → ppo-normalized; "
-                                      "methods.gail.total_timesteps: 200000 → 1000000")
+                                      f"methods.gail.total_timesteps: 200000 → {gail['total_timesteps']}")
     assert change["seed1-c"].text == f"methods.gail.demo_batch_size: 512 → {gail['demo_batch_size']}"
     listed = _text(tmp_path).split("## Records at other settings")[1].split("##")[0]
     assert "methods.gail.generator: – → ppo-normalized" in listed and "300.00" in listed and "50.00" in listed
