@@ -149,7 +149,7 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
     trainer_cls = GAIL if algorithm == "gail" else AIRL
     gamma = setup.hyperparams.get("gamma", 0.99)
     if bootstrapped:
-        trainer_cls = _absorbing_bootstrapped(trainer_cls, gamma, horizon=_horizon(task.spec.env_id))
+        trainer_cls = _absorbing_bootstrapped(trainer_cls, gamma, horizon=task.spec.horizon)
     if setup.normalize:
         # a bootstrapped value is ~1/(1 − γ) steps' reward in one: unclipped, as in the RL stage
         trainer_cls = _behind_vecnormalize(trainer_cls, gamma=gamma, clip_reward=np.inf if bootstrapped else 10.0)
@@ -300,12 +300,6 @@ def _behind_vecnormalize(trainer_cls: type, gamma: float, clip_reward: float = 1
 
     Normalized.__name__ = f"{trainer_cls.__name__}BehindVecNormalize"
     return Normalized
-
-
-def _horizon(env_id: str) -> int:
-    import gymnasium as gym
-
-    return int(gym.spec(env_id).max_episode_steps)
 
 
 def _absorbing_bootstrapped(trainer_cls: type, gamma: float, horizon: int) -> type:

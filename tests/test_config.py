@@ -119,7 +119,12 @@ def test_an_envs_per_protocol_table_applies_under_its_protocol_only_and_user_ove
     assert gail(["envs.Walker2d-v5.methods.gail.generator_absorbing=stepped"], "fixed")["generator_absorbing"] \
         == "stepped"
     assert gail(["envs.Walker2d-v5.protocols.paper.methods.gail.n_epochs=3"], "paper")["n_epochs"] == 3
+    # a protocol's table outranks the env's own table (the env table sets total_timesteps), under its protocol only
+    steps = ["envs.Walker2d-v5.protocols.fixed.methods.gail.total_timesteps=5"]
+    assert gail(steps, "fixed")["total_timesteps"] == 5 and gail(steps, "paper")["total_timesteps"] == 2_000_000
     with pytest.raises(BenchError, match="`protocols` holds one table per protocol"):
         load_budget("quick", parse_set(["envs.Hopper-v5.protocols.sideways.rl_timesteps=5"]))
+    with pytest.raises(BenchError, match="`protocols` holds one table per protocol"):
+        load_budget("quick", parse_set(["envs.Hopper-v5.protocols.fixed=3"]))
     with pytest.raises(BenchError, match=r"env 'Hopper-v5' \(paper\): field 'rl_timesteps'"):
         load_budget("quick", {"protocol": "fixed", **parse_set(["envs.Hopper-v5.protocols.paper.rl_timesteps=x"])})

@@ -93,7 +93,8 @@ class Budget:
         extra = dict(self.envs.get(env_id, {}))
         by_protocol = extra.pop("protocols", None) or {}
         where = f"budget '{self.name}' env '{env_id}'"
-        if not isinstance(by_protocol, Mapping) or set(by_protocol) - set(PROTOCOLS):
+        if (not isinstance(by_protocol, Mapping) or set(by_protocol) - set(PROTOCOLS)
+                or not all(isinstance(t, Mapping) for t in by_protocol.values())):
             raise BenchError(f"{where}: `protocols` holds one table per protocol ({', '.join(PROTOCOLS)}), got "
                              f"{by_protocol!r}")
         extra = deep_merge(extra, by_protocol.get(protocol) or {})

@@ -266,13 +266,17 @@ class EnvSpec:
     """The protocol this spec builds its env under (`under` picks it; experts always train under `paper`)."""
 
     @property
+    def horizon(self) -> int:
+        """The env's time limit in steps (gymnasium's registration): every `fixed` episode lasts this long."""
+        return int(gym.spec(self.env_id).max_episode_steps)
+
+    @property
     def survival_return(self) -> float | None:
         """The most the true reward pays for staying alive alone over the time limit, standing still (the healthy
         bonus, or CartPole's whole reward); None where survival alone earns nothing (BipedalWalker)."""
-        horizon = gym.spec(self.env_id).max_episode_steps
         if self.survival_is_the_reward:
-            return float(horizon)
-        return None if self.healthy_reward is None else self.healthy_reward * horizon
+            return float(self.horizon)
+        return None if self.healthy_reward is None else self.healthy_reward * self.horizon
 
     def under(self, protocol: Protocol) -> EnvSpec:
         """This env under another protocol: every env it makes (RL, demonstrations, evaluation) follows it."""

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
 from bench.core.rollout import TransitionVecEnv, absorbing, terminated, true_next_obs
 from methods.base import RewardModel, RewardSource, ShapedRewardModel
@@ -117,18 +117,13 @@ class StepTally:
         return asdict(self)
 
 
-class TallyingVecEnv(VecEnvWrapper):
+class TallyingVecEnv(TransitionVecEnv):
     """Passes every step through unchanged and adds it to `tally` (s_{t+1} at an episode's end: the true final
     observation). It sits below VecNormalize, so it sees raw states and the reward RL is given before scaling."""
 
     def __init__(self, venv: VecEnv, tally: StepTally) -> None:
         super().__init__(venv)
         self.tally = tally
-        self.last_obs: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        self.last_obs = self.venv.reset()
-        return self.last_obs
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
