@@ -8,6 +8,7 @@ import functools
 import logging
 import os
 import sys
+import tempfile
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -108,9 +109,10 @@ def _writable(results: Path) -> Path:
     """The results directory, created if missing; one clear line if it cannot be (before any work starts)."""
     try:
         results.mkdir(parents=True, exist_ok=True)
-        probe = results / ".write-check"
-        probe.touch()
-        probe.unlink()
+        # a probe of its own: two runs started together on one results directory must not unlink each other's
+        fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=results)
+        os.close(fd)
+        os.unlink(probe)
     except OSError as e:
         raise BenchError(f"results directory {results} cannot be written: {e.strerror or e}") from None
     return results

@@ -175,6 +175,18 @@ def test_results_directory_that_cannot_be_created(tmp_path):
     assert blocker.read_text() == "not a directory"
 
 
+def test_results_directory_probe_is_the_runs_own(results):
+    """Two runs started together on one results directory: each probes with a file of its own. Seen: a shared
+    probe name let one run unlink the other's between its touch and unlink, and the second stopped with "cannot be
+    written: No such file or directory". Here another process's probe (a directory, so it cannot be touched or
+    unlinked as a file) sits at every name but a fresh one, and the results directory stays usable."""
+    from bench import cli
+
+    (results / ".write-check").mkdir()
+    assert cli._writable(results) == results
+    assert sorted(p.name for p in results.iterdir() if p.name.startswith(".write-check")) == [".write-check"]
+
+
 @pytest.mark.parametrize("kind, message", [
     ("shape", "obs has shape"), ("nan", "NaN or inf"), ("empty-episode", "has length 0"),
     ("negative-length", "episode 0 has length -5"), ("complex", "'obs' is not real-valued"),
