@@ -416,6 +416,18 @@ def test_runs_resumed_on_another_kind_of_machine_are_named(tmp_path):
     assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line and "seed2-x" not in line
 
 
+def test_runs_killed_and_continued_are_named_with_their_attempts(tmp_path):
+    def attempts(n):
+        return [{"git_commit": "0" * 40, "git_dirty": False, "started_at": f"2026-12-1{i}T00:00:00+00:00"}
+                for i in range(n)]
+
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, attempts=attempts(3))
+    _record(tmp_path, "bc", "CartPole-v1", 1, 480.0, attempts=attempts(1))
+    line = next(line for line in _text(tmp_path).splitlines() if "killed and continued" in line)
+    assert "`runs/bc/CartPole-v1/quick/seed0-x` (3)" in line and "seed1-x" not in line
+    assert "(1 of 2;" in line
+
+
 def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):
     from bench.core.config import config_dict
     from methods.solo_irl import SoloIRLConfig

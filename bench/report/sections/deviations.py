@@ -27,6 +27,7 @@ def render(report: Report) -> list[str]:
             *(deviations(records) or ["- none"]), "",
             *dirty_runs(records, results),
             *mixed_machine_runs([*records, *report.got.reward_only, *report.got.on_saved_reward], results),
+            *continued_runs(records, results),
             *machines(records),
             *ambiguities(),
             "RL on learned rewards (and on the env's reward, the `env-reward` row), by budget and env: the paper's "
@@ -111,6 +112,20 @@ def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
     return ["**Runs resumed on another kind of machine** (a seed reproduces a run bit for bit on one kind of CPU, "
             "not across kinds; `attempts` in each record names each attempt's CPU): "
             f"{', '.join(f'`{d}`' for d in mixed)}.", ""]
+
+
+def continued_runs(records: list[RunRecord], results: Path) -> list[str]:
+    """Runs killed and continued (more than one attempt). A rerun continues from the last checkpoint with its envs
+    reset (`bench.stages.resumable`, GAIL's/AIRL's `RoundCheckpoint`), so from there it follows other trajectories
+    than an uninterrupted run of its seed: equally valid, not the same run. Named, so that a surprising cell can be
+    read against it."""
+    continued = sorted((str(r.dir.relative_to(results)), len(r.attempts)) for r in records if len(r.attempts) > 1)
+    if not continued:
+        return []
+    return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; a rerun continues from its last "
+            "checkpoint with the envs reset, so from that step on it is not the uninterrupted run of its seed, only "
+            "an equally valid one; attempts in brackets): "
+            f"{', '.join(f'`{d}` ({n})' for d, n in continued)}.", ""]
 
 
 def machines(records: list[RunRecord]) -> list[str]:
