@@ -175,13 +175,26 @@ def test_results_directory_that_cannot_be_created(tmp_path):
     assert blocker.read_text() == "not a directory"
 
 
-def test_results_directory_probe_is_the_runs_own(results):
+def test_results_directory_probe_is_the_runs_own(results, monkeypatch):
     """Two runs started together on one results directory: each probes with a file of its own. Seen: a shared
     probe name let one run unlink the other's between its touch and unlink, and the second stopped with "cannot be
-    written: No such file or directory". Here another process's probe (a directory, so it cannot be touched or
-    unlinked as a file) sits at every name but a fresh one, and the results directory stays usable."""
+    written: No such file or directory". Here a second run's whole probe happens inside the first's, just before
+    the first unlinks; and a foreign probe (a directory) sits at the old shared name."""
+    import os
+
     from bench import cli
 
+    real_unlink, interleaved = os.unlink, []
+
+    def unlink_after_another_run(path, *args, **kwargs):
+        if not interleaved:
+            interleaved.append(path)
+            assert cli._writable(results) == results  # the other run, probing in between
+        return real_unlink(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "unlink", unlink_after_another_run)
+    assert cli._writable(results) == results and interleaved
+    monkeypatch.setattr(os, "unlink", real_unlink)
     (results / ".write-check").mkdir()
     assert cli._writable(results) == results
     assert sorted(p.name for p in results.iterdir() if p.name.startswith(".write-check")) == [".write-check"]
