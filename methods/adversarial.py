@@ -194,8 +194,10 @@ class RoundCheckpoint:
     """Resumable GAIL/AIRL: after every few rounds, the generator (policy and optimiser), its VecNormalize
     statistics, the discriminator (reward net, its RunningNorm, optimiser), the generator replay buffer, the global
     RNGs (imitation samples its batches from numpy's and torch's) and the curves, in one file. A killed run
-    continues from the last round saved; as with RL (`bench.stages.resumable`), not bit-identical to an
-    uninterrupted one, since the envs restart from a reset. Saving draws no random numbers. Short runs (smoke)
+    continues from the last round saved, not bit-identical to an uninterrupted one: the envs restart from a reset
+    and imitation's endless iterator over the demonstrations restarts its epoch (its place in a shuffled epoch is
+    kept nowhere; RL's checkpoints, `bench.stages.resumable`, do restore their envs). Saving draws no random
+    numbers. Short runs (smoke)
     are never checkpointed: rerun, they give the same result."""
 
     def __init__(self, path: Path | None, total_timesteps: int) -> None:

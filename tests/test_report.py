@@ -421,11 +421,21 @@ def test_runs_killed_and_continued_are_named_with_their_attempts(tmp_path):
         return [{"git_commit": "0" * 40, "git_dirty": False, "started_at": f"2026-12-1{i}T00:00:00+00:00"}
                 for i in range(n)]
 
+    def rl(**resume):
+        return {"rl": {"env_steps": 10_000, "wall_s": 1.0, "resumed_at_step": 6_000, **resume}}
+
     _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, attempts=attempts(3))
     _record(tmp_path, "bc", "CartPole-v1", 1, 480.0, attempts=attempts(1))
+    _record(tmp_path, "red", "CartPole-v1", 0, 480.0, attempts=attempts(2), cost=rl(resumed_inexactly_at=[]))
+    _record(tmp_path, "red", "CartPole-v1", 1, 480.0, attempts=attempts(3),
+            cost=rl(resumed_inexactly_at=[3_000]))
+    _record(tmp_path, "red", "CartPole-v1", 2, 480.0, attempts=attempts(2), cost=rl())  # before exact resumes
     line = next(line for line in _text(tmp_path).splitlines() if "killed and continued" in line)
-    assert "`runs/bc/CartPole-v1/quick/seed0-x` (3)" in line and "seed1-x" not in line
-    assert "(1 of 2;" in line
+    assert "`runs/bc/CartPole-v1/quick/seed0-x` (3)" in line and "bc/CartPole-v1/quick/seed1-x" not in line
+    assert "(4 of 5;" in line
+    assert "`runs/red/CartPole-v1/quick/seed0-x` (2; RL exact)" in line
+    assert "`runs/red/CartPole-v1/quick/seed1-x` (3; RL: envs reset at 3,000)" in line
+    assert "`runs/red/CartPole-v1/quick/seed2-x` (2; RL: envs reset)" in line
 
 
 def test_speed_options_of_a_paper_run_are_listed_as_its_deviations(tmp_path):

@@ -143,3 +143,55 @@ def test_rl_behind_vecnormalize_resumes_its_statistics_scores_raw_states_and_act
     expected = run.policy.model.predict(norm.normalize_obs(obs), deterministic=True)[0]
     np.testing.assert_allclose(run.policy.act(obs), expected)
     assert not np.allclose(run.policy.model.predict(obs, deterministic=True)[0], expected)
+
+
+class _Uprightness:
+    """A state-dependent reward, so that a resume that lost the envs' states pays otherwise: the first observation."""
+
+    def reward(self, obs, acts, next_obs):
+        return np.asarray(obs[:, 0], dtype=np.float64)
+
+
+def _weights(run) -> dict:
+    return {k: v.clone() for k, v in run.policy.model.policy.state_dict().items()}
+
+
+@pytest.mark.parametrize("env_id, protocol, algo, steps", [
+    ("CartPole-v1", "paper", AlgoSpec("PPO", 4096, hyperparams={"n_steps": 256, "batch_size": 64}), 4096),
+    # The Hopper grid's own setting: PPO behind VecNormalize, a fall bootstrapped as absorbing (`fixed`).
+    ("Hopper-v5", "fixed", AlgoSpec("PPO", 4096, n_envs=2, normalize=True,
+                                    hyperparams={"n_steps": 128, "batch_size": 64}), 4096),
+    ("Pendulum-v1", "paper", AlgoSpec("TD3", 1200, hyperparams={"learning_starts": 200, "batch_size": 64,
+                                                                "action_noise_std": 0.1}), 1200),
+])
+def test_a_killed_rl_run_resumed_equals_the_uninterrupted_run(tmp_path, monkeypatch, env_id, protocol, algo, steps):
+    """Bit for bit: the same weights and the same training episodes (the envs go on mid-episode, every RNG draw is
+    the uninterrupted run's). Without envs.pkl (the old checkpoints) the same resume is not equal: it is what
+    makes the difference."""
+    monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)
+    spec = get_spec(env_id).under(protocol)
+    whole = train_on_reward(spec, _Uprightness(), steps, seed=3, algo=algo)
+    for drop_envs in (False, True):
+        ckpt = tmp_path / f"rl-{drop_envs}"
+        with pytest.raises(_KilledAt):
+            train_on_reward(spec, _Uprightness(), steps, seed=3, algo=algo, on_progress=_kill_after(steps // 2),
+                            checkpoint=ckpt)
+        done = resumable.read_json(ckpt / "progress.json")["num_timesteps"]
+        assert 0 < done < steps and (ckpt / resumable.ENVS).exists()
+        if drop_envs:
+            (ckpt / resumable.ENVS).unlink()
+        resumed = train_on_reward(spec, _Uprightness(), steps, seed=3, algo=algo, checkpoint=ckpt)
+        assert resumed.resumed_at == done
+        same = (resumed.curve == whole.curve and resumed.tally == whole.tally
+                and all(torch.equal(v, _weights(whole)[k]) for k, v in _weights(resumed).items()))
+        if drop_envs:
+            assert resumed.inexact_at == [done] and not same
+        else:
+            assert resumed.inexact_at == [] and same, "the resumed run is not the uninterrupted one"
+
+
+def test_box2d_envs_cannot_be_captured_and_resume_from_a_reset():
+    from bench.core import snapshot
+
+    assert snapshot.capture(make_env(get_spec("BipedalWalker-v3"), 1, 0)) is None
+    assert snapshot.capture(make_env(get_spec("CartPole-v1"), 1, 0)) is not None

@@ -90,8 +90,10 @@ def build_agent(
     ))
 
 
-def load_agent(algo: str, path: Path, env: VecEnv | None = None, device: str = "auto") -> BaseAlgorithm:
-    return _without_log_folder(ALGOS[algo].load(str(path), env=env, device=device))
+def load_agent(algo: str, path: Path, env: VecEnv | None = None, device: str = "auto", force_reset: bool = True
+               ) -> BaseAlgorithm:
+    """`force_reset=False` keeps the saved `_last_obs`: for envs put back mid-episode (`bench.core.snapshot`)."""
+    return _without_log_folder(ALGOS[algo].load(str(path), env=env, device=device, force_reset=force_reset))
 
 
 def _without_log_folder(model: BaseAlgorithm) -> BaseAlgorithm:

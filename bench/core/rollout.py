@@ -66,6 +66,9 @@ class TransitionVecEnv(VecEnvWrapper):
     actions taken (`last_actions`); a subclass's `step_wait` reads them with the step's outcome (`true_next_obs`)
     and then sets `last_obs` to the observations returned."""
 
+    STEP_STATE = ("last_obs", "last_actions")
+    """What it keeps between steps, which a checkpoint saves (`bench.core.snapshot`); a subclass with more adds it."""
+
     def __init__(self, venv: VecEnv) -> None:
         super().__init__(venv)
         self.last_obs: np.ndarray | None = None

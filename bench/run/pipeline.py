@@ -573,6 +573,7 @@ def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_s
                          checkpoint=out / "work" / "rl")
     cost = RLCost(env_steps=rl.env_steps, wall_s=rl.wall_s, reward_source=learned.reward_source,
                   resumed_at_step=rl.resumed_at, replay_buffer_refilled_at=rl.refilled_at,
+                  resumed_inexactly_at=rl.inexact_at,
                   tally=RLSteps(**rl.tally.to_dict()))
     return Trained(rl.policy, cost, rl.curve)
 

@@ -86,6 +86,10 @@ class RLCost(StageCost):
     """What RL trained on (`methods.base.RewardSource`)."""
     resumed_at_step: int | None = None
     replay_buffer_refilled_at: list[int] | None = None
+    resumed_inexactly_at: list[int] | None = None
+    """Env steps at which a resume could not put the envs and RNGs back (`bench.core.snapshot`: Box2D, or a
+    checkpoint older than envs.pkl) and restarted every env from a reset: from there the run is not the uninterrupted
+    run of its seed. [] where every resume was exact or none happened; None for runs made before it was logged."""
     tally: RLSteps | None = None
     """None for runs made before it was logged, and where no RL ran on a reward (a method that learns a policy)."""
 

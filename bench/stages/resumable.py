@@ -12,9 +12,13 @@ a handful of transitions; progress.json lists the steps where that happened (`re
 An algorithm trained behind VecNormalize (`AlgoSpec.normalize`) also has vecnormalize.pkl, its running statistics,
 so a resumed run normalises as the killed one did.
 
-A resumed run continues the same optimisation but is not bit-identical to an uninterrupted one: SB3 does not save
-the envs' state or the RNG streams, so the episodes in progress at the kill are lost and the envs restart from a
-reset. Checkpointing itself draws no random numbers, so a run that is never killed is the same with or without it.
+SB3 saves neither the envs' state nor the RNG streams; envs.pkl holds both (`bench.core.snapshot`), so a resumed
+run continues the uninterrupted one bit for bit: the episodes in progress at the kill go on, and every later draw
+is the one the uninterrupted run makes. Checkpoints are taken where SB3 is between an update and the next
+collection (`on_rollout_start`), the one point where nothing else is in flight. Where the envs cannot be captured
+(Box2D) or envs.pkl is missing or older than model.zip, the run resumes as before, from a reset of every env, and
+progress.json lists the steps where that happened (`inexact_resumes_at`). Checkpointing itself draws no random
+numbers, so a run that is never killed is the same with or without it.
 """
 
 from __future__ import annotations
@@ -29,12 +33,15 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from bench.core import snapshot
 from bench.core.agents import build_agent, load_agent
 from bench.core.envs import AlgoSpec
 from bench.core.store import atomic_write, read_json, write_json
 
 REFILLED_KEY = "replay_buffer_refilled_at"
+INEXACT_KEY = "inexact_resumes_at"
 NORMALIZATION = "vecnormalize.pkl"
+ENVS = "envs.pkl"
 CHECKPOINTS_PER_RUN = 20
 MIN_CHECKPOINT_STEPS = 10_000
 """Short runs (smoke) are not checkpointed: rerun from scratch they give exactly the same result."""
@@ -56,6 +63,9 @@ class Resumed:
     """Env steps at which a resume found no replay buffer and refilled it (the last may be this resume's)."""
     refill: int = 0
     """Transitions to collect without updates before learning resumes (0: the buffer was restored)."""
+    inexact_at: list[int] = field(default_factory=list)
+    """Env steps at which a resume could not restore the envs and RNGs and restarted from a reset (the last may be
+    this resume's)."""
 
 
 def resume_or_build(
@@ -66,17 +76,36 @@ def resume_or_build(
     if ckpt is None or not (ckpt / "progress.json").exists() or not (ckpt / "model.zip").exists():
         return Resumed(build_agent(algo, env, timesteps, seed, device=device, tensorboard=tensorboard))
     state = read_json(ckpt / "progress.json")
-    model = load_agent(algo.algo, ckpt / "model.zip", env=env, device=device)
     done, wall = int(state.pop("num_timesteps")), float(state.pop("wall_s"))
     state.pop("total_timesteps", None)
+    saved = _saved_envs(ckpt, done)
+    model = load_agent(algo.algo, ckpt / "model.zip", env=env, device=device, force_reset=saved is None)
     refilled_at, refill = list(state.pop(REFILLED_KEY, [])), 0
+    inexact_at = list(state.pop(INEXACT_KEY, []))
     if isinstance(model, OffPolicyAlgorithm):
         if (ckpt / "replay_buffer.pkl").exists():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
         else:
             refilled_at.append(done)
             refill = max(int(model.learning_starts), int(model.batch_size))
-    return Resumed(model, done, wall, state, refilled_at, refill)
+    if saved is not None and int(model.num_timesteps) == done and not refill and snapshot.restore(env, saved["envs"]):
+        snapshot.set_rng_state(saved["rng"], model.action_space)  # after `load`, which reseeds them
+    else:
+        if saved is not None:  # the envs saved belong to another step than the model: start from a reset
+            model.set_env(env, force_reset=True)
+        inexact_at.append(done)
+    return Resumed(model, done, wall, state, refilled_at, refill, inexact_at)
+
+
+def _saved_envs(ckpt: Path, done: int) -> dict | None:
+    """envs.pkl where it belongs to the checkpoint's step (a kill between its write and progress.json's leaves
+    one step apart), else None."""
+    import pickle
+
+    if not (ckpt / ENVS).exists():
+        return None
+    saved = pickle.loads((ckpt / ENVS).read_bytes())
+    return saved if saved["num_timesteps"] == done else None
 
 
 def normalized(env: VecEnv, ckpt: Path | None, gamma: float, clip_reward: float = 10.0) -> VecNormalize:
@@ -99,7 +128,7 @@ class _Checkpoint(BaseCallback):
     def __init__(self, ckpt: Path, every: int, total: int, resumed: Resumed, extra: Callable[[], dict]) -> None:
         super().__init__()
         self.ckpt, self.every, self.total, self.extra = ckpt, every, total, extra
-        self.wall_before, self.refilled_at = resumed.wall_s, resumed.refilled_at
+        self.wall_before, self.refilled_at, self.inexact_at = resumed.wall_s, resumed.refilled_at, resumed.inexact_at
         self.last = 0
         self.t0 = time.monotonic()
 
@@ -107,13 +136,25 @@ class _Checkpoint(BaseCallback):
         self.last = self.num_timesteps
 
     def _on_step(self) -> bool:
-        if self.num_timesteps - self.last >= self.every:
-            self.save()
         return True
 
+    def _on_rollout_start(self) -> None:
+        # Between the last update and the next collection: nothing in flight but the envs, which envs.pkl holds.
+        if self.num_timesteps - self.last >= self.every:
+            self.save()
+
     def save(self) -> None:
+        import pickle
+
         self.last = self.num_timesteps
         model = self.model
+        envs = snapshot.capture(model.get_env())
+        if envs is None:
+            (self.ckpt / ENVS).unlink(missing_ok=True)
+        else:
+            blob = pickle.dumps({"num_timesteps": self.num_timesteps, "envs": envs,
+                                 "rng": snapshot.rng_state(model.action_space)})
+            atomic_write(self.ckpt / ENVS, lambda p: Path(p).write_bytes(blob))
         if isinstance(model, OffPolicyAlgorithm):
             atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
         if (norm := model.get_vec_normalize_env()) is not None:
@@ -121,7 +162,8 @@ class _Checkpoint(BaseCallback):
         atomic_write(self.ckpt / "model.zip", lambda p: model.save(p))
         write_json(self.ckpt / "progress.json", {"num_timesteps": self.num_timesteps, "total_timesteps": self.total,
                                                  "wall_s": self.wall(), **self.extra(),
-                                                 **({REFILLED_KEY: self.refilled_at} if self.refilled_at else {})},
+                                                 **({REFILLED_KEY: self.refilled_at} if self.refilled_at else {}),
+                                                 **({INEXACT_KEY: self.inexact_at} if self.inexact_at else {})},
                    indent=None)  # it holds the RL curve so far, as curves.json does
 
     def wall(self) -> float:

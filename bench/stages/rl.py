@@ -63,6 +63,8 @@ class RLResult:
     """Env steps done before the last start (0: never interrupted)."""
     refilled_at: list[int] = field(default_factory=list)
     """Resumes that found no replay buffer and refilled it from the policy (see bench.resumable)."""
+    inexact_at: list[int] = field(default_factory=list)
+    """Resumes that restarted the envs from a reset (see bench.resumable); [] where every resume was exact."""
     tally: StepTally = field(default_factory=StepTally)
     """The training steps, how many were absorbing, and the reward paid on each kind, over every attempt."""
 
@@ -76,7 +78,8 @@ def train_on_reward(
     an `AsTrained` view with source "env"); evaluated elsewhere.
 
     With `checkpoint`, a killed run rerun with the same directory continues from its last checkpoint (the curve
-    too; see bench.resumable for what is and is not restored); the directory is emptied once RL is done."""
+    too, and, where `bench.core.snapshot` can capture them, the envs mid-episode and the RNGs: see bench.resumable);
+    the directory is emptied once RL is done."""
     algo = algo or spec.rl
     steps = timesteps or algo.timesteps
     gamma = algo.hyperparams.get("gamma", 0.99)  # SB3's default for PPO and TD3
@@ -109,5 +112,5 @@ def train_on_reward(
     if (norm := agent.get_vec_normalize_env()) is not None:
         norm.training = False  # the statistics stay as training left them
     policy = SB3Policy(agent, norm.normalize_obs if norm is not None else None)
-    return RLResult(policy, curve.points, int(agent.num_timesteps), wall, resumed.done, resumed.refilled_at,
-                    counted.tally)
+    return RLResult(policy, curve.points, int(agent.num_timesteps), wall, resumed.done, refilled_at=resumed.refilled_at,
+                    inexact_at=resumed.inexact_at, tally=counted.tally)

@@ -115,17 +115,31 @@ def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
 
 
 def continued_runs(records: list[RunRecord], results: Path) -> list[str]:
-    """Runs killed and continued (more than one attempt). A rerun continues from the last checkpoint with its envs
-    reset (`bench.stages.resumable`, GAIL's/AIRL's `RoundCheckpoint`), so from there it follows other trajectories
-    than an uninterrupted run of its seed: equally valid, not the same run. Named, so that a surprising cell can be
-    read against it."""
-    continued = sorted((str(r.dir.relative_to(results)), len(r.attempts)) for r in records if len(r.attempts) > 1)
+    """Runs killed and continued (more than one attempt). RL resumed from a checkpoint that holds its envs and RNGs
+    (`bench.core.snapshot`, MuJoCo and classic-control envs) continues the uninterrupted run bit for bit; any other
+    continuation (GAIL's/AIRL's `RoundCheckpoint`, Box2D envs, checkpoints written before envs.pkl) restarts the
+    envs from a reset, so from there it follows other trajectories than an uninterrupted run of its seed: equally
+    valid, not the same run. Named, with which kind each RL resume was, so that a surprising cell can be read
+    against it."""
+    continued = sorted((str(r.dir.relative_to(results)), len(r.attempts), _rl_resume(r)) for r in records
+                       if len(r.attempts) > 1)
     if not continued:
         return []
-    return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; a rerun continues from its last "
-            "checkpoint with the envs reset, so from that step on it is not the uninterrupted run of its seed, only "
-            "an equally valid one; attempts in brackets): "
-            f"{', '.join(f'`{d}` ({n})' for d, n in continued)}.", ""]
+    return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; attempts in brackets). Where RL "
+            "resumed with its envs and RNGs restored (\"RL exact\") it is the uninterrupted run's RL; where a "
+            "resume reset the envs (\"envs reset\": GAIL's and AIRL's rounds, Box2D, checkpoints older than that "
+            "restore), from that step on it is not the uninterrupted run of its seed, only an equally valid one): "
+            f"{', '.join(f'`{d}` ({n}{kind})' for d, n, kind in continued)}.", ""]
+
+
+def _rl_resume(record: RunRecord) -> str:
+    rl = record.cost.rl
+    if rl is None or not rl.resumed_at_step:
+        return ""
+    if rl.resumed_inexactly_at is None:
+        return "; RL: envs reset"  # made before exact resumes: every one reset the envs
+    return "; RL: envs reset at " + ", ".join(f"{s:,}" for s in rl.resumed_inexactly_at) \
+        if rl.resumed_inexactly_at else "; RL exact"
 
 
 def machines(records: list[RunRecord]) -> list[str]:
