@@ -38,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -45,6 +46,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from bench.core import snapshot
 from bench.core.agents import build_agent, make_env
 from bench.core.config import not_in_run_key, option_added_later
 from bench.core.envs import AlgoSpec, rl_setup
@@ -166,6 +168,7 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
         custom_logger=imit_logger.configure(str(workdir) if workdir else None, ["csv"]),
     )
 
+    trainer._endless_expert_iterator = DemoBatches(trainer._demo_data_loader)  # the same batches, and their place
     rounds = cfg.total_timesteps // trainer.gen_train_timesteps  # as imitation counts them; ≥ 1 (the config)
     ckpt = RoundCheckpoint(workdir / CHECKPOINT if workdir and cfg.checkpoint_rounds else None,
                            rounds * trainer.gen_train_timesteps)
@@ -186,6 +189,46 @@ def train_adversarial(algorithm: str, task: Task, cfg: AdversarialConfig, seed: 
     return trainer
 
 
+class DemoBatches:
+    """imitation's endless iterator over the demonstrations' DataLoader (`util.endless_iter`: a shuffled epoch after
+    another, each drawn when its first batch is asked for), which also knows its place: the global torch RNG state
+    its epoch was drawn from and the batches taken since. `restore` draws that epoch again and skips them, so a
+    resumed run gets the uninterrupted run's next batch. It draws exactly what imitation's iterator draws."""
+
+    def __init__(self, loader) -> None:
+        self.loader, self.epoch, self.epoch_rng, self.taken = loader, None, None, 0
+
+    def __iter__(self) -> DemoBatches:
+        return self
+
+    def __next__(self):
+        while True:
+            if self.epoch is None:
+                self.epoch_rng, self.taken = torch.get_rng_state(), 0
+                self.epoch = iter(self.loader)
+            try:
+                batch = next(self.epoch)
+            except StopIteration:
+                self.epoch = None
+                continue
+            self.taken += 1
+            return batch
+
+    def state(self) -> dict[str, torch.Tensor]:
+        return {} if self.epoch is None else {"epoch_rng": self.epoch_rng, "taken": torch.tensor(self.taken)}
+
+    def restore(self, state: dict[str, torch.Tensor]) -> None:
+        if not state:
+            self.epoch = None
+            return
+        now = torch.get_rng_state()
+        torch.set_rng_state(state["epoch_rng"])
+        self.epoch, self.epoch_rng, self.taken = iter(self.loader), state["epoch_rng"], int(state["taken"])
+        for _ in range(self.taken):
+            next(self.epoch)
+        torch.set_rng_state(now)
+
+
 CHECKPOINT = "checkpoint.pt"
 """In the method's workdir (`work/gail/`, `work/airl/`), beside imitation's own logs."""
 
@@ -193,15 +236,19 @@ CHECKPOINT = "checkpoint.pt"
 class RoundCheckpoint:
     """Resumable GAIL/AIRL: after every few rounds, the generator (policy and optimiser), its VecNormalize
     statistics, the discriminator (reward net, its RunningNorm, optimiser), the generator replay buffer, the global
-    RNGs (imitation samples its batches from numpy's and torch's) and the curves, in one file. A killed run
-    continues from the last round saved, not bit-identical to an uninterrupted one: the envs restart from a reset
-    and imitation's endless iterator over the demonstrations restarts its epoch (its place in a shuffled epoch is
-    kept nowhere; RL's checkpoints, `bench.stages.resumable`, do restore their envs). Saving draws no random
-    numbers. Short runs (smoke)
-    are never checkpointed: rerun, they give the same result."""
+    RNGs (imitation samples its batches from numpy's and torch's), the curves, and what is in flight at a round's
+    end (`_in_flight`: the envs mid-episode with imitation's buffer of their episodes, SB3's last observations, the
+    demonstrations' place in their epoch), in one file. A killed run continues from the last round saved as the
+    uninterrupted run does, bit for bit; where the envs cannot be captured (Box2D) or the checkpoint predates
+    `_in_flight`, the envs restart from a reset. `generator_resumes` in the record lists (round, exact) of each
+    resume. Saving draws no random numbers. Short runs (smoke) are never checkpointed: rerun, they give the same
+    result."""
 
     def __init__(self, path: Path | None, total_timesteps: int) -> None:
         self.path, self.total = path, total_timesteps
+        self.resumes: list[tuple[int, bool]] = []
+        """(round, exact) of every resume so far: exact where the envs were put back mid-episode (not Box2D, not a
+        checkpoint made before it could); the record's metric `generator_resumes`."""
 
     @staticmethod
     def progress(path: Path) -> tuple[str, int, int, float]:
@@ -228,6 +275,8 @@ class RoundCheckpoint:
             "buffer_fill": torch.tensor([buffer._idx, buffer._n_data]),
             "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_rng_state()},
             "curves": {k: torch.tensor(v, dtype=torch.float64) for k, v in log.curves.items()},
+            **_in_flight(trainer),
+            "resumes": torch.tensor(self.resumes, dtype=torch.int64).reshape(-1, 2),
         }
         atomic_write(self.path, lambda tmp: torch.save(state, tmp))
 
@@ -258,7 +307,38 @@ class RoundCheckpoint:
         log.curves.update({k: [(int(step), float(v)) for step, v in points.tolist()]
                            for k, points in state["curves"].items()})
         log.started = time.monotonic() - float(state["wall_s"])  # the cost counts every attempt
+        earlier = [(int(r), bool(e)) for r, e in state["resumes"].tolist()] if "resumes" in state else []
+        self.resumes = [*earlier, (int(state["rounds"]), _restore_in_flight(trainer, state))]
+        log.metrics["generator_resumes"] = [list(r) for r in self.resumes]
         return int(state["rounds"])
+
+
+def _in_flight(trainer) -> dict:
+    """What is mid-way at a round's end, where it can be captured: the generator's envs mid-episode with imitation's
+    buffer of their episodes (`bench.core.snapshot`), the generator's last observations and episode infos (SB3
+    steps on from them instead of resetting), and the demonstrations' place in their epoch (`DemoBatches`)."""
+    gen = trainer.gen_algo
+    envs = snapshot.capture(gen.get_env())
+    if envs is None:
+        return {}
+    episodes = [[ep["r"], ep["l"], ep["t"]] for ep in gen.ep_info_buffer]
+    return {"envs": torch.frombuffer(bytearray(envs), dtype=torch.uint8),
+            "last_obs": torch.as_tensor(gen._last_obs), "episode_starts": torch.as_tensor(gen._last_episode_starts),
+            "episode_infos": torch.tensor(episodes, dtype=torch.float64).reshape(-1, 3),
+            "demo_batches": trainer._endless_expert_iterator.state()}
+
+
+def _restore_in_flight(trainer, state: dict) -> bool:
+    gen = trainer.gen_algo
+    if "envs" not in state or not snapshot.restore(gen.get_env(), state["envs"].numpy().tobytes()):
+        return False
+    gen._last_obs, gen._last_episode_starts = state["last_obs"].numpy(), state["episode_starts"].numpy()
+    # SB3's learn keeps a buffer it finds (not resetting the step count), as it does from one round to the next
+    gen.ep_info_buffer = deque(({"r": r, "l": int(n), "t": t} for r, n, t in state["episode_infos"].tolist()),
+                               maxlen=gen._stats_window_size)
+    gen.ep_success_buffer = deque(maxlen=gen._stats_window_size)  # no env here reports success
+    trainer._endless_expert_iterator.restore(state["demo_batches"])
+    return True
 
 
 def _numpy_rng_state() -> tuple[torch.Tensor, torch.Tensor]:

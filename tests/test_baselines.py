@@ -284,3 +284,74 @@ def test_a_generator_budget_shorter_than_one_round_is_refused_in_one_line():
     with pytest.raises(BenchError, match="less than one round of the generator .256"):
         build_config(AdversarialConfig, {"n_envs": 2, "n_steps": 128, "total_timesteps": 255}, "gail")
     assert AdversarialConfig(n_envs=2, n_steps=128, total_timesteps=256).round_steps() == 256
+
+
+def _train_killed_after(name, task, cfg, kill_after: int | None, monkeypatch, drop_envs: bool = False):
+    """GAIL/AIRL through `train_adversarial`, killed after saving round `kill_after` (None: never), then rerun;
+    the trainer and log of the run that finished."""
+    from methods import adversarial
+
+    save = adversarial.RoundCheckpoint.save
+
+    def save_then_kill(self, trainer, log, rounds):
+        save(self, trainer, log, rounds)
+        if rounds == kill_after:
+            if drop_envs:  # a checkpoint as they were before they held the envs
+                state = torch.load(self.path, weights_only=True)
+                torch.save({k: v for k, v in state.items() if k != "envs"}, self.path)
+            raise _KilledAfterRound
+
+    with monkeypatch.context() as m:
+        m.setattr(adversarial.RoundCheckpoint, "save", save_then_kill)
+        if kill_after is not None:
+            with pytest.raises(_KilledAfterRound):
+                adversarial.train_adversarial(name, task, cfg, 0, RunLog())
+        log = RunLog()
+        return adversarial.train_adversarial(name, task, cfg, 0, log), log
+
+
+@pytest.mark.parametrize("name, case", [("gail", "CartPole"), ("airl", "CartPole"),
+                                        ("gail", "a fall bootstrapped, behind VecNormalize")])
+def test_a_killed_adversarial_run_resumed_equals_the_uninterrupted_run(tmp_path, cartpole_demos, monkeypatch,
+                                                                       name, case):
+    """Bit for bit, generator and discriminator: the envs go on mid-episode with imitation's buffer of their
+    episodes, SB3 steps on from its last observations, and the demonstrations' batches continue their epoch.
+    A checkpoint without the envs (as before) resumes from a reset: not equal, and its record says so."""
+    from test_absorbing import _spec
+
+    from bench.core.envs import AlgoSpec
+    from methods import adversarial
+
+    if case == "CartPole":
+        cfg = build_config(adversarial.AdversarialConfig, {**load_budget("smoke").method_overrides(name),
+                                                           "total_timesteps": 768, "checkpoint_rounds": 1}, where=name)
+        spec, data = CART, cartpole_demos
+    else:
+        cfg = adversarial.AdversarialConfig(n_envs=2, n_steps=30, batch_size=30, total_timesteps=180,
+                                            demo_batch_size=12, gen_replay_buffer_capacity=60,
+                                            generator_absorbing="bootstrapped", checkpoint_rounds=1)
+        normalized = AlgoSpec("PPO", 180, n_envs=2, normalize=True,
+                              hyperparams={"n_steps": 30, "batch_size": 30, "n_epochs": 2, "gamma": 0.9})
+        monkeypatch.setattr(adversarial.AdversarialConfig, "generator_setup", lambda self: normalized)
+        spec = _spec(5)
+        data = demos.collect_baseline(spec, 3, seed=0)
+
+    def run(where, **kill):
+        trainer, log = _train_killed_after(name, Task(spec, data, None, torch.device("cpu"), tmp_path / where),
+                                           cfg, monkeypatch=monkeypatch, **kill)
+        buffer = trainer._gen_replay_buffer._buffer
+        return ({k: v.clone() for k, v in trainer.gen_algo.policy.state_dict().items()},
+                {k: v.clone() for k, v in trainer._reward_net.state_dict().items()}, dict(log.curves), log.metrics,
+                {k: buffer._arrays[k].copy() for k in ("obs", "acts", "next_obs")})
+
+    def same(a, b) -> bool:  # generator, discriminator, curves, and the generator transitions it was shown
+        return (all(torch.equal(v, b[0][k]) for k, v in a[0].items())
+                and all(torch.equal(v, b[1][k]) for k, v in a[1].items()) and a[2] == b[2]
+                and all(np.array_equal(v, b[4][k]) for k, v in a[4].items()))
+
+    whole = run("whole", kill_after=None)
+    resumed = run("resumed", kill_after=2)
+    assert resumed[3]["generator_resumes"] == [[2, True]]
+    assert same(resumed, whole), "the resumed run is not the uninterrupted one"
+    reset = run("reset", kill_after=2, drop_envs=True)
+    assert reset[3]["generator_resumes"] == [[2, False]] and not same(reset, whole)

@@ -29,7 +29,13 @@ from gymnasium.utils import EzPickle
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
 
 STATE_OF = {VecNormalize: ("returns", "old_obs", "old_reward")}
-"""The per-step state of VecEnv wrappers that are not the harness's own (those declare `STEP_STATE`)."""
+"""The per-step state of VecEnv wrappers that are not the harness's own (those declare `STEP_STATE`); imitation's,
+which GAIL's and AIRL's generators step through, are added by `_declared`."""
+IMITATION_STATE = {
+    "BufferingWrapper": ("_trajectories", "_ep_lens", "_init_reset", "_traj_accum", "_saved_acts", "_timesteps",
+                         "n_transitions"),  # the generator's episodes so far, which the discriminator will read
+    "RewardVecEnvWrapper": ("_cumulative_rew", "_old_obs", "_actions"),
+}
 VEC_ENV_STATE = ("_seeds", "_options")
 """DummyVecEnv's own: the seeds of its next reset, which SB3's `load` sets again (`VecEnv.seed`)."""
 
@@ -43,7 +49,10 @@ def _layers(venv: VecEnv) -> tuple[list[VecEnvWrapper], VecEnv]:
 
 
 def _declared(layer: VecEnvWrapper) -> tuple[str, ...] | None:
-    return getattr(type(layer), "STEP_STATE", STATE_OF.get(type(layer)))
+    cls = type(layer)
+    if cls.__module__.startswith("imitation.") and cls.__name__ in IMITATION_STATE:
+        return IMITATION_STATE[cls.__name__]
+    return getattr(cls, "STEP_STATE", STATE_OF.get(cls))
 
 
 def _physics(env) -> np.ndarray | None:

@@ -115,31 +115,39 @@ def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
 
 
 def continued_runs(records: list[RunRecord], results: Path) -> list[str]:
-    """Runs killed and continued (more than one attempt). RL resumed from a checkpoint that holds its envs and RNGs
-    (`bench.core.snapshot`, MuJoCo and classic-control envs) continues the uninterrupted run bit for bit; any other
-    continuation (GAIL's/AIRL's `RoundCheckpoint`, Box2D envs, checkpoints written before envs.pkl) restarts the
-    envs from a reset, so from there it follows other trajectories than an uninterrupted run of its seed: equally
-    valid, not the same run. Named, with which kind each RL resume was, so that a surprising cell can be read
-    against it."""
-    continued = sorted((str(r.dir.relative_to(results)), len(r.attempts), _rl_resume(r)) for r in records
+    """Runs killed and continued (more than one attempt). A stage resumed from a checkpoint that holds its envs and
+    RNGs (`bench.core.snapshot`: RL, GAIL's/AIRL's rounds, on MuJoCo and classic-control envs) continues the
+    uninterrupted run bit for bit; any other continuation (Box2D envs, checkpoints written before they held the
+    envs) restarts the envs from a reset, so from there it follows other trajectories than an uninterrupted run of
+    its seed: equally valid, not the same run. Named, with how each resume went where the record says, so that a
+    surprising cell can be read against it."""
+    continued = sorted((str(r.dir.relative_to(results)), len(r.attempts), _resumes(r)) for r in records
                        if len(r.attempts) > 1)
     if not continued:
         return []
-    return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; attempts in brackets). Where RL "
-            "resumed with its envs and RNGs restored (\"RL exact\") it is the uninterrupted run's RL; where a "
-            "resume reset the envs (\"envs reset\": GAIL's and AIRL's rounds, Box2D, checkpoints older than that "
-            "restore), from that step on it is not the uninterrupted run of its seed, only an equally valid one): "
+    return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; attempts in brackets). A stage "
+            "resumed with its envs and RNGs restored (\"exact\") is the uninterrupted run's; where a resume reset "
+            "the envs (\"envs reset\": Box2D, or checkpoints older than that restore), from that step on the run "
+            "is not the uninterrupted run of its seed, only an equally valid one): "
             f"{', '.join(f'`{d}` ({n}{kind})' for d, n, kind in continued)}.", ""]
 
 
-def _rl_resume(record: RunRecord) -> str:
+def _resumes(record: RunRecord) -> str:
+    """How the record's resumes went: RL's (`RLCost.resumed_inexactly_at`) and GAIL's/AIRL's generator's
+    (`generator_resumes`, (round, exact)); nothing where the record does not say."""
+    parts = []
+    if (generator := record.diagnostics.metric("generator_resumes")):
+        parts.append("generator: " + ", ".join(f"round {r} {'exact' if exact else 'envs reset'}"
+                                                for r, exact in generator))
     rl = record.cost.rl
-    if rl is None or not rl.resumed_at_step:
-        return ""
-    if rl.resumed_inexactly_at is None:
-        return "; RL: envs reset"  # made before exact resumes: every one reset the envs
-    return "; RL: envs reset at " + ", ".join(f"{s:,}" for s in rl.resumed_inexactly_at) \
-        if rl.resumed_inexactly_at else "; RL exact"
+    if rl is not None and rl.resumed_at_step:
+        if rl.resumed_inexactly_at is None:
+            parts.append("RL: envs reset")  # made before exact resumes: every one reset the envs
+        elif rl.resumed_inexactly_at:
+            parts.append("RL: envs reset at " + ", ".join(f"{s:,}" for s in rl.resumed_inexactly_at))
+        else:
+            parts.append("RL exact")
+    return "".join(f"; {p}" for p in parts)
 
 
 def machines(records: list[RunRecord]) -> list[str]:
