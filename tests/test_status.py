@@ -68,7 +68,7 @@ def test_status_shows_killed_reward_learning_and_rl(tmp_path, monkeypatch):
     assert (learning.kind, learning.stage, learning.done, learning.total) == ("reward learning", "stage2", 50, 60)
     assert learning.wall_s > 0
     rl = rows[str(rl_run.relative_to(results))]
-    assert rl.kind == "RL" and 0 < rl.done <= 1024 and rl.total == 2048
+    assert rl.kind == "RL" and 0 < rl.done <= 1024 and rl.total == 2048 and rl.stage == "RL, exact resume"
     assert rows[str(broken.parent.relative_to(results))].problem.startswith("unreadable checkpoint solo_irl.pt")
 
     out = CliRunner().invoke(app, ["status", "--results", str(results)])
@@ -80,6 +80,9 @@ def test_status_shows_killed_reward_learning_and_rl(tmp_path, monkeypatch):
     rows = {u.where: u for u in unfinished(results)}
     assert rows[str(run.relative_to(results))].kind == "RL"
     assert [u.kind for u in unfinished(results) if u.where == str(run.relative_to(results))] == ["RL"]
+    (rl_run / "work" / "rl" / resumable.ENVS).unlink()  # a checkpoint from before the envs were kept
+    assert {u.where: u for u in unfinished(results)}[str(rl_run.relative_to(results))].stage == (
+        "RL, envs reset on resume")
 
 
 def test_status_of_an_empty_results_dir(tmp_path):
@@ -219,5 +222,9 @@ def test_status_shows_a_killed_gail_run_at_its_last_saved_round(tmp_path, monkey
                                                    torch.device("cpu"), run / "work"), cfg, 0, RunLog())
     [row] = unfinished(results)
     assert (row.kind, row.where, row.stage, row.done, row.total) == (
-        "adversarial", str(run.relative_to(results)), "round 1", 256, 768)
+        "adversarial", str(run.relative_to(results)), "round 1, exact resume", 256, 768)
     assert row.wall_s > 0 and row.problem is None
+    (run / "work" / "rl").mkdir()  # AIRL-transfer after its rounds: RL is the stage running, not the rounds
+    (run / "work" / "rl" / "progress.json").write_text(json.dumps({"num_timesteps": 10, "total_timesteps": 20,
+                                                                    "wall_s": 1.0}))
+    assert [(u.kind, u.stage) for u in unfinished(results)] == [("RL", "RL, envs reset on resume")]

@@ -65,12 +65,18 @@ def unfinished(results: Path) -> list[Unfinished]:
         if not (f.parent.parent / "record.json").exists() and not (f.parent / "rl" / "progress.json").exists():
             rows.append(_read("reward learning", f.parent.parent, results, f, Checkpoint.progress))
     for f in sorted(results.glob(f"runs/*/*/*/*/work/*/{CHECKPOINT}")):
-        if not (f.parent.parent.parent / "record.json").exists():
+        run = f.parent.parent.parent  # AIRL-transfer's rounds are over once its RL has begun, as above
+        if not (run / "record.json").exists() and not (run / "work" / "rl" / "progress.json").exists():
             rows.append(_read("adversarial", f.parent.parent.parent, results, f, RoundCheckpoint.progress))
     for f in sorted(results.glob("runs/*/*/*/*/work/rl/progress.json")):
         rows.append(_read("RL", f.parent.parent.parent, results, f,
-                          lambda p: ("RL", *resumable.progress(p.parent))))
+                          lambda p: (f"RL, {_resume_kind(resumable.resumes_exactly(p.parent))}",
+                                     *resumable.progress(p.parent))))
     return rows
+
+
+def _resume_kind(exact: bool) -> str:
+    return "exact resume" if exact else "envs reset on resume"
 
 
 def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:

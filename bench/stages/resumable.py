@@ -122,6 +122,12 @@ def progress(ckpt: Path) -> tuple[int, int | None, float]:
     return int(state["num_timesteps"]), state.get("total_timesteps"), float(state["wall_s"])
 
 
+def resumes_exactly(ckpt: Path) -> bool:
+    """Whether a resume from `ckpt` puts its envs and RNGs back: envs.pkl of the checkpoint's step is there (an
+    off-policy run without its replay buffer still refills it, and that resume is then not exact)."""
+    return _saved_envs(ckpt, progress(ckpt)[0]) is not None
+
+
 class _Checkpoint(BaseCallback):
     """Saves model, replay buffer and progress (plus `extra()`) every `every` env steps."""
 
