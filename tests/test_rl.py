@@ -190,6 +190,27 @@ def test_a_killed_rl_run_resumed_equals_the_uninterrupted_run(tmp_path, monkeypa
             assert resumed.inexact_at == [] and same, "the resumed run is not the uninterrupted one"
 
 
+def test_envs_that_no_longer_load_resume_from_a_reset(tmp_path, monkeypatch):
+    """A killed run whose saved envs do not unpickle (their code changed since, or a damaged file) continues from a
+    reset and records it, rather than failing."""
+    import pickle
+
+    from bench.core import snapshot
+
+    monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)
+    spec, ckpt = get_spec("CartPole-v1"), tmp_path / "rl"
+    algo = AlgoSpec("PPO", 2048, hyperparams={"n_steps": 128, "batch_size": 64})
+    with pytest.raises(_KilledAt):
+        train_on_reward(spec, _Survive(), 2048, seed=0, algo=algo, on_progress=_kill_after(1024), checkpoint=ckpt)
+    saved = pickle.loads((ckpt / resumable.ENVS).read_bytes())
+    inner = pickle.loads(saved["envs"])
+    inner["envs"] = b"not a pickle"
+    (ckpt / resumable.ENVS).write_bytes(pickle.dumps({**saved, "envs": pickle.dumps(inner)}))
+    assert not snapshot.restore(make_env(spec, 1, 0), pickle.dumps(inner))
+    run = train_on_reward(spec, _Survive(), 2048, seed=0, algo=algo, checkpoint=ckpt)
+    assert run.inexact_at == [saved["num_timesteps"]] and run.env_steps >= 2048
+
+
 def test_box2d_envs_cannot_be_captured_and_resume_from_a_reset():
     from bench.core import snapshot
 

@@ -101,17 +101,21 @@ def capture(venv: VecEnv) -> bytes | None:
 
 def restore(venv: VecEnv, blob: bytes) -> bool:
     """Put the state `capture` took back into `venv`; False (and `venv` untouched) where `venv` is not an env stack
-    built as the captured one was."""
-    state = pickle.loads(blob)
+    built as the captured one was, or the saved envs no longer load (code changed under a killed run)."""
     layers, base = _layers(venv)
-    if ([type(layer).__qualname__ for layer in layers] != state["stack"] or not isinstance(base, DummyVecEnv)
-            or base.num_envs != len(state["physics"])):
+    try:
+        state = pickle.loads(blob)
+        if ([type(layer).__qualname__ for layer in layers] != state["stack"] or not isinstance(base, DummyVecEnv)
+                or base.num_envs != len(state["physics"])):
+            return False
+        envs = pickle.loads(state["envs"])
+        for env, physics, generator in zip(envs, state["physics"], state["np_random"], strict=True):
+            if physics is not None:
+                _set_physics(env, physics)
+                env.unwrapped.np_random = generator
+    except Exception:  # e.g. a wrapper class renamed since: the run resumes from a reset, and says so
         return False
-    base.envs = pickle.loads(state["envs"])
-    for env, physics, generator in zip(base.envs, state["physics"], state["np_random"], strict=True):
-        if physics is not None:
-            _set_physics(env, physics)
-            env.unwrapped.np_random = generator
+    base.envs = envs
     for name, value in state["vec_env"].items():
         setattr(base, name, value)
     for layer, values in zip(layers, state["layers"], strict=True):

@@ -104,7 +104,10 @@ def _saved_envs(ckpt: Path, done: int) -> dict | None:
 
     if not (ckpt / ENVS).exists():
         return None
-    saved = pickle.loads((ckpt / ENVS).read_bytes())
+    try:
+        saved = pickle.loads((ckpt / ENVS).read_bytes())
+    except Exception:  # half-written by hand, or of code that changed since: resume from a reset
+        return None
     return saved if saved["num_timesteps"] == done else None
 
 
