@@ -252,11 +252,10 @@ class RoundCheckpoint:
 
     @staticmethod
     def progress(path: Path) -> tuple[str, int, int, float]:
-        """("round N, exact resume" or "…, envs reset on resume", env steps done, env steps in all, wall s) of a
-        file (`bench status`)."""
+        """("round N, " and `snapshot.resume_label`, env steps done, env steps in all, wall s) of a file
+        (`bench status`)."""
         state = torch.load(path, weights_only=True)
-        kind = "exact resume" if "envs" in state else "envs reset on resume"
-        return (f"round {state['rounds']}, {kind}", int(state["num_timesteps"]), int(state["total_timesteps"]),
+        return (f"round {state['rounds']}, {snapshot.resume_label('envs' in state)}", int(state["num_timesteps"]), int(state["total_timesteps"]),
                 float(state["wall_s"]))
 
     def save(self, trainer, log: RunLog, rounds: int) -> None:

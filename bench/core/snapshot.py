@@ -40,6 +40,11 @@ VEC_ENV_STATE = ("_seeds", "_options")
 """DummyVecEnv's own: the seeds of its next reset, which SB3's `load` sets again (`VecEnv.seed`)."""
 
 
+def resume_label(exact: bool) -> str:
+    """How `bench status` names a checkpoint's resume: its envs put back, or reset."""
+    return "exact resume" if exact else "envs reset on resume"
+
+
 def _layers(venv: VecEnv) -> tuple[list[VecEnvWrapper], VecEnv]:
     layers = []
     while isinstance(venv, VecEnvWrapper):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench.core import demos
+from bench.core import demos, snapshot
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.core.store import RunPath, read_json
@@ -70,13 +70,9 @@ def unfinished(results: Path) -> list[Unfinished]:
             rows.append(_read("adversarial", f.parent.parent.parent, results, f, RoundCheckpoint.progress))
     for f in sorted(results.glob("runs/*/*/*/*/work/rl/progress.json")):
         rows.append(_read("RL", f.parent.parent.parent, results, f,
-                          lambda p: (f"RL, {_resume_kind(resumable.resumes_exactly(p.parent))}",
+                          lambda p: (f"RL, {snapshot.resume_label(resumable.resumes_exactly(p.parent))}",
                                      *resumable.progress(p.parent))))
     return rows
-
-
-def _resume_kind(exact: bool) -> str:
-    return "exact resume" if exact else "envs reset on resume"
 
 
 def diagnose(results: Path, u: Unfinished) -> dict[str, float] | str:

@@ -23,6 +23,7 @@ numbers, so a run that is never killed is the same with or without it.
 
 from __future__ import annotations
 
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -100,8 +101,6 @@ def resume_or_build(
 def _saved_envs(ckpt: Path, done: int) -> dict | None:
     """envs.pkl where it belongs to the checkpoint's step (a kill between its write and progress.json's leaves
     one step apart), else None."""
-    import pickle
-
     if not (ckpt / ENVS).exists():
         return None
     try:
@@ -132,7 +131,8 @@ def resumes_exactly(ckpt: Path) -> bool:
 
 
 class _Checkpoint(BaseCallback):
-    """Saves model, replay buffer and progress (plus `extra()`) every `every` env steps."""
+    """Saves the envs and RNGs (envs.pkl, where they can be captured), model, replay buffer and progress (plus
+    `extra()`) every `every` env steps, at the start of a collection."""
 
     def __init__(self, ckpt: Path, every: int, total: int, resumed: Resumed, extra: Callable[[], dict]) -> None:
         super().__init__()
@@ -153,8 +153,6 @@ class _Checkpoint(BaseCallback):
             self.save()
 
     def save(self) -> None:
-        import pickle
-
         self.last = self.num_timesteps
         model = self.model
         envs = snapshot.capture(model.get_env())
@@ -163,7 +161,7 @@ class _Checkpoint(BaseCallback):
         else:
             blob = pickle.dumps({"num_timesteps": self.num_timesteps, "envs": envs,
                                  "rng": snapshot.rng_state(model.action_space)})
-            atomic_write(self.ckpt / ENVS, lambda p: Path(p).write_bytes(blob))
+            atomic_write(self.ckpt / ENVS, lambda p: p.write_bytes(blob))
         if isinstance(model, OffPolicyAlgorithm):
             atomic_write(self.ckpt / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p))
         if (norm := model.get_vec_normalize_env()) is not None:
