@@ -13,6 +13,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from bench.core.envs import AbsorbingBootstrapped, get_spec
+from bench.run.record import RLSteps
 from bench.stages.reward_env import ABSORBING_VALUE, LearnedRewardVecEnv, StepTally, TallyingVecEnv
 
 GAMMA, HORIZON = 0.9, 12
@@ -165,6 +166,8 @@ def test_the_tally_counts_terminations_and_the_absorbing_value_paid():
     assert tally.steps == 5 and tally.absorbing_steps == 0 and tally.terminations == 1
     assert tally.absorbing_value_sum == pytest.approx(GAMMA / (1 - GAMMA))
     assert tally.reward_sum_live == pytest.approx(sum(rewards))
+    # What the report reads per live step is the reward itself, +1, the bootstrapped value left out.
+    assert RLSteps(**tally.to_dict()).reward_mean_live == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("env_id", ["Hopper-v5", "Walker2d-v5"])

@@ -750,4 +750,5 @@ def test_a_run_that_stepped_through_bipedalwalkers_absorbing_tail_is_at_other_se
     assert change.text == "absorbing_in_rl: the env's own → bootstrapped"
     from bench.report.measures import rl_paid
 
-    assert rl_paid(got.records[0]).endswith("; 2 falls bootstrapped (1.5 each)")
+    # The live mean leaves the bootstrapped values out: (5 - 3) / 10 live steps, not 5 / 10.
+    assert rl_paid(got.records[0]) == "0% (0.2 / –); 2 falls bootstrapped (1.5 each)"

@@ -104,7 +104,8 @@ def policy_ended(recs: list[RunRecord]) -> str:
 
 
 def rl_paid(record: RunRecord) -> str:
-    """"absorbing share of RL's training steps (mean reward RL was given on live / absorbing steps)": a learner
+    """"absorbing share of RL's training steps (mean reward RL was given per live step, the
+    bootstrapped values left out / per absorbing step)": a learner
     that spends most of its samples absorbing, at a reward that does not vary there, gets little signal. Where the
     absorbing state is bootstrapped instead (`rl_bootstrapped`), the falls and the mean value paid at each."""
     tally = record.cost.rl.tally if record.cost.rl is not None else None

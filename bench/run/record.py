@@ -73,8 +73,11 @@ class RLSteps(_Part):
 
     @property
     def reward_mean_live(self) -> float:
+        """Per live step, the bootstrapped absorbing values left out: they pay for tails RL never stepped through,
+        and at ~r(s_T)/(1 - γ) each they would swamp the per-step mean (a constant +1 would read ~8 on Hopper)."""
         live = self.steps - self.absorbing_steps
-        return self.reward_sum_live / live if live else float("nan")
+        paid = self.reward_sum_live - (self.absorbing_value_sum or 0.0)
+        return paid / live if live else float("nan")
 
     @property
     def reward_mean_absorbing(self) -> float:

@@ -93,7 +93,7 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
              "γ-return random | γ-return policy | policy terminated (mean length) | RL steps absorbing (reward "
-             "live / absorbing) | Pearson | Spearman | ρ distance | ladder τ (γ) | EPIC (true r written) |",
+             "per live / absorbing step) | Pearson | Spearman | ρ distance | ladder τ (γ) | EPIC (true r written) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rank = {m: i for i, m in enumerate(ordered(r.method for r in recs))}
     for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
