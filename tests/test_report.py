@@ -751,4 +751,5 @@ def test_a_run_that_stepped_through_bipedalwalkers_absorbing_tail_is_at_other_se
     from bench.report.measures import rl_paid
 
     # The live mean leaves the bootstrapped values out: (5 - 3) / 10 live steps, not 5 / 10.
-    assert rl_paid(got.records[0]) == "0% (0.2 / –); 2 falls bootstrapped (1.5 each)"
+    # Each fall paid 1.5 = γ·r(s_T)/(1 − γ) at the default γ 0.99: r(s_T) = 1.5 · 0.01 / 0.99.
+    assert rl_paid(got.records[0]) == "0% (0.2 / –); 2 falls bootstrapped (1.5 each: r(s_T) 0.0152 per step)"

@@ -107,15 +107,20 @@ def rl_paid(record: RunRecord) -> str:
     """"absorbing share of RL's training steps (mean reward RL was given per live step, the
     bootstrapped values left out / per absorbing step)": a learner
     that spends most of its samples absorbing, at a reward that does not vary there, gets little signal. Where the
-    absorbing state is bootstrapped instead (`rl_bootstrapped`), the falls and the mean value paid at each."""
+    absorbing state is bootstrapped instead (`rl_bootstrapped`), the falls, the mean value paid at each and the
+    terminal state's reward per step it stands for: a reward that pays r(s_T) above the live reward makes RL fall."""
     tally = record.cost.rl.tally if record.cost.rl is not None else None
     if tally is None:
         return "–"
     absorbing = f"{tally.reward_mean_absorbing:.3g}" if tally.absorbing_steps else "–"
     out = f"{tally.absorbing_share:.0%} ({tally.reward_mean_live:.3g} / {absorbing})"
     if rl_bootstrapped(record) and tally.terminations is not None:
-        per_fall = f"{tally.absorbing_value_sum / tally.terminations:.3g}" if tally.terminations else "–"
-        out += f"; {tally.terminations:,} falls bootstrapped ({per_fall} each)"
+        out += f"; {tally.terminations:,} falls bootstrapped"
+        if tally.terminations:
+            # Each fall was paid γ·r(s_T)/(1 − γ): r(s_T) is the number to set beside the live reward per step.
+            value = tally.absorbing_value_sum / tally.terminations
+            gamma = record.config.get("rl_hyperparams", {}).get("gamma", 0.99)  # the pipeline's default
+            out += f" ({value:.3g} each: r(s_T) {value * (1 - gamma) / gamma:.3g} per step)"
     return out
 
 
