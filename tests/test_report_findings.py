@@ -307,3 +307,35 @@ def test_the_ladder_and_epic_measures_get_their_own_rank_correlation_and_quality
     assert "ρ(AUC, normalised score), pooled: -" in text  # the AUC runs against the score here
     assert "ρ(ladder τ, normalised score), pooled: 0.9" in text or "ρ(ladder τ, normalised score), pooled: 1.0" in text
     assert "| solo-irl | 0.91 n=3" not in text
+
+
+def test_a_failed_learned_reward_is_attributed_to_the_reward_or_to_rl_by_its_own_returns(tmp_path):
+    """Runs below 0.5 normalised: where the learned reward's γ-return of RL's policy is at least the expert's, the
+    reward ranked them wrongly; where below, RL fell short. A passing run, a control and a policy learner are never
+    listed; a run without the policy's γ-return is unattributed. Swapping the two γ-returns swaps the verdicts."""
+    def grid(root, red_policy, airl_policy):
+        for seed in range(2):
+            _write(root, "expert", "CartPole-v1", seed, 100.0)
+            _write(root, "random", "CartPole-v1", seed, 0.0)
+            _write(root, "red", "CartPole-v1", seed, 10.0, diagnostics={
+                "discounted_return_policy": red_policy, "discounted_return_expert": 5.0})
+            _write(root, "airl-transfer", "CartPole-v1", seed, 20.0, diagnostics={
+                "discounted_return_policy": airl_policy, "discounted_return_expert": 5.0})
+            _write(root, "logreg-irl", "CartPole-v1", seed, 90.0, diagnostics={  # passes: not listed
+                "discounted_return_policy": 9.0, "discounted_return_expert": 5.0})
+            _write(root, "constant", "CartPole-v1", seed, 1.0, diagnostics={  # a control: not listed
+                "discounted_return_policy": 9.0, "discounted_return_expert": 5.0})
+            _write(root, "bc", "CartPole-v1", seed, 1.0)  # learns no reward: not listed
+        _write(root, "solo-irl", "CartPole-v1", 0, 1.0)  # no γ-return of the policy
+
+    grid(tmp_path / "a", red_policy=5.0, airl_policy=4.9)
+    grid(tmp_path / "b", red_policy=4.9, airl_policy=5.0)
+    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
+    assert ("**by the reward** on 2 runs (red CartPole-v1 ×2): it ranks RL's policy at or above the expert's episodes"
+            in a)
+    assert "**by RL** on 2 runs (airl-transfer CartPole-v1 ×2): the reward ranks the expert's episodes above" in a
+    assert "unattributed on 1 run (solo-irl CartPole-v1)" in a
+    assert "**by the reward** on 2 runs (airl-transfer CartPole-v1 ×2)" in b and "**by RL** on 2 runs (red" in b
+    for text in (a, b):
+        sentence = text.split("Where the learned rewards")[1].split("\n")[0]
+        assert "logreg-irl" not in sentence and "constant" not in sentence and "bc " not in sentence

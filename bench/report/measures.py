@@ -203,6 +203,23 @@ def correlation_text(c: stats.Correlation) -> str:
     return f"{c.rho:.2f} {ci} ({c.runs} runs, {c.seeds} seed{'s' if c.seeds > 1 else ''})"
 
 
+FAILED_BELOW = 0.5
+"""A run on a learned reward scoring below this, normalised (halfway from random to the expert), has failed; Findings
+says where each failure lies (`failure_lies_with`)."""
+
+
+def failure_lies_with(record: RunRecord) -> Literal["reward", "RL"] | None:
+    """Where a failed run's failure lies, read from the learned reward's own γ-returns (RL's γ): "reward" where the
+    trained policy's evaluation episodes earn at least the held-out expert episodes' (the reward ranks what RL found
+    at or above the expert, though its true score is far below: the reward orders them wrongly), "RL" where they
+    earn less (the reward ranks the expert above the policy and RL did not get there). None where the record lacks either γ-return (made before the policy's
+    was logged)."""
+    d = record.diagnostics
+    if d.discounted_return_policy is None or d.discounted_return_expert is None:
+        return None
+    return "reward" if d.discounted_return_policy >= d.discounted_return_expert else "RL"
+
+
 def reward_rank_correlation(recs: list[RunRecord], measure: RewardMeasure = AUC) -> stats.RankCorrelation | None:
     """ρ(measure, normalised score) over the reward-learning methods' runs (the reference rows normalise them)."""
     return stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS

@@ -17,10 +17,12 @@ from bench.report.fmt import mean_of
 from bench.report.measures import (
     AUC,
     CONTROL_CEILING,
+    FAILED_BELOW,
     REWARD_MEASURES,
     RL_FLOOR,
     control_check,
     correlation_text,
+    failure_lies_with,
     reward_rank_correlation,
 )
 from bench.report.records import (
@@ -95,6 +97,7 @@ def part_findings(recs: list[RunRecord], part: Part) -> list[str]:
         out.append(f"Not ranked, as they query the expert on their own states: {', '.join(ordered(oracles))}.")
     out += _ranking_sentence(recs)
     out += _measure_sentence(recs)
+    out += _failure_sentence(recs)
     if part.protocol == "fixed":
         out += _control_status(recs)
     return out
@@ -131,6 +134,42 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
                      if best else f"{e} none: {each}")
     return ["Which measure of a reward, computed without RL, predicts its RL score within each env (ρ's "
             "seed-resampled interval wholly above 0, below 0 for the EPIC distance): " + "; ".join(parts) + "."]
+
+
+def _failure_sentence(recs: list[RunRecord]) -> list[str]:
+    """Where the runs on a learned reward (controls left out) that score below `FAILED_BELOW` fail: by their reward
+    or by their RL (`measures.failure_lies_with`), per method × env with its number of seeds."""
+    ends, _ = stats.reference_scores(recs)
+    failed = [r for r in recs if r.eval is not None and r.env in ends and (i := method_info(r.method)) is not None
+              and i.learns_reward and i.control is None and stats.normalise(r.score, ends[r.env]) < FAILED_BELOW]
+    if not failed:
+        return []
+    by_kind: dict[str | None, dict[tuple[str, str], int]] = {}
+    rank = {m: i for i, m in enumerate(ordered(r.method for r in failed))}
+    envs = envs_in(failed)
+    for r in sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env))):
+        cells = by_kind.setdefault(failure_lies_with(r), {})
+        cells[(r.method, r.env)] = cells.get((r.method, r.env), 0) + 1
+
+    def listed(kind: str | None) -> str:
+        cells = by_kind.get(kind, {})
+        return ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in cells.items())
+
+    def runs(kind: str | None) -> str:
+        n = sum(by_kind.get(kind, {}).values())
+        return f"{n} run{'s' if n != 1 else ''}"
+
+    parts = []
+    if "reward" in by_kind:
+        parts.append(f"**by the reward** on {runs('reward')} ({listed('reward')}): it ranks RL's policy at or above the "
+                     "expert's episodes, so it is the reward that orders them wrongly")
+    if "RL" in by_kind:
+        parts.append(f"**by RL** on {runs('RL')} ({listed('RL')}): the reward ranks the expert's episodes above RL's "
+                     "policy, and RL did not get there")
+    if None in by_kind:
+        parts.append(f"unattributed on {runs(None)} ({listed(None)}): the record has no γ-return of the policy")
+    return [f"Where the learned rewards that score below {FAILED_BELOW} normalised fail (the learned reward's own "
+            "γ-return of RL's policy against the expert's): " + "; ".join(parts) + "."]
 
 
 def _control_status(recs: list[RunRecord]) -> list[str]:
