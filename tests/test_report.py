@@ -430,11 +430,14 @@ def test_runs_killed_and_continued_are_named_with_their_attempts(tmp_path):
     _record(tmp_path, "red", "CartPole-v1", 1, 480.0, attempts=attempts(3),
             cost=rl(resumed_inexactly_at=[3_000]))
     _record(tmp_path, "red", "CartPole-v1", 2, 480.0, attempts=attempts(2), cost=rl())  # before exact resumes
-    _record(tmp_path, "gail", "CartPole-v1", 0, 480.0, attempts=attempts(3),
+    learned = {"reward_or_policy_learning": {"env_steps": 2_000, "wall_s": 1.0}}
+    _record(tmp_path, "gail", "CartPole-v1", 0, 480.0, attempts=attempts(3), cost=learned,
             diagnostics={"generator_resumes": [[10, 0], [20, 1]]})
+    _record(tmp_path, "gail", "CartPole-v1", 1, 480.0, attempts=attempts(2), cost=learned)  # before it was logged
     line = next(line for line in _text(tmp_path).splitlines() if "killed and continued" in line)
     assert "`runs/bc/CartPole-v1/quick/seed0-x` (3)" in line and "bc/CartPole-v1/quick/seed1-x" not in line
-    assert "(5 of 6;" in line
+    assert "(6 of 7;" in line
+    assert "`runs/gail/CartPole-v1/quick/seed1-x` (2; learning: not logged)" in line
     assert "`runs/gail/CartPole-v1/quick/seed0-x` (3; generator: round 10 envs reset, round 20 exact)" in line
     assert "`runs/red/CartPole-v1/quick/seed0-x` (2; RL exact)" in line
     assert "`runs/red/CartPole-v1/quick/seed1-x` (3; RL: envs reset at 3,000)" in line

@@ -128,7 +128,9 @@ def continued_runs(records: list[RunRecord], results: Path) -> list[str]:
     return [f"**Runs killed and continued** ({len(continued)} of {len(records)}; attempts in brackets). A stage "
             "resumed with its envs and RNGs restored (\"exact\") is the uninterrupted run's; where a resume reset "
             "the envs (\"envs reset\": Box2D, or checkpoints older than that restore), from that step on the run "
-            "is not the uninterrupted run of its seed, only an equally valid one): "
+            "is not the uninterrupted run of its seed, only an equally valid one; \"learning: not logged\": a "
+            "learning stage that steps envs and a record that does not say how it resumed — a GAIL or AIRL run "
+            "from before exact round resumes, whose generator's envs were reset if the kill fell in it): "
             f"{', '.join(f'`{d}` ({n}{kind})' for d, n, kind in continued)}.", ""]
 
 
@@ -139,6 +141,10 @@ def _resumes(record: RunRecord) -> str:
     if (generator := record.diagnostics.metric("generator_resumes")):
         parts.append("generator: " + ", ".join(f"round {r} {'exact' if exact else 'envs reset'}"
                                                 for r, exact in generator))
+    elif (learning := record.cost.reward_or_policy_learning) is not None and learning.env_steps:
+        # learning that steps envs (GAIL's, AIRL's generator; DAgger's rounds) and logs no resume: a GAIL/AIRL
+        # record from before exact round resumes, whose resume, if it fell in that stage, reset the envs
+        parts.append("learning: not logged")
     rl = record.cost.rl
     if rl is not None and rl.resumed_at_step:
         if rl.resumed_inexactly_at is None:
