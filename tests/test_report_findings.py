@@ -70,6 +70,25 @@ def test_the_protocol_ranks_rewards_where_the_seed_resampled_interval_of_rho_is_
     assert "it ranks rewards on no env." in _findings(tmp_path / "b")
 
 
+def test_an_env_of_one_seed_is_undecided_not_unranked(tmp_path):
+    """CartPole's runs on three seeds agree with their AUCs; Hopper's, on one seed, agree too but have no interval:
+    Findings say the protocol ranks rewards on CartPole and leave Hopper undecided, in both the AUC sentence and
+    the which-measure sentence, instead of "not on Hopper"."""
+    methods = ["solo-irl", "logreg-irl", "red", "gail", "airl"]
+    taus = {m: [-0.8 + 0.4 * i + 0.01 * s for s in range(3)] for i, m in enumerate(methods)}
+    for env, seeds in (("CartPole-v1", 3), ("Hopper-v5", 1)):
+        for seed in range(seeds):
+            _write(tmp_path, "expert", env, seed, 100.0)
+            _write(tmp_path, "random", env, seed, 0.0)
+            for i, m in enumerate(methods):
+                _write(tmp_path, m, env, seed, 10.0 + 20 * i + seed, diagnostics={
+                    "auc_reward_expert_vs_random": 0.1 + 0.2 * i + 0.01 * seed, "ladder_tau": taus[m][seed]})
+    text = _findings(tmp_path)
+    assert "it ranks rewards on CartPole-v1; undecided on Hopper-v5 (runs of one seed: no interval)." in text
+    assert "not on Hopper-v5" not in text
+    assert "Hopper-v5 undecided (runs of one seed: no interval): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in text
+
+
 def _solo(root, aucs: dict[str, float], paper_score: float | None):
     """Faithful solo-irl on each env (quick, 3 seeds) with the given reward AUC, and a `paper`-budget CartPole run."""
     for env, auc in aucs.items():

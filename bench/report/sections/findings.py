@@ -107,13 +107,25 @@ def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
     rank = reward_rank_correlation(recs)
     if rank is None or not rank.by_env:
         return []
-    ranked = [e for e, c in rank.by_env.items() if c.ranks]
-    unranked = [e for e in rank.by_env if e not in ranked]
+    # an env of one seed has no interval: neither ranked nor shown not to rank, so it is said apart
+    undecided = [e for e, c in rank.by_env.items() if c.ci95 is None]
+    decided = {e: c for e, c in rank.by_env.items() if c.ci95 is not None}
+    ranked = [e for e, c in decided.items() if c.ranks]
+    unranked = [e for e in decided if e not in ranked]
     cis = "; ".join(f"{e} {c.rho:.2f}" + (f" [{c.ci95[0]:.2f}, {c.ci95[1]:.2f}]" if c.ci95 else " [–]")
                     for e, c in rank.by_env.items())
-    verdict = (f"it ranks rewards on {', '.join(ranked)}" if ranked else "it ranks rewards on no env")
-    return [f"By ρ(reward AUC, score) within each env ({cis}), {verdict}"
-            + (f", not on {', '.join(unranked)}." if unranked and ranked else ".")]
+    if decided:
+        verdict = (f"it ranks rewards on {', '.join(ranked)}" if ranked else "it ranks rewards on no env")
+        verdict += f", not on {', '.join(unranked)}" if unranked and ranked else ""
+        if undecided:
+            verdict += f"; {_undecided(undecided)}"
+    else:
+        verdict = _undecided(undecided)
+    return [f"By ρ(reward AUC, score) within each env ({cis}), {verdict}."]
+
+
+def _undecided(envs: list[str]) -> str:
+    return f"undecided on {', '.join(envs)} (runs of one seed: no interval)"
 
 
 def _measure_sentence(recs: list[RunRecord]) -> list[str]:
@@ -130,8 +142,13 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
         found = [m for m, c in measured.items() if m.predicts(c)]
         best = max(found, key=lambda m: m.sign * measured[m].rho) if found else None
         each = ", ".join(f"{m.label} {correlation_text(c)}" for m, c in measured.items() if m is not best)
-        parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}" + (f", beside {each}" if each else "")
-                     if best else f"{e} none: {each}")
+        if best:
+            parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}" + (f", beside {each}" if each
+                                                                                      else ""))
+        elif all(c.ci95 is None for c in measured.values()):
+            parts.append(f"{e} undecided (runs of one seed: no interval): {each}")
+        else:
+            parts.append(f"{e} none: {each}")
     return ["Which measure of a reward, computed without RL, predicts its RL score within each env (ρ's "
             "seed-resampled interval wholly above 0, below 0 for the EPIC distance): " + "; ".join(parts) + "."]
 
