@@ -73,6 +73,17 @@ def guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def _expected_wall(rows: list[dict[str, str]]) -> str:
+    """The dry-run's last line: the jobs not finished, in hours run one after another by the finished runs of each
+    one's run key at other seeds (`runner.same_key_wall`), and how many have no such run to go by."""
+    waiting = [row for row in rows if row["status"] in ("to run", "partial")]
+    known = [float(row["wall_s"]) for row in waiting if row["wall_s"]]
+    return (f"expected wall of the {len(waiting)} jobs not finished: {sum(known) / 3600:.1f} h run after run "
+            f"(each the median wall of the finished runs of its run key at other seeds, as they ran: threads and "
+            f"runs beside them included; a partial job needs less); {len(waiting) - len(known)} with no "
+            "finished run to go by")
+
+
 def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: str | None = None):
     from bench.core.config import deep_merge, load_budget, parse_set, read_toml
 
@@ -218,13 +229,15 @@ def run(
     if not dry_run:
         _writable(results)
     if dry_run:
-        table = Table("job", "stages", "work", "status")
+        table = Table("job", "stages", "work", "status", "expected wall")
         rows = estimate(method_names, env_ids, seed_list, b, results, stages)
         for row in rows:
-            table.add_row(row["job"], row["stage"], row["work"], row["status"])
+            table.add_row(row["job"], row["stage"], row["work"], row["status"],
+                          f"{float(row['wall_s']) / 3600:.2f} h" if row["wall_s"] else "")
         console.print(table)
         counts = Counter(row["status"] for row in rows)
         console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
+        console.print(_expected_wall(rows))
         return
 
     grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)

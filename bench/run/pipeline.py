@@ -327,14 +327,18 @@ def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
                   str(path.relative_to(results)))
 
 
+def job_out_dir(job: Job, inputs: Inputs, results: Path, stages: Stages = "all") -> Path:
+    """Where a job's record is, or will be: a reference row's or a method's run directory."""
+    if job.method in REFERENCE_ROWS:
+        return reference_dir(job.method, job.env_id, job.seed, inputs, results)[1]
+    return job_dir(job, inputs, results, stages=stages)[2]
+
+
 def job_status(job: Job, inputs: Inputs | None, results: Path, stages: Stages = "all") -> str:
     """"finished", "partial" (a killed attempt left checkpoints: a rerun continues them) or "to run"."""
     if inputs is None:
         return "to run"
-    if job.method in REFERENCE_ROWS:
-        out = reference_dir(job.method, job.env_id, job.seed, inputs, results)[1]
-    else:
-        out = job_dir(job, inputs, results, stages=stages)[2]
+    out = job_out_dir(job, inputs, results, stages)
     if (out / RECORD).exists():
         return "finished"
     return "partial" if (out / "work").exists() else "to run"

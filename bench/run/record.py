@@ -107,6 +107,11 @@ class Cost(_Part):
     rl: RLCost | None = None
     eval: EvalCost | None = None
 
+    @property
+    def wall_s(self) -> float:
+        """Every stage's wall, every attempt's (a resumed stage counts from its first attempt)."""
+        return sum(stage.wall_s for stage in (self.reward_or_policy_learning, self.rl, self.eval) if stage is not None)
+
 
 class DemoSummary(_Part):
     """The demonstrations a run learned from (`bench.core.demos.summary`), by path under the results dir."""

@@ -21,6 +21,7 @@ from typing import Any, Literal
 from bench.core.config import Budget
 from bench.core.cpu import configure
 from bench.core.errors import BenchError
+from bench.core.store import RunPath
 from bench.run.pipeline import (
     REFERENCE_ROWS,
     Job,
@@ -175,16 +176,42 @@ def run_grid(
     return sorted(records, key=lambda r: order.get((r.method, r.env, r.seed), len(order)))
 
 
+def same_key_wall(run: Path) -> float | None:
+    """A job's expected wall in seconds: the median wall (every stage and attempt: `Cost.wall_s`) of the finished
+    runs of its run key at other seeds (`run`: the job's directory; a key is a method × env × budget × protocol
+    at one set of settings), None where none has finished. Walls are the machines' as they ran (threads, runs
+    beside them), not a benchmark."""
+    import numpy as np
+
+    key = RunPath.parse(run.relative_to(run.parents[4])).key
+    walls = []
+    for path in run.parent.glob(f"seed*-{key}/record.json"):
+        try:
+            walls.append(RunRecord.load(path.parent).cost.wall_s)
+        except ValueError:  # a record that no longer reads says nothing of this key's wall
+            continue
+    return float(np.median(walls)) if walls else None
+
+
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
              stages: Stages = "all") -> list[dict[str, str]]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
-    whether it is finished, partial (a rerun continues its checkpoints) or to run."""
+    whether it is finished, partial (a rerun continues its checkpoints) or to run, and for a job not finished its
+    expected wall from the finished runs of its run key at other seeds ("wall_s", `same_key_wall`; "" where
+    none)."""
     from bench.core.envs import get_spec
-    from bench.run.pipeline import job_status, peek
+    from bench.run.pipeline import job_out_dir, job_status, peek
     from bench.stages.experts import expert_key
     from methods import get_method
 
     methods = methods_for(methods, stages)
+
+    def expected(job: Job, inputs, status: str) -> str:
+        if inputs is None or status == "finished":
+            return ""
+        seconds = same_key_wall(job_out_dir(job, inputs, results, stages))
+        return "" if seconds is None else f"{seconds:.0f}"
+
     rows = []
     for env_id in envs:
         spec, b = get_spec(env_id), budget.for_env(env_id)
@@ -194,14 +221,15 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
         rows.append({"job": f"expert {env_id}", "stage": "expert training (shared)",
                      "work": f"{key.timesteps:,} env steps ({key.algo.algo})",
                      "status": "finished" if trained else
-                     "partial" if results is not None and (key.dir(results) / "checkpoint").exists() else "to run"})
+                     "partial" if results is not None and (key.dir(results) / "checkpoint").exists() else "to run",
+                     "wall_s": ""})
         for seed in seeds:
             if stages == "all":
                 for row in REFERENCE_ROWS:
+                    status = job_status(Job(row, env_id, seed), inputs, results) if results is not None else "–"
                     rows.append({"job": f"{row} {env_id} seed {seed}", "stage": "eval",
-                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes",
-                                 "status": job_status(Job(row, env_id, seed), inputs, results)
-                                 if results is not None else "–"})
+                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes", "status": status,
+                                 "wall_s": expected(Job(row, env_id, seed), inputs, status)})
             for m in methods:
                 method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
@@ -214,10 +242,10 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
                 whole = stages == "all"
+                status = job_status(Job(m, env_id, seed), inputs, results, stages) if results is not None else "–"
                 rows.append({"job": f"{m} {env_id} seed {seed}",
                              "stage": "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
                              "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes" if whole
                              else learn,
-                             "status": job_status(Job(m, env_id, seed), inputs, results, stages)
-                             if results is not None else "–"})
+                             "status": status, "wall_s": expected(Job(m, env_id, seed), inputs, status)})
     return rows
