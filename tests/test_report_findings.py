@@ -358,3 +358,31 @@ def test_a_failed_learned_reward_is_attributed_to_the_reward_or_to_rl_by_its_own
     for text in (a, b):
         sentence = text.split("Where the learned rewards")[1].split("\n")[0]
         assert "logreg-irl" not in sentence and "constant" not in sentence and "bc " not in sentence
+
+
+def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_more_per_step_than_its_live_ones(
+        tmp_path):
+    """Hopper under `fixed` (falls bootstrapped): two failures by the reward, one whose terminal states earn
+    r(s_T) = value·(1 − γ)/γ = 0.99·0.01/0.99 = 0.01 per step beside live steps at (5 − 1.98)/100 = 0.0302, and one
+    at 2·0.01/0.99 ≈ 0.0202 beside (5 − 4)/100 = 0.01; a failure by RL that pays the fall is not counted. Swapping
+    the two tallies swaps which pays the fall; without leaving the bootstrapped values out of the live mean neither
+    would."""
+    def grid(root, red_value, airl_value):
+        _write(root, "expert", "Hopper-v5", 0, 100.0, protocol="fixed")
+        _write(root, "random", "Hopper-v5", 0, 0.0, protocol="fixed")
+        for method, value, policy in (("red", red_value, 9.0), ("airl-transfer", airl_value, 9.0),
+                                      ("logreg-irl", 2.0, 1.0)):  # logreg-irl fails by RL
+            tally = {"steps": 100, "absorbing_steps": 0, "reward_sum_live": 5.0, "reward_sum_absorbing": 0.0,
+                     "terminations": 2, "absorbing_value_sum": 2 * value}
+            _write(root, method, "Hopper-v5", 0, 10.0, protocol="fixed",
+                   diagnostics={"discounted_return_policy": policy, "discounted_return_expert": 5.0},
+                   cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally}})
+
+    grid(tmp_path / "a", red_value=0.99, airl_value=2.0)
+    grid(tmp_path / "b", red_value=2.0, airl_value=0.99)
+    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
+    assert "**by the reward** on 2 runs (red Hopper-v5, airl-transfer Hopper-v5)" in a
+    assert ("of the 2 whose RL bootstrapped its falls, 1 pays the fall (airl-transfer Hopper-v5): the terminal states "
+            "RL fell into earn more per step" in a)
+    assert "1 pays the fall (red Hopper-v5)" in b
+    assert "**by RL** on 1 run (logreg-irl Hopper-v5)" in a

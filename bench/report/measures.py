@@ -116,12 +116,28 @@ def rl_paid(record: RunRecord) -> str:
     out = f"{tally.absorbing_share:.0%} ({tally.reward_mean_live:.3g} / {absorbing})"
     if rl_bootstrapped(record) and tally.terminations is not None:
         out += f"; {tally.terminations:,} falls bootstrapped"
-        if tally.terminations:
-            # Each fall was paid γ·r(s_T)/(1 − γ): r(s_T) is the number to set beside the live reward per step.
-            value = tally.absorbing_value_sum / tally.terminations
-            gamma = record.config.get("rl_hyperparams", {}).get("gamma", 0.99)  # the pipeline's default
-            out += f" ({value:.3g} each: r(s_T) {value * (1 - gamma) / gamma:.3g} per step)"
+        if (per_step := terminal_reward_per_step(record)) is not None:
+            out += f" ({tally.absorbing_value_sum / tally.terminations:.3g} each: r(s_T) {per_step:.3g} per step)"
     return out
+
+
+def terminal_reward_per_step(record: RunRecord) -> float | None:
+    """The mean reward per step of the terminal states RL fell into, r(s_T), where its RL bootstrapped them: each
+    fall was paid γ·r(s_T)/(1 − γ) (RL's γ), so r(s_T) is the number to set beside the live reward per step. None
+    where RL bootstrapped nothing or the record's tally predates the falls."""
+    tally = record.cost.rl.tally if record.cost.rl is not None else None
+    if tally is None or not rl_bootstrapped(record) or not tally.terminations or tally.absorbing_value_sum is None:
+        return None
+    gamma = record.config.get("rl_hyperparams", {}).get("gamma", 0.99)  # the pipeline's default
+    return tally.absorbing_value_sum / tally.terminations * (1 - gamma) / gamma
+
+
+def pays_the_fall(record: RunRecord) -> bool | None:
+    """The learned reward pays RL's terminal states more per step than RL's live steps (`terminal_reward_per_step`
+    above `RLSteps.reward_mean_live`): staying absorbed beats going on at what RL earned, so falling is what the
+    reward asks for. None where RL bootstrapped no fall."""
+    per_step = terminal_reward_per_step(record)
+    return None if per_step is None else per_step > record.cost.rl.tally.reward_mean_live
 
 
 def rl_bootstrapped(record: RunRecord) -> bool:

@@ -23,6 +23,7 @@ from bench.report.measures import (
     control_check,
     correlation_text,
     failure_lies_with,
+    pays_the_fall,
     reward_rank_correlation,
 )
 from bench.report.records import (
@@ -164,7 +165,8 @@ def _failure_sentence(recs: list[RunRecord]) -> list[str]:
     by_kind: dict[str | None, dict[tuple[str, str], int]] = {}
     rank = {m: i for i, m in enumerate(ordered(r.method for r in failed))}
     envs = envs_in(failed)
-    for r in sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env))):
+    failed = sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env)))
+    for r in failed:
         cells = by_kind.setdefault(failure_lies_with(r), {})
         cells[(r.method, r.env)] = cells.get((r.method, r.env), 0) + 1
 
@@ -179,7 +181,7 @@ def _failure_sentence(recs: list[RunRecord]) -> list[str]:
     parts = []
     if "reward" in by_kind:
         parts.append(f"**by the reward** on {runs('reward')} ({listed('reward')}): it ranks RL's policy at or above the "
-                     "expert's episodes, so it is the reward that orders them wrongly")
+                     "expert's episodes, so it is the reward that orders them wrongly" + _fall_clause(failed))
     if "RL" in by_kind:
         parts.append(f"**by RL** on {runs('RL')} ({listed('RL')}): the reward ranks the expert's episodes above RL's "
                      "policy, and RL did not get there")
@@ -187,6 +189,22 @@ def _failure_sentence(recs: list[RunRecord]) -> list[str]:
         parts.append(f"unattributed on {runs(None)} ({listed(None)}): the record has no γ-return of the policy")
     return [f"Where the learned rewards that score below {FAILED_BELOW} normalised fail (the learned reward's own "
             "γ-return of RL's policy against the expert's): " + "; ".join(parts) + "."]
+
+
+def _fall_clause(failed: list[RunRecord]) -> str:
+    """Of the failures by the reward whose RL bootstrapped its falls, how many rewards pay the fall
+    (`measures.pays_the_fall`), per method × env."""
+    fallen = [r for r in failed if failure_lies_with(r) == "reward" and pays_the_fall(r) is not None]
+    if not fallen:
+        return ""
+    paying = [r for r in fallen if pays_the_fall(r)]
+    cells: dict[tuple[str, str], int] = {}
+    for r in paying:
+        cells[(r.method, r.env)] = cells.get((r.method, r.env), 0) + 1
+    named = ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in cells.items())
+    return (f"; of the {len(fallen)} whose RL bootstrapped its falls, {len(paying)} pay{'s' if len(paying) == 1 else ''} the fall"
+            + (f" ({named})" if named else "") + ": the terminal states RL fell into earn more per step, r(s_T), "
+            "than its live steps, so falling is what the reward asks for")
 
 
 def _control_status(recs: list[RunRecord]) -> list[str]:
