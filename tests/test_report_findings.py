@@ -84,9 +84,9 @@ def test_an_env_of_one_seed_is_undecided_not_unranked(tmp_path):
                 _write(tmp_path, m, env, seed, 10.0 + 20 * i + seed, diagnostics={
                     "auc_reward_expert_vs_random": 0.1 + 0.2 * i + 0.01 * seed, "ladder_tau": taus[m][seed]})
     text = _findings(tmp_path)
-    assert "it ranks rewards on CartPole-v1; undecided on Hopper-v5 (runs of one seed: no interval)." in text
+    assert "it ranks rewards on CartPole-v1; undecided on Hopper-v5 (no seed-resampled interval yet)." in text
     assert "not on Hopper-v5" not in text
-    assert "Hopper-v5 undecided (runs of one seed: no interval): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in text
+    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in text
 
 
 def _solo(root, aucs: dict[str, float], paper_score: float | None):

@@ -108,7 +108,8 @@ def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
     rank = reward_rank_correlation(recs)
     if rank is None or not rank.by_env:
         return []
-    # an env of one seed has no interval: neither ranked nor shown not to rank, so it is said apart
+    # an env without an interval (one seed, or too few runs per seed to resample) is neither ranked nor shown not
+    # to rank, so it is said apart
     undecided = [e for e, c in rank.by_env.items() if c.ci95 is None]
     decided = {e: c for e, c in rank.by_env.items() if c.ci95 is not None}
     ranked = [e for e, c in decided.items() if c.ranks]
@@ -126,7 +127,7 @@ def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
 
 
 def _undecided(envs: list[str]) -> str:
-    return f"undecided on {', '.join(envs)} (runs of one seed: no interval)"
+    return f"undecided on {', '.join(envs)} (no seed-resampled interval yet)"
 
 
 def _measure_sentence(recs: list[RunRecord]) -> list[str]:
@@ -147,7 +148,7 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
             parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}" + (f", beside {each}" if each
                                                                                       else ""))
         elif all(c.ci95 is None for c in measured.values()):
-            parts.append(f"{e} undecided (runs of one seed: no interval): {each}")
+            parts.append(f"{e} undecided (no seed-resampled interval yet): {each}")
         else:
             parts.append(f"{e} none: {each}")
     return ["Which measure of a reward, computed without RL, predicts its RL score within each env (ρ's "
