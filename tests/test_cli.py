@@ -341,16 +341,17 @@ def test_dry_run_says_which_jobs_are_finished_partial_or_to_run(tmp_path):
 
 
 def test_dry_run_expects_each_unfinished_job_to_take_the_median_wall_of_its_run_key_at_other_seeds(tmp_path):
-    """bc seeds 0 and 1 finished (their walls set to 1 h and 3 h), a run of another key at 100 h beside them: bc
-    seed 2 expects 2 h (the median of its key's, the other key's left out), constant nothing (none finished), a
-    finished job nothing; the last line sums the expected hours and counts the jobs with nothing to go by."""
+    """bc seeds 0–2 finished (their walls set to 1 h, 2 h and 6 h), a run of another key at 100 h beside them: bc
+    seed 3 expects 2 h (the median of its key's: their mean, 3 h, and any count of the other key's fail), constant
+    nothing (none finished), a finished job nothing; the last line sums the expected hours and counts the jobs with
+    nothing to go by."""
     import json
 
     results = tmp_path / "results"
     assert runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke", "--seeds",
-                               "0,1", "--results", str(results)]).exit_code == 0
+                               "0,1,2", "--results", str(results)]).exit_code == 0
     runs = results / "runs" / "bc" / "CartPole-v1" / "smoke"
-    for run, hours in zip(sorted(runs.iterdir()), (1.0, 3.0), strict=True):
+    for run, hours in zip(sorted(runs.iterdir()), (1.0, 2.0, 6.0), strict=True):
         data = json.loads((run / "record.json").read_text())
         data["cost"] = {"reward_or_policy_learning": {"wall_s": hours * 3600 - 60, "env_steps": 0},
                         "eval": {"wall_s": 60.0}}
@@ -360,12 +361,12 @@ def test_dry_run_expects_each_unfinished_job_to_take_the_median_wall_of_its_run_
     data["cost"] = {"reward_or_policy_learning": {"wall_s": 360_000.0, "env_steps": 0}}
     (other / "record.json").write_text(json.dumps(data))
     res = runner.invoke(app, ["run", "--methods", "bc,constant", "--envs", "CartPole-v1", "--budget", "smoke",
-                              "--seeds", "0,1,2", "--results", str(results), "--dry-run"], terminal_width=250)
+                              "--seeds", "0,1,2,3", "--results", str(results), "--dry-run"], terminal_width=250)
     assert res.exit_code == 0, res.output
     walls = {cells[1].strip(): cells[5].strip() for line in res.stdout.splitlines()
              if len(cells := line.split("│")) == 7 and "seed" in line}
-    assert walls["bc CartPole-v1 seed 2"] == "2.00 h" and walls["bc CartPole-v1 seed 1"] == ""
-    assert walls["constant CartPole-v1 seed 2"] == ""
+    assert walls["bc CartPole-v1 seed 3"] == "2.00 h" and walls["bc CartPole-v1 seed 1"] == ""
+    assert walls["constant CartPole-v1 seed 3"] == ""
     assert "expected wall of the " in res.stdout and ": 2.0 h run after run" in res.stdout
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import pytest
 from fakes import record, unwrapped, write_record
 
 from bench.core.envs import SPECS
@@ -362,21 +363,25 @@ def test_a_failed_learned_reward_is_attributed_to_the_reward_or_to_rl_by_its_own
 
 def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_more_per_step_than_its_live_ones(
         tmp_path):
-    """Hopper under `fixed` (falls bootstrapped): two failures by the reward, one whose terminal states earn
-    r(s_T) = value·(1 − γ)/γ = 0.99·0.01/0.99 = 0.01 per step beside live steps at (5 − 1.98)/100 = 0.0302, and one
-    at 2·0.01/0.99 ≈ 0.0202 beside (5 − 4)/100 = 0.01; a failure by RL that pays the fall is not counted. Swapping
-    the two tallies swaps which pays the fall; without leaving the bootstrapped values out of the live mean neither
-    would."""
+    """Hopper under `fixed` (falls bootstrapped, RL's γ 0.99): two failures by the reward, one whose terminal states
+    earn r(s_T) = value·(1 − γ)/γ = 0.99·0.01/0.99 = 0.01 per step beside live steps at (5 − 1.98)/100 = 0.0302, and
+    one at 2·0.01/0.99 ≈ 0.0202 beside (5 − 4)/100 = 0.01; a failure by RL that pays the fall is not counted.
+    Swapping the two tallies swaps which pays the fall; with the bootstrapped values left in the live mean (0.05)
+    neither would. r(s_T) is read at RL's own γ from the run key: at γ 0.5 a value of 0.07 is r(s_T) 0.07."""
+    from bench.report.measures import terminal_reward_per_step
+
+    def tally(value):
+        return {"steps": 100, "absorbing_steps": 0, "reward_sum_live": 5.0, "reward_sum_absorbing": 0.0,
+                "terminations": 2, "absorbing_value_sum": 2 * value}
+
     def grid(root, red_value, airl_value):
         _write(root, "expert", "Hopper-v5", 0, 100.0, protocol="fixed")
         _write(root, "random", "Hopper-v5", 0, 0.0, protocol="fixed")
         for method, value, policy in (("red", red_value, 9.0), ("airl-transfer", airl_value, 9.0),
                                       ("logreg-irl", 2.0, 1.0)):  # logreg-irl fails by RL
-            tally = {"steps": 100, "absorbing_steps": 0, "reward_sum_live": 5.0, "reward_sum_absorbing": 0.0,
-                     "terminations": 2, "absorbing_value_sum": 2 * value}
             _write(root, method, "Hopper-v5", 0, 10.0, protocol="fixed",
                    diagnostics={"discounted_return_policy": policy, "discounted_return_expert": 5.0},
-                   cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally}})
+                   cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally(value)}})
 
     grid(tmp_path / "a", red_value=0.99, airl_value=2.0)
     grid(tmp_path / "b", red_value=2.0, airl_value=0.99)
@@ -386,3 +391,6 @@ def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_mo
             "RL fell into earn more per step" in a)
     assert "1 pays the fall (red Hopper-v5)" in b
     assert "**by RL** on 1 run (logreg-irl Hopper-v5)" in a
+    at_half = record("red", "Hopper-v5", protocol="fixed", config={"rl_hyperparams": {"gamma": 0.5}},
+                     cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally(0.07)}})
+    assert terminal_reward_per_step(at_half) == pytest.approx(0.07)

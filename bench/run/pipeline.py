@@ -334,11 +334,9 @@ def job_out_dir(job: Job, inputs: Inputs, results: Path, stages: Stages = "all")
     return job_dir(job, inputs, results, stages=stages)[2]
 
 
-def job_status(job: Job, inputs: Inputs | None, results: Path, stages: Stages = "all") -> str:
-    """"finished", "partial" (a killed attempt left checkpoints: a rerun continues them) or "to run"."""
-    if inputs is None:
-        return "to run"
-    out = job_out_dir(job, inputs, results, stages)
+def run_status(out: Path) -> str:
+    """A job's run directory (`job_out_dir`): "finished", "partial" (a killed attempt left checkpoints: a rerun
+    continues them) or "to run"."""
     if (out / RECORD).exists():
         return "finished"
     return "partial" if (out / "work").exists() else "to run"

@@ -200,17 +200,22 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
     expected wall from the finished runs of its run key at other seeds ("wall_s", `same_key_wall`; "" where
     none)."""
     from bench.core.envs import get_spec
-    from bench.run.pipeline import job_out_dir, job_status, peek
+    from bench.run.pipeline import job_out_dir, peek, run_status
     from bench.stages.experts import expert_key
     from methods import get_method
 
     methods = methods_for(methods, stages)
 
-    def expected(job: Job, inputs, status: str) -> str:
-        if inputs is None or status == "finished":
-            return ""
-        seconds = same_key_wall(job_out_dir(job, inputs, results, stages))
-        return "" if seconds is None else f"{seconds:.0f}"
+    def progress(job: Job, inputs) -> tuple[str, str]:
+        """The job's status and, where it is not finished, its expected wall: one look at its run directory."""
+        if results is None:
+            return "–", ""
+        if inputs is None:  # no expert or demonstrations yet: no run key to look up
+            return "to run", ""
+        out = job_out_dir(job, inputs, results, stages)
+        status = run_status(out)
+        seconds = None if status == "finished" else same_key_wall(out)
+        return status, "" if seconds is None else f"{seconds:.0f}"
 
     rows = []
     for env_id in envs:
@@ -226,10 +231,10 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
         for seed in seeds:
             if stages == "all":
                 for row in REFERENCE_ROWS:
-                    status = job_status(Job(row, env_id, seed), inputs, results) if results is not None else "–"
+                    status, wall = progress(Job(row, env_id, seed), inputs)
                     rows.append({"job": f"{row} {env_id} seed {seed}", "stage": "eval",
                                  "work": f"{b.eval_episodes or spec.eval_episodes} episodes", "status": status,
-                                 "wall_s": expected(Job(row, env_id, seed), inputs, status)})
+                                 "wall_s": wall})
             for m in methods:
                 method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
@@ -242,10 +247,10 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
                 whole = stages == "all"
-                status = job_status(Job(m, env_id, seed), inputs, results, stages) if results is not None else "–"
+                status, wall = progress(Job(m, env_id, seed), inputs)
                 rows.append({"job": f"{m} {env_id} seed {seed}",
                              "stage": "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
                              "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes" if whole
                              else learn,
-                             "status": status, "wall_s": expected(Job(m, env_id, seed), inputs, status)})
+                             "status": status, "wall_s": wall})
     return rows

@@ -8,6 +8,7 @@ then one verdict on whether the paper's own method reproduces, with the numbers 
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 
 import numpy as np
 
@@ -163,49 +164,45 @@ def _failure_sentence(recs: list[RunRecord]) -> list[str]:
               and i.learns_reward and i.control is None and stats.normalise(r.score, ends[r.env]) < FAILED_BELOW]
     if not failed:
         return []
-    by_kind: dict[str | None, dict[tuple[str, str], int]] = {}
     rank = {m: i for i, m in enumerate(ordered(r.method for r in failed))}
     envs = envs_in(failed)
-    failed = sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env)))
-    for r in failed:
-        cells = by_kind.setdefault(failure_lies_with(r), {})
-        cells[(r.method, r.env)] = cells.get((r.method, r.env), 0) + 1
-
-    def listed(kind: str | None) -> str:
-        cells = by_kind.get(kind, {})
-        return ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in cells.items())
+    by_kind: dict[str | None, list[RunRecord]] = {}
+    for r in sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env))):
+        by_kind.setdefault(failure_lies_with(r), []).append(r)
 
     def runs(kind: str | None) -> str:
-        n = sum(by_kind.get(kind, {}).values())
-        return f"{n} run{'s' if n != 1 else ''}"
+        n = len(by_kind[kind])
+        return f"{n} run{'s' if n != 1 else ''} ({_cells(by_kind[kind])})"
 
     parts = []
     if "reward" in by_kind:
-        parts.append(f"**by the reward** on {runs('reward')} ({listed('reward')}): it ranks RL's policy at or above the "
-                     "expert's episodes, so it is the reward that orders them wrongly" + _fall_clause(failed))
+        parts.append(f"**by the reward** on {runs('reward')}: it ranks RL's policy at or above the expert's episodes, "
+                     "so it is the reward that orders them wrongly" + _fall_clause(by_kind["reward"]))
     if "RL" in by_kind:
-        parts.append(f"**by RL** on {runs('RL')} ({listed('RL')}): the reward ranks the expert's episodes above RL's "
-                     "policy, and RL did not get there")
+        parts.append(f"**by RL** on {runs('RL')}: the reward ranks the expert's episodes above RL's policy, and RL "
+                     "did not get there")
     if None in by_kind:
-        parts.append(f"unattributed on {runs(None)} ({listed(None)}): the record has no γ-return of the policy")
+        parts.append(f"unattributed on {runs(None)}: the record has no γ-return of the policy")
     return [f"Where the learned rewards that score below {FAILED_BELOW} normalised fail (the learned reward's own "
             "γ-return of RL's policy against the expert's): " + "; ".join(parts) + "."]
 
 
-def _fall_clause(failed: list[RunRecord]) -> str:
+def _fall_clause(by_the_reward: list[RunRecord]) -> str:
     """Of the failures by the reward whose RL bootstrapped its falls, how many rewards pay the fall
     (`measures.pays_the_fall`), per method × env."""
-    fallen = [r for r in failed if failure_lies_with(r) == "reward" and pays_the_fall(r) is not None]
-    if not fallen:
+    pays = [(r, p) for r in by_the_reward if (p := pays_the_fall(r)) is not None]
+    if not pays:
         return ""
-    paying = [r for r in fallen if pays_the_fall(r)]
-    cells: dict[tuple[str, str], int] = {}
-    for r in paying:
-        cells[(r.method, r.env)] = cells.get((r.method, r.env), 0) + 1
-    named = ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in cells.items())
-    return (f"; of the {len(fallen)} whose RL bootstrapped its falls, {len(paying)} pay{'s' if len(paying) == 1 else ''} the fall"
-            + (f" ({named})" if named else "") + ": the terminal states RL fell into earn more per step, r(s_T), "
-            "than its live steps, so falling is what the reward asks for")
+    paying = [r for r, p in pays if p]
+    return (f"; of the {len(pays)} whose RL bootstrapped its falls, {len(paying)} pay{'s' if len(paying) == 1 else ''}"
+            " the fall" + (f" ({_cells(paying)})" if paying else "") + ": the terminal states RL fell into earn "
+            "more per step, r(s_T), than its live steps, so falling is what the reward asks for")
+
+
+def _cells(recs: list[RunRecord]) -> str:
+    """"method env ×seeds" per method × env of `recs`, in their order."""
+    counts = Counter((r.method, r.env) for r in recs)
+    return ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in counts.items())
 
 
 def _control_status(recs: list[RunRecord]) -> list[str]:
