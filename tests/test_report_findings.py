@@ -88,6 +88,15 @@ def test_an_env_of_one_seed_is_undecided_not_unranked(tmp_path):
     assert "it ranks rewards on CartPole-v1; undecided on Hopper-v5 (no seed-resampled interval yet)." in text
     assert "not on Hopper-v5" not in text
     assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in text
+    # A second seed with one reward run: two seeds, and still too few runs per seed for an interval (a resample of
+    # that seed alone has one run), so still undecided: the rule is the interval, not the number of seeds.
+    _write(tmp_path, "expert", "Hopper-v5", 1, 100.0)
+    _write(tmp_path, "random", "Hopper-v5", 1, 0.0)
+    _write(tmp_path, "red", "Hopper-v5", 1, 80.0, diagnostics={"auc_reward_expert_vs_random": 0.9,
+                                                              "ladder_tau": 0.5})
+    text = _findings(tmp_path)
+    assert "undecided on Hopper-v5 (no seed-resampled interval yet)." in text and "not on Hopper-v5" not in text
+    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (4 runs, 2 seeds)" in text
 
 
 def _solo(root, aucs: dict[str, float], paper_score: float | None):
