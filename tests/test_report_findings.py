@@ -53,6 +53,19 @@ def test_methods_whose_interval_overlaps_the_best_are_named_and_controls_never_w
     assert "Controls, not ranked: env-reward." in text  # the best score, and not the best method
 
 
+def test_a_method_of_one_seed_is_not_separated_and_one_on_fewer_envs_is_named_as_not_compared(tmp_path):
+    """bc and iq-learn ran three seeds on both envs, red one seed (far below bc's interval, but with no interval of
+    its own), gail only on CartPole. Neither red nor gail may pass for a method bc is separated from: red is said
+    to have no interval, gail to be out of the comparison for want of Hopper runs."""
+    _grid(tmp_path, {"bc": [90.0, 92.0, 94.0], "iq-learn": [10.0, 12.0, 14.0], "red": [5.0], "gail": [99.0] * 3})
+    _grid(tmp_path, {"bc": [90.0, 92.0, 94.0], "iq-learn": [10.0, 12.0, 14.0], "red": [5.0]}, env="Hopper-v5")
+    text = _findings(tmp_path)
+    assert ("Best by IQM of normalised scores over CartPole-v1, Hopper-v5 (3 seeds), of the 3 methods that ran on "
+            "all of them: **bc** 0.92 [0.91, 0.93]; no other method's interval overlaps it; red 0.05 ran one seed: "
+            "no interval, so not separated from it either; not compared, for want of runs on every one of these "
+            "envs: gail (none on Hopper-v5).") in text
+
+
 def test_one_seed_gives_no_interval_and_separates_nothing(tmp_path):
     _grid(tmp_path, {"bc": [90.0], "gail": [10.0]})
     assert "**bc** 0.90, from one seed: no interval, so no method is separated from another." in _findings(tmp_path)

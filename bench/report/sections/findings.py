@@ -1,7 +1,8 @@
 """Findings: the report's answers first, every sentence made from the records by a rule stated here.
 
-Per budget × protocol: the best method by IQM of normalised scores (controls excluded and named), the methods
-whose interval overlaps it, whether the protocol ranks rewards (`stats.RANKS_RULE`), which measure of a reward
+Per budget × protocol: the best method by IQM of normalised scores among the methods that ran on the same, widest
+set of envs (controls excluded and named; the methods left out named with the envs they lack), the methods whose
+interval overlaps it or that have no interval, whether the protocol ranks rewards (`stats.RANKS_RULE`), which measure of a reward
 computed without RL predicts its score on each env (`measures.RewardMeasure.predicts`), and the controls' status;
 then one verdict on whether the paper's own method reproduces, with the numbers it rests on."""
 
@@ -74,25 +75,7 @@ def part_findings(recs: list[RunRecord], part: Part) -> list[str]:
     out = []
     methods = {m: s for m, s in scores.items() if m not in controls | oracles}
     if methods:
-        widest = max(len(covered[m]) for m in methods)
-        # compared: the methods that cover the most envs (rows over other envs are not comparable)
-        compared = {m: s for m, s in methods.items() if len(covered[m]) == widest}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)
-            agg = stats.aggregates(compared)
-        best = max(compared, key=lambda m: (agg[m]["iqm"][0], m))
-        seeds = compared[best].shape[0]
-        overlap = [m for m in ordered(compared) if m != best and agg[m]["iqm"][2] >= agg[best]["iqm"][1]]
-        envs = ", ".join(covered[best])
-        if seeds > 1:
-            others = ", ".join(f"{m} {_interval(agg[m]['iqm'])}" for m in overlap)
-            out.append(f"Best by IQM of normalised scores over {envs} ({seeds} seeds): **{best}** "
-                       f"{_interval(agg[best]['iqm'])}; "
-                       + (f"its interval overlaps {others}, so these are not separated from it." if overlap
-                          else "no other method's interval overlaps it."))
-        else:
-            out.append(f"Highest IQM of normalised scores over {envs}: **{best}** {agg[best]['iqm'][0]:.2f}, "
-                       "from one seed: no interval, so no method is separated from another.")
+        out.append(_best_sentence(methods, covered))
     if controls:
         out.append(f"Controls, not ranked: {', '.join(ordered(controls))}.")
     if oracles:
@@ -103,6 +86,48 @@ def part_findings(recs: list[RunRecord], part: Part) -> list[str]:
     if part.protocol == "fixed":
         out += _control_status(recs)
     return out
+
+
+def _best_sentence(methods: dict[str, np.ndarray], covered: dict[str, list[str]]) -> str:
+    """The best method by IQM among those that ran on the most envs (rows over other envs are not comparable), the
+    ones whose interval overlaps its interval, the ones of one seed (no interval: not separated from it either),
+    and the methods left out of the comparison with the envs they lack."""
+    # the set of envs that the most methods cover among the widest sets: methods over other envs are not comparable
+    sets = Counter(tuple(covered[m]) for m in methods)
+    widest = max(sets, key=lambda envs: (len(envs), sets[envs], envs))
+    compared = {m: s for m, s in methods.items() if tuple(covered[m]) == widest}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        agg = stats.aggregates(compared)
+    best = max(compared, key=lambda m: (agg[m]["iqm"][0], m))
+    seeds = compared[best].shape[0]
+    envs = ", ".join(widest)
+    of = (f"of the {len(compared)} methods that ran on all of them" if len(compared) > 1
+          else "the one method that ran on all of them")
+    if seeds > 1:
+        others = [m for m in ordered(compared) if m != best]
+        one_seed = [m for m in others if compared[m].shape[0] == 1]
+        with_interval = [m for m in others if m not in one_seed]
+        overlap = [m for m in with_interval if agg[m]["iqm"][2] >= agg[best]["iqm"][1]]
+        overlapping = ", ".join(f"{m} {_interval(agg[m]['iqm'])}" for m in overlap)
+        text = (f"Best by IQM of normalised scores over {envs} ({seeds} seeds), {of}: **{best}** "
+                f"{_interval(agg[best]['iqm'])}")
+        if with_interval:
+            text += (f"; its interval overlaps {overlapping}, so these are not separated from it" if overlap
+                     else "; no other method's interval overlaps it")
+        if one_seed:
+            points = ", ".join(f"{m} {agg[m]['iqm'][0]:.2f}" for m in one_seed)
+            text += f"; {points} ran one seed: no interval, so not separated from it either"
+    else:
+        text = (f"Highest IQM of normalised scores over {envs}, {of}: **{best}** {agg[best]['iqm'][0]:.2f}, from "
+                "one seed: no interval, so no method is separated from another")
+    lacking: dict[tuple[str, ...], list[str]] = {}  # the envs of `widest` each method has no run on
+    for m in ordered(set(methods) - set(compared)):
+        lacking.setdefault(tuple(e for e in widest if e not in covered[m]), []).append(m)
+    if lacking:
+        text += "; not compared, for want of runs on every one of these envs: " + "; ".join(
+            f"{', '.join(ms)} (none on {', '.join(missing)})" for missing, ms in lacking.items())
+    return text + "."
 
 
 def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
