@@ -75,13 +75,18 @@ def guarded(fn: F) -> F:
 
 def _expected_wall(rows: list[dict[str, str]]) -> str:
     """The dry-run's last line: the jobs not finished, in hours run one after another by the finished runs of each
-    one's run key at other seeds (`runner.same_key_wall`), and how many have no such run to go by."""
+    one's run key at other seeds (`runner.same_key_wall`: those made on this kind of machine where there are any),
+    how many rest on this machine's runs, and how many have no such run to go by."""
+    from bench.core.store import cpu_name
+
     waiting = [row for row in rows if row["status"] in ("to run", "partial")]
-    known = [float(row["wall_s"]) for row in waiting if row["wall_s"]]
-    return (f"expected wall of the {len(waiting)} jobs not finished: {sum(known) / 3600:.1f} h run after run "
-            f"(each the median wall of the finished runs of its run key at other seeds, as they ran: threads and "
-            f"runs beside them included; a partial job needs less); {len(waiting) - len(known)} with no "
-            "finished run to go by")
+    known = [row for row in waiting if row["wall_s"]]
+    here = sum(row["wall_from"] == "this machine" for row in known)
+    return (f"expected wall of the {len(waiting)} jobs not finished: "
+            f"{sum(float(row['wall_s']) for row in known) / 3600:.1f} h run after run (each the median wall of the "
+            "finished runs of its run key at other seeds, as they ran: threads and runs beside them included; a "
+            f"partial job needs less); {here} of {len(known)} from runs on this kind of machine ({cpu_name()}), the "
+            f"others from runs on other machines; {len(waiting) - len(known)} with no finished run to go by")
 
 
 def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: str | None = None):
@@ -233,7 +238,8 @@ def run(
         rows = estimate(method_names, env_ids, seed_list, b, results, stages)
         for row in rows:
             table.add_row(row["job"], row["stage"], row["work"], row["status"],
-                          f"{float(row['wall_s']) / 3600:.2f} h" if row["wall_s"] else "")
+                          f"{float(row['wall_s']) / 3600:.2f} h"
+                          + ("" if row["wall_from"] == "this machine" else " (other CPUs)") if row["wall_s"] else "")
         console.print(table)
         counts = Counter(row["status"] for row in rows)
         console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))

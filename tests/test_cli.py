@@ -344,7 +344,8 @@ def test_dry_run_expects_each_unfinished_job_to_take_the_median_wall_of_its_run_
     """bc seeds 0–2 finished (their walls set to 1 h, 2 h and 6 h), a run of another key at 100 h beside them: bc
     seed 3 expects 2 h (the median of its key's: their mean, 3 h, and any count of the other key's fail), constant
     nothing (none finished), a finished job nothing; the last line sums the expected hours and counts the jobs with
-    nothing to go by."""
+    nothing to go by. Then seed 0's run is said to have run on another kind of CPU: seed 3 expects the median of the
+    two made on this kind, 4 h (all three's, 2 h, fails it)."""
     import json
 
     results = tmp_path / "results"
@@ -368,6 +369,21 @@ def test_dry_run_expects_each_unfinished_job_to_take_the_median_wall_of_its_run_
     assert walls["bc CartPole-v1 seed 3"] == "2.00 h" and walls["bc CartPole-v1 seed 1"] == ""
     assert walls["constant CartPole-v1 seed 3"] == ""
     assert "expected wall of the " in res.stdout and ": 2.0 h run after run" in res.stdout
+    assert "3 of 3 from runs on this kind of machine" in " ".join(res.stdout.split())
+
+    def elsewhere(*seeds: int) -> str:
+        """The dry-run of bc seed 3 after the runs of `seeds` are said to have run on another kind of CPU."""
+        for seed in seeds:
+            path = runs / sorted(p.name for p in runs.iterdir() if p.name.startswith(f"seed{seed}-"))[0]
+            data = json.loads((path / "record.json").read_text())
+            data["attempts"] = [{**a, "cpu": "Another CPU, DEFAULT"} for a in data["attempts"]]
+            (path / "record.json").write_text(json.dumps(data))
+        res = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke", "--seeds",
+                                  "3", "--results", str(results), "--dry-run"], terminal_width=250)
+        return next(line for line in res.stdout.splitlines() if "bc CartPole-v1 seed 3" in line)
+
+    assert "│ 4.00 h " in elsewhere(0)  # the median of the two made here
+    assert "│ 2.00 h (other CPUs)" in elsewhere(1, 2)  # none made here: all three
 
 
 def test_a_report_of_another_results_directory_never_overwrites_the_projects(tmp_path, monkeypatch):

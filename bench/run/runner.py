@@ -176,46 +176,64 @@ def run_grid(
     return sorted(records, key=lambda r: order.get((r.method, r.env, r.seed), len(order)))
 
 
-def same_key_wall(run: Path) -> float | None:
-    """A job's expected wall in seconds: the median wall (every stage and attempt: `Cost.wall_s`) of the finished
-    runs of its run key at other seeds (`run`: the job's directory; a key is a method × env × budget × protocol
-    at one set of settings), None where none has finished. Walls are the machines' as they ran (threads, runs
-    beside them), not a benchmark."""
+@dataclass(frozen=True)
+class ExpectedWall:
+    seconds: float
+    this_machine: bool
+    """From runs whose every attempt ran on this kind of machine (`store.cpu_name`), not from all of them."""
+
+
+def same_key_wall(run: Path, machine: str | None = None) -> ExpectedWall | None:
+    """A job's expected wall: the median wall (every stage and attempt: `Cost.wall_s`) of the finished runs of its
+    run key at other seeds (`run`: the job's directory; a key is a method × env × budget × protocol at one set of
+    settings), None where none has finished. Where some of them ran every attempt on `machine` only those count:
+    one kind of CPU runs the same job several times faster than another. Walls are the machines' as they ran
+    (threads, runs beside them), not a benchmark."""
     import numpy as np
 
     key = RunPath.parse(run.relative_to(run.parents[4])).key
-    walls = []
+    walls, here = [], []
     for path in run.parent.glob(f"seed*-{key}/record.json"):
         try:
-            walls.append(RunRecord.load(path.parent).cost.wall_s)
+            rec = RunRecord.load(path.parent)
         except ValueError:  # a record that no longer reads says nothing of this key's wall
             continue
-    return float(np.median(walls)) if walls else None
+        walls.append(rec.cost.wall_s)
+        if machine is not None and rec.attempts and all(a.cpu == machine for a in rec.attempts):
+            here.append(rec.cost.wall_s)
+    if not walls:
+        return None
+    return ExpectedWall(float(np.median(here or walls)), bool(here))
 
 
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
              stages: Stages = "all") -> list[dict[str, str]]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
     whether it is finished, partial (a rerun continues its checkpoints) or to run, and for a job not finished its
-    expected wall from the finished runs of its run key at other seeds ("wall_s", `same_key_wall`; "" where
-    none)."""
+    expected wall from the finished runs of its run key at other seeds ("wall_s", `same_key_wall` on this machine's
+    kind of CPU; "" where none) and whether those ran on this kind of machine ("wall_from")."""
     from bench.core.envs import get_spec
+    from bench.core.store import cpu_name
     from bench.run.pipeline import job_out_dir, peek, run_status
     from bench.stages.experts import expert_key
     from methods import get_method
 
     methods = methods_for(methods, stages)
 
-    def progress(job: Job, inputs) -> tuple[str, str]:
-        """The job's status and, where it is not finished, its expected wall: one look at its run directory."""
+    machine = cpu_name() if results is not None else None
+
+    def progress(job: Job, inputs) -> dict[str, str]:
+        """The job's status and, where it is not finished, its expected wall and what that rests on: one look at
+        its run directory."""
         if results is None:
-            return "–", ""
+            return {"status": "–", "wall_s": "", "wall_from": ""}
         if inputs is None:  # no expert or demonstrations yet: no run key to look up
-            return "to run", ""
+            return {"status": "to run", "wall_s": "", "wall_from": ""}
         out = job_out_dir(job, inputs, results, stages)
         status = run_status(out)
-        seconds = None if status == "finished" else same_key_wall(out)
-        return status, "" if seconds is None else f"{seconds:.0f}"
+        wall = None if status == "finished" else same_key_wall(out, machine)
+        return {"status": status, "wall_s": "" if wall is None else f"{wall.seconds:.0f}",
+                "wall_from": "" if wall is None else "this machine" if wall.this_machine else "other machines"}
 
     rows = []
     for env_id in envs:
@@ -227,14 +245,13 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                      "work": f"{key.timesteps:,} env steps ({key.algo.algo})",
                      "status": "finished" if trained else
                      "partial" if results is not None and (key.dir(results) / "checkpoint").exists() else "to run",
-                     "wall_s": ""})
+                     "wall_s": "", "wall_from": ""})
         for seed in seeds:
             if stages == "all":
                 for row in REFERENCE_ROWS:
-                    status, wall = progress(Job(row, env_id, seed), inputs)
                     rows.append({"job": f"{row} {env_id} seed {seed}", "stage": "eval",
-                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes", "status": status,
-                                 "wall_s": wall})
+                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes",
+                                 **progress(Job(row, env_id, seed), inputs)})
             for m in methods:
                 method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
@@ -247,10 +264,9 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
                 whole = stages == "all"
-                status, wall = progress(Job(m, env_id, seed), inputs)
                 rows.append({"job": f"{m} {env_id} seed {seed}",
                              "stage": "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
                              "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes" if whole
                              else learn,
-                             "status": status, "wall_s": wall})
+                             **progress(Job(m, env_id, seed), inputs)})
     return rows
