@@ -9,6 +9,7 @@ explain; and lists every deviation of the runs it reports."""
 from __future__ import annotations
 
 import json
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -126,7 +127,9 @@ def mechanism_table(runs: list[RunRecord], metric: str) -> list[str]:
     for (b, p, e), recs in sorted(by.items(), key=lambda kv: (kv[0][0], kv[0][1], BENCHMARK_ENVS.index(kv[0][2])
                                                                 if kv[0][2] in BENCHMARK_ENVS else 99)):
         lifts = np.mean([_lifts(r) for r in recs], axis=0)
-        ratio = np.nanmean([_ratios(r, metric) for r in recs], axis=0)
+        with warnings.catch_warnings():  # a dimension with no spread in any seed stays NaN ("Mean of empty slice")
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ratio = np.nanmean([_ratios(r, metric) for r in recs], axis=0)
         top = np.argsort(-np.abs(lifts))[:2]
         cells = ", ".join(f"dim {i}: {lifts[i]:+.2f} → {ratio[i]:.2f}" for i in top)
         under += bool(ratio[top[0]] < UNDER_DISPERSED)
