@@ -148,3 +148,37 @@ def test_epic_diagnostics_are_zero_for_the_true_reward_up_to_shaping_and_one_for
         "epic_distance"] == pytest.approx(1.0, abs=1e-4)
     unshaped_gamma = epic_diagnostics(shaped, rungs, true, GAMMA / 2)["epic_distance"]
     assert unshaped_gamma > 0.05  # shaping at another γ is not removed: the potential term matters
+
+
+def _episodes(*episodes: list[tuple[int, bool]]):
+    """Demonstrations whose steps are (state id, absorbing?): an absorbing step repeats its state, as `fixed`'s
+    absorbing wrapper repeats the terminal observation."""
+    from bench.core.demos import Demonstrations
+
+    obs, next_obs = [], []
+    for ep in episodes:
+        for k, (state, absorbed) in enumerate(ep):
+            obs.append([float(state)])
+            next_obs.append([float(state)] if absorbed else [float(ep[k + 1][0]) if k + 1 < len(ep) else -1.0])
+    n = len(obs)
+    return Demonstrations(obs=np.array(obs), next_obs=np.array(next_obs), acts=np.zeros((n, 1)),
+                          rewards=np.zeros(n), terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                          episode_lengths=np.array([len(ep) for ep in episodes]))
+
+
+def test_the_ladders_falls_are_paid_the_reward_of_each_terminal_state_at_its_first_absorbing_step():
+    """The expert rung: one episode, 3 live steps at 2 and a fall into state 9, paid 50 there. The next rung: an
+    episode that falls into state 7 after 2 live steps (7 at the first absorbing step, then 9, 9: the action-
+    dependent reward of the steps after), and one that never falls. The falls are paid (50 + 7)/2 = 28.5, the
+    expert's live steps 2: taking the last absorbing step's reward (29.5), the mean over all absorbing steps, or
+    counting the expert's absorbing step as live (14) fails it."""
+    from bench.stages.diagnostics import fall_diagnostics
+
+    expert = _episodes([(0, False), (1, False), (2, False), (9, True)])
+    noisy = _episodes([(3, False), (4, False), (7, True), (7, True), (7, True)], [(5, False), (6, False), (8, False)])
+    rewards = [np.array([2.0, 2.0, 2.0, 50.0]), np.array([1.0, 1.0, 7.0, 9.0, 9.0, 1.0, 1.0, 1.0])]
+    assert fall_diagnostics([expert, noisy], rewards) == {"ladder_falls": 2, "ladder_fall_reward": 28.5,
+                                                          "ladder_expert_live_reward": 2.0}
+    never = _episodes([(0, False), (1, False)])
+    assert fall_diagnostics([never, never], [np.ones(2), np.ones(2)]) == {
+        "ladder_falls": 0, "ladder_fall_reward": None, "ladder_expert_live_reward": None}

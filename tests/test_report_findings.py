@@ -416,3 +416,32 @@ def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_mo
     at_half = record("red", "Hopper-v5", protocol="fixed", config={"rl_hyperparams": {"gamma": 0.5}},
                      cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally(0.07)}})
     assert terminal_reward_per_step(at_half) == pytest.approx(0.07)
+
+
+def test_of_the_rewards_that_pay_rls_fall_those_that_pay_the_ladders_falls_too_are_told_apart(tmp_path):
+    """Two failures by the reward on Hopper under `fixed`, both paying RL's falls (r(s_T) 0.0202 beside 0.01 live
+    per step). red's reward pays the ladder's falls 3.0 beside the expert rung's 1.0 live: a measure over the ladder
+    can see it; airl-transfer's pays them −2.0: the falls RL found are not the ladder's. Swapping the ladders swaps
+    the names; `<` for `>` fails it."""
+    tally = {"steps": 100, "absorbing_steps": 0, "reward_sum_live": 5.0, "reward_sum_absorbing": 0.0,
+             "terminations": 2, "absorbing_value_sum": 4.0}
+
+    def grid(root, red_fall, airl_fall):
+        _write(root, "expert", "Hopper-v5", 0, 100.0, protocol="fixed")
+        _write(root, "random", "Hopper-v5", 0, 0.0, protocol="fixed")
+        for method, fall in (("red", red_fall), ("airl-transfer", airl_fall)):
+            _write(root, method, "Hopper-v5", 0, 10.0, protocol="fixed",
+                   diagnostics={"discounted_return_policy": 9.0, "discounted_return_expert": 5.0,
+                                "auc_reward_expert_vs_random": 0.9, "ladder_falls": 30,
+                                "ladder_fall_reward": fall, "ladder_expert_live_reward": 1.0},
+                   cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally}})
+
+    grid(tmp_path / "a", red_fall=3.0, airl_fall=-2.0)
+    grid(tmp_path / "b", red_fall=-2.0, airl_fall=3.0)
+    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
+    assert ("of the 2 of these whose ladder falls are measured, 1 pays the ladder's falls too (r(s_T) above the "
+            "expert rung's live reward per step), and 1 pays them less (airl-transfer Hopper-v5): the falls RL found "
+            "lie where the ladder's noisy experts never fall") in a
+    assert "1 pays them less (red Hopper-v5)" in b
+    report = unwrapped(build(tmp_path / "a", tmp_path / "a" / "figures", ("quick",))[0])
+    assert "| 3.00 / 1.00 (30 falls) |" in report and "| -2.00 / 1.00 (30 falls) |" in report

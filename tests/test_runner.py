@@ -249,6 +249,15 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path):
     assert {k: v for k, v in back.items() if k != "diagnostics"} == {k: v for k, v in original.items()
                                                                       if k != "diagnostics"}
     assert backfill_ladder(tmp_path).added == []  # done once
+    # a record made before the ladder's falls were logged gains them alone: its τ (set apart here) is kept
+    falls = ("ladder_falls", "ladder_fall_reward", "ladder_expert_live_reward")
+    before_falls = {**original, "diagnostics": {**{k: v for k, v in original["diagnostics"].items() if k not in falls},
+                                                "ladder_tau": 0.123}}
+    path.write_text(json.dumps(before_falls))
+    assert backfill_ladder(tmp_path).added == [run.dir]
+    back = json.loads(path.read_text())["diagnostics"]
+    assert back["ladder_tau"] == 0.123 and back["ladder_falls"] == ladder["ladder_falls"]
+    assert back.get("ladder_from") is None  # the run computed its τ and EPIC itself
     path.write_text(json.dumps(stripped))
     (run.dir / "reward.pt").unlink()
     res = CliRunner().invoke(app, ["backfill", "--results", str(tmp_path)])

@@ -140,6 +140,16 @@ def pays_the_fall(record: RunRecord) -> bool | None:
     return None if per_step is None else per_step > record.cost.rl.tally.reward_mean_live
 
 
+def pays_the_ladder_fall(record: RunRecord) -> bool | None:
+    """The RL-free view of `pays_the_fall`: the learned reward pays the policy ladder's terminal states more per
+    step than the ladder's expert its live steps (`diagnostics.fall_diagnostics`). None where no ladder episode
+    fell or the record predates the measure."""
+    d = record.diagnostics
+    if d.ladder_fall_reward is None or d.ladder_expert_live_reward is None:
+        return None
+    return d.ladder_fall_reward > d.ladder_expert_live_reward
+
+
 def rl_bootstrapped(record: RunRecord) -> bool:
     """Its RL bootstrapped the absorbing state at each termination: a budget's `absorbing_in_rl` where its key has
     one, else the revised `fixed` env of Hopper and Walker2d (`fixed_env` in the key)."""

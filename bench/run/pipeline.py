@@ -67,8 +67,10 @@ from bench.stages.diagnostics import (
     LADDER,
     NoisyPolicy,
     epic_diagnostics,
+    fall_diagnostics,
     ladder_diagnostics,
     ladder_policy,
+    ladder_rewards,
     reward_diagnostics,
     reward_map,
 )
@@ -700,16 +702,17 @@ class Backfill:
 
 
 def backfill_ladder(results: Path) -> Backfill:
-    """The policy-ladder diagnostics (`without_rl_measures`: ladder τ, EPIC) for every finished run with a diagnosed
-    learned reward that lacks either, from its stored reward (`reward.pt`, else the half-precision `reward-fp16.pt`: the record then
-    names it in `ladder_from`). Only the diagnostics gain fields; the rest of the record is written back as it was
+    """The policy-ladder diagnostics (`without_rl_measures`: ladder τ, EPIC, the ladder's falls) for every finished
+    run with a diagnosed learned reward that lacks any (where only the falls are missing, only they are computed),
+    from its stored reward (`reward.pt`, else the half-precision `reward-fp16.pt`: the record then names it in
+    `ladder_from`). Only the diagnostics gain fields; the rest of the record is written back as it was
     (atomically: a record is never half-written)."""
     added, no_reward, other_expert = [], [], []
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         record = RunRecord.load(path.parent)
         d = record.diagnostics
-        if (d.auc_reward_expert_vs_random is None or d.gamma is None
-                or (d.ladder_true_return is not None and d.epic_true_reward_exact is not None)):
+        measured = d.ladder_true_return is not None and d.epic_true_reward_exact is not None
+        if d.auc_reward_expert_vs_random is None or d.gamma is None or (measured and d.ladder_falls is not None):
             continue
         stored = _stored_reward(path.parent)
         if stored is None:
@@ -720,8 +723,12 @@ def backfill_ladder(results: Path) -> Backfill:
             other_expert.append(path.parent)
             continue
         reward = AsTrained(load_reward(path.parent / stored), _trained_on(record))
-        values = without_rl_measures(reward, inputs, results, d.gamma)
-        diagnostics = d.model_copy(update={**values, "ladder_from": stored})
+        if measured:  # only the ladder's falls are new: τ and EPIC stay as computed
+            rungs = policy_ladder(inputs, results)
+            values = fall_diagnostics(rungs, ladder_rewards(reward, rungs))
+        else:
+            values = without_rl_measures(reward, inputs, results, d.gamma)
+        diagnostics = d.model_copy(update={**values, "ladder_from": d.ladder_from if measured else stored})
         record.model_copy(update={"diagnostics": diagnostics}).write(path.parent)
         added.append(path.parent)
     return Backfill(added, no_reward, other_expert)

@@ -156,6 +156,13 @@ class Diagnostics(BaseModel):
     """Kendall's τ of the rungs' learned-reward returns with their true returns (undiscounted; `_discounted`: at RL's
     γ)."""
     ladder_tau_discounted: float | None = None
+    ladder_falls: int | None = None
+    """How many ladder episodes fell into an absorbing state (`bench.stages.diagnostics.fall_diagnostics`; 0 where
+    none can); None for records made before it was logged."""
+    ladder_fall_reward: float | None = None
+    """The learned reward of the ladder's terminal states at their first absorbing step, r(s_T), mean over falls."""
+    ladder_expert_live_reward: float | None = None
+    """The learned reward per live step of the ladder's expert rung, to set beside `ladder_fall_reward`."""
     epic_distance: float | None = None
     """EPIC distance (Gleave et al. 2021) to the true reward over the ladder's transitions; None where undefined
     (a canonical reward constant there, e.g. CartPole's true reward under `paper`)."""

@@ -71,19 +71,38 @@ def ladder_policy(expert: Policy, random: Policy, space, noise: float, seed: int
 def ladder_diagnostics(model, rungs: list[Demonstrations], gamma: float) -> dict:
     """Each rung's mean true return (as collected), mean learned-reward return and mean discounted learned-reward
     return (RL's γ), and Kendall's τ of each learned one with the true ones (`bench.stages.epic.ladder_agreement`:
-    1 the same order, −1 reversed; None where either has no spread)."""
+    1 the same order, −1 reversed; None where either has no spread); and what it pays the ladder's falls
+    (`fall_diagnostics`)."""
     from bench.stages.epic import ladder_agreement
 
     true = np.array([d.episode_returns.mean() for d in rungs])
-    learned, discounted = [], []
-    for d in rungs:
-        r = model.reward(d.obs, d.acts, d.next_obs)
-        learned.append(np.mean([r[ep].sum() for ep in d.episodes()]))
-        discounted.append(discounted_returns(r, d, gamma).mean())
-    learned, discounted = np.array(learned), np.array(discounted)
+    rewards = ladder_rewards(model, rungs)
+    learned = np.array([np.mean([r[ep].sum() for ep in d.episodes()]) for d, r in zip(rungs, rewards, strict=True)])
+    discounted = np.array([discounted_returns(r, d, gamma).mean() for d, r in zip(rungs, rewards, strict=True)])
     return {"ladder_true_return": true.tolist(), "ladder_learned_return": learned.tolist(),
             "ladder_discounted_return": discounted.tolist(), "ladder_tau": ladder_agreement(true, learned),
-            "ladder_tau_discounted": ladder_agreement(true, discounted)}
+            "ladder_tau_discounted": ladder_agreement(true, discounted), **fall_diagnostics(rungs, rewards)}
+
+
+def ladder_rewards(model, rungs: list[Demonstrations]) -> list[np.ndarray]:
+    """The learned reward of every transition of each rung."""
+    return [model.reward(d.obs, d.acts, d.next_obs) for d in rungs]
+
+
+def fall_diagnostics(rungs: list[Demonstrations], rewards: list[np.ndarray]) -> dict:
+    """Does the learned reward pay the ladder's falls? Where a fall is absorbing (`fixed`: the terminal observation
+    repeated), each ladder episode that falls enters its absorbing state at s_T; the learned reward there,
+    r(s_T, a, s_T) with a the rung's own action at s_T (RL's bootstrap takes its policy's), is what staying absorbed
+    earns per step. Beside it, the expert rung's (`LADDER`'s noise 0) mean reward per live step: a fall pays where
+    the first is the larger. `ladder_falls` counts the falls (0 where none absorbs: both means None), and is what
+    `bench backfill` looks for."""
+    falls = []
+    for d, r in zip(rungs, rewards, strict=True):
+        absorbing = d.absorbing
+        falls += [float(r[ep][np.argmax(absorbing[ep])]) for ep in d.episodes() if absorbing[ep].any()]
+    live = rewards[0][~rungs[0].absorbing]
+    return {"ladder_falls": len(falls), "ladder_fall_reward": float(np.mean(falls)) if falls else None,
+            "ladder_expert_live_reward": float(live.mean()) if falls and len(live) else None}
 
 
 EPIC_TRANSITIONS = 4096

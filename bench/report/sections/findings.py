@@ -26,6 +26,7 @@ from bench.report.measures import (
     correlation_text,
     failure_lies_with,
     pays_the_fall,
+    pays_the_ladder_fall,
     reward_rank_correlation,
 )
 from bench.report.records import (
@@ -221,7 +222,23 @@ def _fall_clause(by_the_reward: list[RunRecord]) -> str:
     paying = [r for r, p in pays if p]
     return (f"; of the {len(pays)} whose RL bootstrapped its falls, {len(paying)} pay{'s' if len(paying) == 1 else ''}"
             " the fall" + (f" ({_cells(paying)})" if paying else "") + ": the terminal states RL fell into earn "
-            "more per step, r(s_T), than its live steps, so falling is what the reward asks for")
+            "more per step, r(s_T), than its live steps, so falling is what the reward asks for"
+            + _ladder_fall_clause(paying))
+
+
+def _ladder_fall_clause(paying: list[RunRecord]) -> str:
+    """Of the rewards that pay RL's falls, how many pay the policy ladder's falls too (`pays_the_ladder_fall`):
+    those a measure over the ladder can see; the others pay falls that the ladder's episodes never reach."""
+    seen = [(r, p) for r in paying if (p := pays_the_ladder_fall(r)) is not None]
+    if not seen:
+        return ""
+    unseen = [r for r, p in seen if not p]
+    both = len(seen) - len(unseen)
+    return (f"; of the {len(seen)} of these whose ladder falls are measured, {both} pay{'s' if both == 1 else ''} "
+            "the ladder's falls too (r(s_T) above the expert rung's live reward per step)"
+            + (f", and {len(unseen)} pay{'s' if len(unseen) == 1 else ''} them less ({_cells(unseen)}): the falls "
+               "RL found lie where the ladder's noisy experts never fall, so no measure over the ladder sees them"
+               if unseen else ""))
 
 
 def _cells(recs: list[RunRecord]) -> str:

@@ -49,7 +49,11 @@ HOW_TO_READ = ("Reward quality without RL", "ROC-AUC of the learned reward (and 
                "next state's velocity on Hopper, Walker2d and BipedalWalker (their x position is not observed) and "
                "without BipedalWalker's −100 for a fall; the column's bracket is that function's Pearson "
                "correlation with the env's recorded rewards on the same transitions (exact: \"=\"). CartPole's true "
-               "reward under `paper` is +1 on every step, which EPIC equates with every constant: no distance")
+               "reward under `paper` is +1 on every step, which EPIC equates with every constant: no distance. Ladder "
+               "falls (under `fixed`, where a fall is absorbing): the learned reward of the ladder episodes' "
+               "terminal states, r(s_T), beside the expert rung's reward per live step, and how many of its "
+               "episodes fell: the view without RL of whether the reward pays a fall, to set beside RL's own "
+               "r(s_T)")
 
 
 def render(report: Report, part: Part) -> list[str]:
@@ -89,14 +93,25 @@ def epic_cell(d) -> str:
     return f"{fmt(d.epic_distance)} ({written})"
 
 
+def ladder_falls_cell(d) -> str:
+    """The learned reward of the ladder's terminal states and of the expert rung's live steps, per step, with the
+    number of falls ("no falls" where none absorbs; – before it was logged)."""
+    if d.ladder_falls is None:
+        return "–"
+    if not d.ladder_falls:
+        return "no falls"
+    return f"{fmt(d.ladder_fall_reward)} / {fmt(d.ladder_expert_live_reward)} ({d.ladder_falls} falls)"
+
+
 def reward_quality(records: list[RunRecord], budget: str) -> str:
     recs = [r for r in main_runs(records) if section_key(r) == budget and r.diagnostics.auc_reward_expert_vs_random is not None]
     if not recs:
         return ""
     lines = ["| method | env | seed | AUC reward | AUC f | mean reward expert | mean reward random | γ-return expert | "
              "γ-return random | γ-return policy | policy terminated (mean length) | RL steps absorbing (reward "
-             "per live / absorbing step) | Pearson | Spearman | ρ distance | ladder τ (γ) | EPIC (true r written) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "per live / absorbing step) | Pearson | Spearman | ρ distance | ladder τ (γ) | EPIC (true r written) | "
+             "ladder falls: r(s_T) / expert live |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rank = {m: i for i, m in enumerate(ordered(r.method for r in recs))}
     for r in sorted(recs, key=lambda r: (rank[r.method], r.env, r.seed)):
         d = r.diagnostics
@@ -108,7 +123,7 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
             f"{policy_ended([r])} | {rl_paid(r)} | "
             f"{fmt(d.pearson_true_reward)} | "
             f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} | "
-            f"{fmt(d.ladder_tau)} ({fmt(d.ladder_tau_discounted)}) | {epic_cell(d)} |"
+            f"{fmt(d.ladder_tau)} ({fmt(d.ladder_tau_discounted)}) | {epic_cell(d)} | {ladder_falls_cell(d)} |"
         )
     flat = [f"{r.method} on {r.env} seed {r.seed}" for r in recs if constant_reward(r)]
     if flat:
