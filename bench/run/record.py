@@ -158,7 +158,8 @@ class Diagnostics(BaseModel):
     ladder_tau_discounted: float | None = None
     ladder_falls: int | None = None
     """How many ladder episodes fell into an absorbing state (`bench.stages.diagnostics.fall_diagnostics`; 0 where
-    none can); None for records made before it was logged."""
+    none can); None for records made before it was logged. `bench backfill` adds the three to those whose reward is
+    stored, from that reward (their τ and EPIC, and `ladder_from`, stay as they were)."""
     ladder_fall_reward: float | None = None
     """The learned reward of the ladder's terminal states at their first absorbing step, r(s_T), mean over falls."""
     ladder_expert_live_reward: float | None = None

@@ -2,8 +2,9 @@
 
 Per budget × protocol: the best method by IQM of normalised scores among the methods that ran on the same, widest
 set of envs (controls excluded and named; the methods left out named with the envs they lack), the methods whose
-interval overlaps it or that have no interval, whether the protocol ranks rewards (`stats.RANKS_RULE`), which measure of a reward
-computed without RL predicts its score on each env (`measures.RewardMeasure.predicts`), and the controls' status;
+interval overlaps it or that have no interval, whether the protocol ranks rewards (`stats.RANKS_RULE`), which
+measure of a reward computed without RL predicts its score on each env (`measures.RewardMeasure.predicts`), where
+the failed learned rewards fail (and whether they pay RL's falls and the policy ladder's), and the controls' status;
 then one verdict on whether the paper's own method reproduces, with the numbers it rests on."""
 
 from __future__ import annotations
