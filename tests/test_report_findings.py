@@ -445,3 +445,23 @@ def test_of_the_rewards_that_pay_rls_fall_those_that_pay_the_ladders_falls_too_a
     assert "1 pays them less (red Hopper-v5)" in b
     report = unwrapped(build(tmp_path / "a", tmp_path / "a" / "figures", ("quick",))[0])
     assert "| 3.00 / 1.00 (30 falls) |" in report and "| -2.00 / 1.00 (30 falls) |" in report
+
+
+def test_an_env_where_every_learned_reward_fails_is_said_to_rank_failures_only(tmp_path):
+    """Five learned-reward methods on three seeds, their AUCs rising with their scores on both envs: on CartPole the
+    best scores 0.93, on Hopper 0.49 (every run below 0.5). Only Hopper is named, with its best; lifting one Hopper
+    run to 0.50 takes it out (a rule on the mean, or on `<=`, fails one of the two)."""
+    methods = ["solo-irl", "logreg-irl", "red", "airl-transfer", "iq-learn-transfer"]
+    aucs = {m: [0.1 + 0.2 * i + 0.01 * s for s in range(3)] for i, m in enumerate(methods)}
+
+    def grid(root, top):
+        _grid(root, {m: [10.0 + 20 * i + s for s in range(3)] for i, m in enumerate(methods)}, aucs=aucs)
+        hopper = {m: [1.0 + 10 * i + s for s in range(3)] for i, m in enumerate(methods)}
+        hopper["iq-learn-transfer"][2] = top
+        _grid(root, hopper, env="Hopper-v5", aucs=aucs)
+
+    grid(tmp_path / "a", 49.0)
+    grid(tmp_path / "b", 50.0)
+    assert ("it ranks rewards on CartPole-v1, Hopper-v5; on Hopper-v5 (best 0.49) every learned reward scores below "
+            "0.5: ρ there orders failures only.") in _findings(tmp_path / "a")
+    assert "every learned reward scores below" not in _findings(tmp_path / "b")
