@@ -23,6 +23,7 @@ from bench.core.errors import BenchError
 
 if TYPE_CHECKING:
     from bench.run.record import RunRecord
+    from bench.run.runner import PlannedJob
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -73,17 +74,17 @@ def guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _expected_wall(rows: list[dict[str, str]]) -> str:
+def _expected_wall(rows: list[PlannedJob]) -> str:
     """The dry-run's last line: the jobs not finished, in hours run one after another by the finished runs of each
     one's run key at other seeds (`runner.same_key_wall`: those made on this kind of machine where there are any),
     how many rest on this machine's runs, and how many have no such run to go by."""
     from bench.core.store import cpu_name
 
-    waiting = [row for row in rows if row["status"] in ("to run", "partial")]
-    known = [row for row in waiting if row["wall_s"]]
-    here = sum(row["wall_from"] == "this machine" for row in known)
+    waiting = [row for row in rows if row.waiting]
+    known = [row.expected for row in waiting if row.expected is not None]
+    here = sum(wall.this_machine for wall in known)
     return (f"expected wall of the {len(waiting)} jobs not finished: "
-            f"{sum(float(row['wall_s']) for row in known) / 3600:.1f} h run after run (each the median wall of the "
+            f"{sum(wall.seconds for wall in known) / 3600:.1f} h run after run (each the median wall of the "
             "finished runs of its run key at other seeds, as they ran: threads and runs beside them included; a "
             f"partial job needs less); {here} of {len(known)} from runs on this kind of machine ({cpu_name()}), the "
             f"others from runs on other machines; {len(waiting) - len(known)} with no finished run to go by")
@@ -237,11 +238,11 @@ def run(
         table = Table("job", "stages", "work", "status", "expected wall")
         rows = estimate(method_names, env_ids, seed_list, b, results, stages)
         for row in rows:
-            table.add_row(row["job"], row["stage"], row["work"], row["status"],
-                          f"{float(row['wall_s']) / 3600:.2f} h"
-                          + ("" if row["wall_from"] == "this machine" else " (other CPUs)") if row["wall_s"] else "")
+            wall = row.expected
+            table.add_row(row.job, row.stage, row.work, row.status, "" if wall is None else
+                          f"{wall.seconds / 3600:.2f} h" + ("" if wall.this_machine else " (other CPUs)"))
         console.print(table)
-        counts = Counter(row["status"] for row in rows)
+        counts = Counter(row.status for row in rows)
         console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
         console.print(_expected_wall(rows))
         return

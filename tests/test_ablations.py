@@ -133,10 +133,10 @@ def test_a_reward_only_dry_run_lists_learning_alone():
     from bench.run.runner import estimate
 
     rows = estimate(["solo-irl", "constant"], ["CartPole-v1"], [0], load_budget("quick"), stages="reward")
-    jobs = {r["job"]: r for r in rows}
+    jobs = {r.job: r for r in rows}
     assert set(jobs) == {"expert CartPole-v1", "solo-irl CartPole-v1 seed 0"}  # no reference rows, no control
     solo = jobs["solo-irl CartPole-v1 seed 0"]
-    assert "reward only" in solo["stage"] and solo["work"] == "6,000 gradient steps"
+    assert "reward only" in solo.stage and solo.work == "6,000 gradient steps"
 
 
 def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_table_1(tmp_path):
@@ -327,7 +327,7 @@ def test_a_dry_run_names_each_methods_own_learning_work():
     from bench.run.runner import estimate
 
     rows = estimate(["iq-learn", "constant", "bc"], ["CartPole-v1"], [0], load_budget("quick"))
-    work = {r["job"]: r["work"].split(" / ")[0] for r in rows}
+    work = {r.job: r.work.split(" / ")[0] for r in rows}
     assert work["iq-learn CartPole-v1 seed 0"] == "30,000 gradient steps"  # its `steps`, not an absent `epochs`
     assert work["constant CartPole-v1 seed 0"] == "nothing to learn"
     from bench.run.pipeline import method_config

@@ -206,12 +206,28 @@ def same_key_wall(run: Path, machine: str | None = None) -> ExpectedWall | None:
     return ExpectedWall(float(np.median(here or walls)), bool(here))
 
 
+@dataclass(frozen=True)
+class PlannedJob:
+    """One row of `--dry-run`: a job, its stages and their work, whether it is finished, partial (a rerun continues
+    its checkpoints) or to run ("–" without a results directory), and for a job not finished its expected wall
+    (`same_key_wall`; None where no run of its key has finished)."""
+
+    job: str
+    stage: str
+    work: str
+    status: str
+    expected: ExpectedWall | None = None
+
+    @property
+    def waiting(self) -> bool:
+        return self.status in ("to run", "partial")
+
+
 def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budget, results: Path | None = None,
-             stages: Stages = "all") -> list[dict[str, str]]:
+             stages: Stages = "all") -> list[PlannedJob]:
     """What `--dry-run` prints: per job, the work of each stage in env steps / training steps, and with `results`
-    whether it is finished, partial (a rerun continues its checkpoints) or to run, and for a job not finished its
-    expected wall from the finished runs of its run key at other seeds ("wall_s", `same_key_wall` on this machine's
-    kind of CPU; "" where none) and whether those ran on this kind of machine ("wall_from")."""
+    its status and, where not finished, its expected wall from the finished runs of its run key at other seeds
+    (`same_key_wall`, on this machine's kind of CPU where there are such runs)."""
     from bench.core.envs import get_spec
     from bench.core.store import cpu_name
     from bench.run.pipeline import job_out_dir, peek, run_status
@@ -222,36 +238,32 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
 
     machine = cpu_name() if results is not None else None
 
-    def progress(job: Job, inputs) -> dict[str, str]:
-        """The job's status and, where it is not finished, its expected wall and what that rests on: one look at
-        its run directory."""
+    def progress(job: Job, inputs) -> tuple[str, ExpectedWall | None]:
+        """The job's status and, where it is not finished, its expected wall: one look at its run directory."""
         if results is None:
-            return {"status": "–", "wall_s": "", "wall_from": ""}
+            return "–", None
         if inputs is None:  # no expert or demonstrations yet: no run key to look up
-            return {"status": "to run", "wall_s": "", "wall_from": ""}
+            return "to run", None
         out = job_out_dir(job, inputs, results, stages)
         status = run_status(out)
-        wall = None if status == "finished" else same_key_wall(out, machine)
-        return {"status": status, "wall_s": "" if wall is None else f"{wall.seconds:.0f}",
-                "wall_from": "" if wall is None else "this machine" if wall.this_machine else "other machines"}
+        return status, None if status == "finished" else same_key_wall(out, machine)
 
-    rows = []
+    rows: list[PlannedJob] = []
     for env_id in envs:
         spec, b = get_spec(env_id), budget.for_env(env_id)
         key = expert_key(spec, b)
         inputs = peek(env_id, budget, results) if results is not None else None
         trained = results is not None and (key.dir(results) / "model.zip").exists()
-        rows.append({"job": f"expert {env_id}", "stage": "expert training (shared)",
-                     "work": f"{key.timesteps:,} env steps ({key.algo.algo})",
-                     "status": "finished" if trained else
-                     "partial" if results is not None and (key.dir(results) / "checkpoint").exists() else "to run",
-                     "wall_s": "", "wall_from": ""})
+        rows.append(PlannedJob(f"expert {env_id}", "expert training (shared)",
+                               f"{key.timesteps:,} env steps ({key.algo.algo})",
+                               "finished" if trained else "partial"
+                               if results is not None and (key.dir(results) / "checkpoint").exists() else "to run"))
         for seed in seeds:
             if stages == "all":
                 for row in REFERENCE_ROWS:
-                    rows.append({"job": f"{row} {env_id} seed {seed}", "stage": "eval",
-                                 "work": f"{b.eval_episodes or spec.eval_episodes} episodes",
-                                 **progress(Job(row, env_id, seed), inputs)})
+                    rows.append(PlannedJob(f"{row} {env_id} seed {seed}", "eval",
+                                           f"{b.eval_episodes or spec.eval_episodes} episodes",
+                                           *progress(Job(row, env_id, seed), inputs)))
             for m in methods:
                 method, cfg = get_method(m), method_config(m, b)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
@@ -264,9 +276,9 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
                 whole = stages == "all"
-                rows.append({"job": f"{m} {env_id} seed {seed}",
-                             "stage": "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
-                             "work": f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes" if whole
-                             else learn,
-                             **progress(Job(m, env_id, seed), inputs)})
+                rows.append(PlannedJob(f"{m} {env_id} seed {seed}",
+                                       "learn / RL / eval" if whole else "learn (reward only: no RL, no eval)",
+                                       f"{learn} / {rl} / {b.eval_episodes or spec.eval_episodes} episodes"
+                                       if whole else learn,
+                                       *progress(Job(m, env_id, seed), inputs)))
     return rows
