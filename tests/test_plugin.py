@@ -42,8 +42,10 @@ def plugin(tmp_path, monkeypatch):
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugsolo\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text("[bench.methods]\nplug-solo = plugsolo:PlugSolo\n")
+    # the built-ins, registered once per process, before the plugin is on sys.path: were this the process's first
+    # load, it would put the plugin in the real registry, and the next test's plugin beside it
+    methods.available()
     monkeypatch.syspath_prepend(str(site))
-    methods.available()  # the built-ins, registered once per process
     monkeypatch.setattr(methods, "_REGISTRY", dict(methods._REGISTRY))  # the plugin joins a copy
     monkeypatch.setattr(methods, "_loaded", False)  # so that the entry points are read again
     yield
