@@ -465,3 +465,16 @@ def test_an_env_where_every_learned_reward_fails_is_said_to_rank_failures_only(t
     assert ("it ranks rewards on CartPole-v1, Hopper-v5; on Hopper-v5 (best 0.49) every learned reward scores below "
             "0.5: ρ there orders failures only.") in _findings(tmp_path / "a")
     assert "every learned reward scores below" not in _findings(tmp_path / "b")
+
+
+def test_methods_over_other_envs_of_the_same_number_are_not_compared(tmp_path):
+    """bc and red ran on CartPole and Hopper, gail (the highest scores) on CartPole and BipedalWalker: two envs
+    each, but not the same two. The compared set is the one two methods cover; gail is named as lacking Hopper, and
+    never best (a rule that compares every method over two envs makes it best)."""
+    bc, red, gail = [60.0, 62.0, 64.0], [10.0, 12.0, 14.0], [90.0, 92.0, 94.0]
+    _grid(tmp_path, {"bc": bc, "red": red, "gail": gail})
+    _grid(tmp_path, {"bc": bc, "red": red}, env="Hopper-v5")
+    _grid(tmp_path, {"gail": gail}, env="BipedalWalker-v3")
+    text = _findings(tmp_path)
+    assert "over CartPole-v1, Hopper-v5 (3 seeds), of the 2 methods that ran on all of them: **bc**" in text
+    assert "gail (none on Hopper-v5)" in text
