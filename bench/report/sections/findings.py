@@ -183,22 +183,23 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
             "seed-resampled interval wholly above 0, below 0 for the EPIC distance): " + "; ".join(parts) + "."]
 
 
-def _learned_reward_runs(recs: list[RunRecord]) -> list[RunRecord]:
-    """The scored runs on a learned reward (controls and policy learners left out), on envs with reference rows."""
+def _learned_reward_scores(recs: list[RunRecord]) -> list[tuple[RunRecord, float]]:
+    """The scored runs on a learned reward (controls and policy learners left out), on envs with reference rows,
+    each with its normalised score."""
     ends, _ = stats.reference_scores(recs)
-    return [r for r in recs if r.eval is not None and r.env in ends and (i := method_info(r.method)) is not None
-            and i.learns_reward and i.control is None]
+    return [(r, stats.normalise(r.score, ends[r.env])) for r in recs if r.eval is not None and r.env in ends
+            and (i := method_info(r.method)) is not None and i.learns_reward and i.control is None]
 
 
 def _failures_only(recs: list[RunRecord], envs: list[str]) -> str:
     """The clause naming those of `envs` where every run on a learned reward scores below `FAILED_BELOW`: a ρ
     between a measure and the score there orders failed runs by how little they earned, not good rewards from bad
     ones."""
-    ends, _ = stats.reference_scores(recs)
-    runs = _learned_reward_runs(recs)
-    best = {e: max(stats.normalise(r.score, ends[e]) for r in runs if r.env == e)
-            for e in envs if any(r.env == e for r in runs)}
-    failed = [f"{e} (best {b:.2f})" for e, b in best.items() if b < FAILED_BELOW]
+    best: dict[str, float] = {}
+    for r, score in _learned_reward_scores(recs):
+        if r.env in envs:
+            best[r.env] = max(best.get(r.env, score), score)
+    failed = [f"{e} (best {best[e]:.2f})" for e in envs if e in best and best[e] < FAILED_BELOW]
     return (f"; on {', '.join(failed)} every learned reward scores below {FAILED_BELOW}: ρ there orders failures "
             "only" if failed else "")
 
@@ -206,8 +207,7 @@ def _failures_only(recs: list[RunRecord], envs: list[str]) -> str:
 def _failure_sentence(recs: list[RunRecord]) -> list[str]:
     """Where the runs on a learned reward (controls left out) that score below `FAILED_BELOW` fail: by their reward
     or by their RL (`measures.failure_lies_with`), per method × env with its number of seeds."""
-    ends, _ = stats.reference_scores(recs)
-    failed = [r for r in _learned_reward_runs(recs) if stats.normalise(r.score, ends[r.env]) < FAILED_BELOW]
+    failed = [r for r, score in _learned_reward_scores(recs) if score < FAILED_BELOW]
     if not failed:
         return []
     rank = {m: i for i, m in enumerate(ordered(r.method for r in failed))}
