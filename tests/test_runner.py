@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -218,26 +219,50 @@ def test_a_resumed_run_says_it_resumes(tmp_path, caplog):
     assert len(attempts) == 2 and f"resuming (attempt 2; the first started {attempts[0]['started_at']})" in caplog.text
 
 
-def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path):
-    """A smoke run diagnoses its reward on the policy ladder; with those fields taken out of its record, `bench
-    backfill` puts back the same numbers from the stored reward, names where they came from, changes nothing else,
-    and leaves a run without a stored reward as it is."""
+FALL_AT = 5
+"""Where `_falling` makes each noisy rung's episodes fall."""
+
+
+def _falling(rungs: list) -> list:
+    """The ladder with every episode of its noisy rungs (all but the expert's) falling at step `FALL_AT`: from there
+    on its state stays the one it reached, as `fixed`'s absorbing wrapper repeats a terminal observation. CartPole's
+    own ladder never absorbs, so without this the falls-only backfill below would be checked on zeros."""
+    fell = [rungs[0]]
+    for rung in rungs[1:]:
+        obs, next_obs = rung.obs.copy(), rung.next_obs.copy()
+        for ep in rung.episodes():
+            start = ep.start + FALL_AT
+            obs[start:ep.stop] = next_obs[start:ep.stop] = rung.obs[start]
+        fell.append(dataclasses.replace(rung, obs=obs, next_obs=next_obs))
+    return fell
+
+
+def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypatch):
+    """A smoke run diagnoses its reward on the policy ladder (here one whose noisy rungs fall: `_falling`); with
+    those fields taken out of its record, `bench backfill` puts back the same numbers from the stored reward, names
+    where they came from, changes nothing else, and leaves a run without a stored reward as it is."""
     import json
 
     from typer.testing import CliRunner
 
     from bench.cli import app
     from bench.core.config import load_budget
+    from bench.run import pipeline
     from bench.run.pipeline import backfill_ladder
     from bench.run.record import RunRecord
     from bench.run.runner import run_grid
 
+    ladder_of = pipeline.policy_ladder
+    monkeypatch.setattr(pipeline, "policy_ladder", lambda inputs, results: _falling(ladder_of(inputs, results)))
     run = next(r for r in run_grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path)
                if r.method == "logreg-irl")
     path = run.dir / "record.json"
     original = json.loads(path.read_text())
     ladder = {k: v for k, v in original["diagnostics"].items() if (k.startswith("ladder_") and k != "ladder_from") or k.startswith("epic_")}
     assert len(ladder["ladder_true_return"]) == 6
+    rungs = _falling(ladder_of(pipeline.peek("CartPole-v1", load_budget("smoke"), tmp_path), tmp_path))
+    assert ladder["ladder_falls"] == sum(r.n_episodes for r in rungs[1:]) > 0
+    assert ladder["ladder_fall_reward"] is not None and ladder["ladder_expert_live_reward"] is not None
     stripped = {**original, "diagnostics": {k: v for k, v in original["diagnostics"].items() if k not in ladder}}
     path.write_text(json.dumps(stripped))
     done = backfill_ladder(tmp_path)
@@ -256,7 +281,9 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path):
     path.write_text(json.dumps(before_falls))
     assert backfill_ladder(tmp_path).added == [run.dir]
     back = json.loads(path.read_text())["diagnostics"]
-    assert back["ladder_tau"] == 0.123 and back["ladder_falls"] == ladder["ladder_falls"]
+    assert back["ladder_tau"] == 0.123
+    for k in falls:
+        assert back[k] == pytest.approx(ladder[k]), k
     assert back.get("ladder_from") is None  # the run computed its τ and EPIC itself
     path.write_text(json.dumps(stripped))
     (run.dir / "reward.pt").unlink()
