@@ -346,7 +346,7 @@ def rl_length(
 ) -> None:
     """RL (and evaluation) on the reward a finished run learned, for other numbers of steps, without relearning
     it: does a low score come from the reward or from RL's length? Each length is its own run, out of Table 1."""
-    from bench.run.pipeline import run_on_saved_reward
+    from bench.run.saved_rewards import run_on_saved_reward
 
     try:
         steps = [int(float(t)) for t in timesteps.split(",") if t.strip()]
@@ -377,7 +377,7 @@ def backfill(
     (only runs at today's settings: a record at other settings is in no reward-quality table)."""
     from bench.core.envs import resolve_envs
     from bench.report.settings import settings_changes
-    from bench.run.pipeline import backfill_ladder, relearn_missing
+    from bench.run.saved_rewards import backfill_ladder, relearn_missing
     from methods import resolve_methods
 
     if not (results / "runs").is_dir():

@@ -142,7 +142,7 @@ def test_a_reward_only_dry_run_lists_learning_alone():
 def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_table_1(tmp_path):
     from bench.core.errors import BenchError
     from bench.core.store import REWARD_FILE
-    from bench.run.pipeline import run_on_saved_reward
+    from bench.run.saved_rewards import run_on_saved_reward
 
     budget = load_budget("smoke")
     learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")[0]
@@ -178,7 +178,7 @@ def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
     is refused in one line and keeps no reward and no checkpoint."""
     from bench.core.errors import BenchError
     from bench.core.store import REWARD_FILE
-    from bench.run.pipeline import run_on_saved_reward
+    from bench.run.saved_rewards import run_on_saved_reward
 
     learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward")[0]
     saved = _weights(learned.dir / REWARD_FILE)

@@ -106,7 +106,7 @@ UNSAVED = textwrap.dedent('''
 
 def test_rl_length_reruns_a_third_party_reward_that_saves_and_refuses_one_that_does_not(plugin, tmp_path):
     from bench.core.errors import BenchError
-    from bench.run.pipeline import run_on_saved_reward
+    from bench.run.saved_rewards import run_on_saved_reward
 
     site = next(p for p in sys.path if p.endswith("site"))
     (Path(site) / "plugunsaved").mkdir()

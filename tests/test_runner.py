@@ -180,13 +180,13 @@ def test_a_record_that_does_not_read_is_one_line_and_is_kept(tmp_path):
     """A truncated record.json (half of it) was a JSONDecodeError traceback; it may be a finished run's only copy,
     so it is named and left in place, never overwritten."""
     from bench.core.errors import BenchError
-    from bench.run.pipeline import _once
+    from bench.run.pipeline import once
 
     out = tmp_path / "run"
     out.mkdir()
     (out / "record.json").write_text('{"method": "bc", "env": "Cart')
     with pytest.raises(BenchError, match="record.json is not a readable run record"):
-        _once(out, lambda: pytest.fail("a broken record must not start the run again"))
+        once(out, lambda: pytest.fail("a broken record must not start the run again"))
     assert (out / "record.json").read_text() == '{"method": "bc", "env": "Cart'
 
 
@@ -247,13 +247,14 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
 
     from bench.cli import app
     from bench.core.config import load_budget
-    from bench.run import pipeline
-    from bench.run.pipeline import backfill_ladder
+    from bench.run import pipeline, saved_rewards
     from bench.run.record import RunRecord
     from bench.run.runner import run_grid
+    from bench.run.saved_rewards import backfill_ladder
 
     ladder_of = pipeline.policy_ladder
-    monkeypatch.setattr(pipeline, "policy_ladder", lambda inputs, results: _falling(ladder_of(inputs, results)))
+    for module in (pipeline, saved_rewards):  # the run's diagnosis, and the backfill's
+        monkeypatch.setattr(module, "policy_ladder", lambda inputs, results: _falling(ladder_of(inputs, results)))
     run = next(r for r in run_grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path)
                if r.method == "logreg-irl")
     path = run.dir / "record.json"

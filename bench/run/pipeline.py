@@ -3,12 +3,13 @@
 Experts and demonstrations are shared by every method and seed (they depend on the env and budget only) and are
 made under a lock, so that two runners never train the same expert at once. Expert and Random are rows of every
 grid, evaluated under the same protocol. A job holds its run directory's lock while it runs; a finished run
-(its record.json exists, written last) is returned as it is; a partial one is redone from the start.
+(its record.json exists, written last) is returned as it is; a partial one is redone from the start. What is done
+later with the reward a finished run learned (RL for another length, relearning, backfilled diagnostics) is
+`bench.run.saved_rewards`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import shutil
 import sys
@@ -21,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from bench.core import demos as demos_mod
-from bench.core.config import Budget, build_config, config_dict, load_budget, run_key_config
+from bench.core.config import Budget, build_config, config_dict, run_key_config
 from bench.core.demos import Demonstrations
 from bench.core.envs import EnvSpec, get_spec
 from bench.core.errors import BenchError
@@ -40,7 +41,6 @@ from bench.core.store import (
     as_written,
     attempt,
     config_hash,
-    cpu_name,
     locked,
     read_json,
     run_dir,
@@ -67,10 +67,8 @@ from bench.stages.diagnostics import (
     LADDER,
     NoisyPolicy,
     epic_diagnostics,
-    fall_diagnostics,
     ladder_diagnostics,
     ladder_policy,
-    ladder_rewards,
     reward_diagnostics,
     reward_map,
 )
@@ -79,7 +77,7 @@ from bench.stages.experts import ExpertKey, ensure_expert, expert_key, load_expe
 from bench.stages.reward_env import AsTrained
 from bench.stages.rl import train_on_reward
 from methods import get_method
-from methods.base import Learned, RunLog, SavableReward, Task, load_reward, report_info
+from methods.base import Learned, RunLog, SavableReward, Task, report_info
 from methods.nets import pick_device
 
 log = logging.getLogger(__name__)
@@ -115,7 +113,7 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
     spec = env_spec(env_id, budget)
     user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
     key = expert_key(spec, budget)
-    expert = ensure_expert(key, results, _eval_episodes(spec, budget))  # trains under the expert's lock
+    expert = ensure_expert(key, results, episodes_to_evaluate(spec, budget))  # trains under the expert's lock
     digest = None
     if user_demos is not None:
         demos, source, digest = user_demos, str(demos_file), demos_mod.file_digest(demos_file)
@@ -233,7 +231,7 @@ def policy_ladder(inputs: Inputs, results: Path) -> list[Demonstrations]:
     return rungs
 
 
-def _eval_episodes(spec: EnvSpec, budget: Budget) -> int:
+def episodes_to_evaluate(spec: EnvSpec, budget: Budget) -> int:
     return budget.eval_episodes or spec.eval_episodes
 
 
@@ -289,7 +287,7 @@ def _finished(out: Path) -> RunRecord | None:
                          "away to run the job again") from None
 
 
-def _once(out: Path, work: Callable[[], RunRecord]) -> RunRecord:
+def once(out: Path, work: Callable[[], RunRecord]) -> RunRecord:
     """A run's record: the finished one, or what `work` writes, under the run's lock (another runner on the same
     results dir waits there, then finds the record)."""
     if (done := _finished(out)) is not None:
@@ -306,12 +304,12 @@ def _once(out: Path, work: Callable[[], RunRecord]) -> RunRecord:
 def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Path) -> RunRecord:
     """The Expert and Random rows of every table, evaluated like any method."""
     cfg, out = reference_dir(row, job_env, seed, inputs, results)
-    return _once(out, lambda: _reference(row, job_env, seed, inputs, cfg, out))
+    return once(out, lambda: _reference(row, job_env, seed, inputs, cfg, out))
 
 
 def reference_dir(row: str, env_id: str, seed: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
     """An Expert or Random row's key data and run directory."""
-    cfg = {"eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
+    cfg = {"eval_episodes": episodes_to_evaluate(inputs.spec, inputs.budget),
            "expert": inputs.expert_name if row == "expert" else None, **_protocol_key(inputs.budget, inputs.spec)}
     return cfg, run_dir(results, row, env_id, inputs.budget.name, seed, config_hash(cfg))
 
@@ -384,7 +382,7 @@ def _fixed_env_key(spec: EnvSpec) -> dict:
     return {} if revised is None else {"fixed_env": revised.tag}
 
 
-def _rl_key(method, inputs: Inputs) -> dict:
+def rl_key(method, inputs: Inputs) -> dict:
     """The RL settings, part of the key of a method whose reward RL trains on. A method that returns a policy runs
     no RL, so its key leaves them out and a change of RL settings reruns nothing of it (its `paper`-protocol records
     were keyed with them until quick's RL changed; they moved to the keys this rule gives)."""
@@ -422,7 +420,7 @@ StageHook = Callable[[str, int | None, int], None]
 """(stage name, total steps or None, steps done): how a job reports its progress to an inline progress bar."""
 
 
-def _no_stage(name: str, total: int | None, done: int) -> None:
+def no_stage(name: str, total: int | None, done: int) -> None:
     return None
 
 
@@ -438,7 +436,7 @@ RL or evaluation (ablations of a learned reward; such records stay out of Table 
 
 
 def run_job(
-    job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = _no_stage,
+    job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, on_stage: StageHook = no_stage,
     stages: Stages = "all",
 ) -> RunRecord:
     """One method on one env with one seed; returns its record (the existing one if already finished).
@@ -450,8 +448,8 @@ def run_job(
         raise BenchError(f"--stages reward diagnoses a learned reward; '{job.method}' learns none")
     cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
     config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
-    return _once(out, lambda: _run(job, inputs, results, method, config, out, sweep, on_stage, stages,
-                                   learn=lambda: _learn(job, inputs, results, method, cfg, out, on_stage)))
+    return once(out, lambda: run_stages(job, inputs, results, method, config, out, sweep, on_stage, stages,
+                                   learn=lambda: learn_stage(job, inputs, results, method, cfg, out, on_stage)))
 
 
 def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):
@@ -461,13 +459,13 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
     cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
     key_data = {
         "method": run_key_config(cfg),
-        "eval_episodes": _eval_episodes(inputs.spec, budget),
+        "eval_episodes": episodes_to_evaluate(inputs.spec, budget),
         "expert": inputs.expert_name,
         "demos": inputs.demos_source,
         **({"demos_sha256": inputs.demos_digest} if inputs.demos_digest else {}),  # user files only: old keys stay
         "demo_transitions": len(inputs.demos),
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
-        **(_rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
+        **(rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
         **({"sweep": sweep} if sweep is not None else {}),
         **_protocol_key(budget, inputs.spec),
         **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
@@ -499,7 +497,7 @@ class Trained:
     curve: list | None = None
 
 
-def _learn(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_stage: StageHook
+def learn_stage(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_stage: StageHook
            ) -> tuple[Learned, RunLog]:
     """Stage 1: the method's `fit`; a learned reward is kept beside the record (and where the budget keeps learned
     rewards, quick and paper, a half-precision copy that is committed)."""
@@ -523,7 +521,7 @@ def _learn(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_s
     return learned, run_log
 
 
-def _diagnose(learned: Learned, inputs: Inputs, results: Path, out: Path, gamma: float) -> Diagnosis:
+def diagnose_stage(learned: Learned, inputs: Inputs, results: Path, out: Path, gamma: float) -> Diagnosis:
     """Stage 2: the learned reward, as RL trains on it, scored on held-out expert, random and noisy-expert states,
     and mapped over two state dimensions (reward_map.npz)."""
     if learned.reward is None or learned.reward_source == "env":
@@ -582,12 +580,13 @@ def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_s
     return Trained(rl.policy, cost, rl.curve)
 
 
-def _run(
+def run_stages(
     job: Job, inputs: Inputs, results: Path, method, config: dict, out: Path, sweep, on_stage: StageHook,
     stages: Stages, learn: Callable[[], tuple[Learned, RunLog]], reward_from: str | None = None,
 ) -> RunRecord:
     """One job as its stages: learn → diagnose → (reward-only: stop) → RL → evaluate → record. `learn` is the
-    first stage: the method's `fit` (`_learn`), or loading a reward another run learned (`run_on_saved_reward`)."""
+    first stage: the method's `fit` (`learn_stage`), or loading a reward another run learned
+    (`saved_rewards.run_on_saved_reward`)."""
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
@@ -595,7 +594,7 @@ def _run(
     algo = inputs.budget.rl_for(inputs.spec)
     gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
     learned, run_log = learn()
-    diagnosis = _diagnose(learned, inputs, results, out, gamma)
+    diagnosis = diagnose_stage(learned, inputs, results, out, gamma)
     if stages == "reward" and learned.reward is not None:
         return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep)
     trained = _reinforce(job, inputs, learned, out, algo, on_stage)
@@ -641,185 +640,3 @@ def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[di
     record.write(out)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes
     return record
-
-
-def saved_reward_dir(source: RunRecord, rl_timesteps: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
-    """The run key data and directory of RL for `rl_timesteps` steps on the reward `source` learned: its own key
-    (the source run, the RL settings, the evaluation), beside the source run's directory."""
-    budget = dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps)
-    key_data = {
-        "reward_from": str(source.dir.relative_to(results)),
-        **_rl_key(get_method(source.method), dataclasses.replace(inputs, budget=budget)),
-        "eval_episodes": _eval_episodes(inputs.spec, inputs.budget),
-        "stages": "rl",
-    }
-    return key_data, run_dir(results, source.method, source.env, source.budget, source.seed, config_hash(key_data))
-
-
-REPRODUCED_DIAGNOSTICS = ("auc_reward_expert_vs_random", "auc_f_expert_vs_random")
-"""What a relearned reward must match in its run's record to count as the same reward."""
-
-
-def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: StageHook = _no_stage) -> None:
-    """Learn a finished run's reward again where this machine lacks its `reward.pt` (git-ignored, so lost with the
-    machine): the record's own method config, inputs and seed, in the run's work/ (resumable). Kept only if its
-    diagnostics equal the record's (`REPRODUCED_DIAGNOSTICS`): the same reward, or none. The record is untouched."""
-    if source.config.get("demos") != inputs.demos_source:
-        raise BenchError(f"{source.dir.name} learned from {source.config.get('demos')}, the budget now gives "
-                         f"{inputs.demos_source}: its reward cannot be learned again")
-    method = get_method(source.method)
-    cfg = build_config(method.config_cls, source.config.get("method", {}), where=f"method '{source.method}'")
-    scratch = source.dir / "work" / "relearn"
-    learned, _ = _learn(Job(source.method, source.env, source.seed), inputs, results, method, cfg, scratch, on_stage)
-    found = _diagnose(learned, inputs, results, scratch, gamma=0.99).values  # the AUCs do not depend on γ
-    for name in REPRODUCED_DIAGNOSTICS:
-        was, now = getattr(source.diagnostics, name), found.get(name)
-        if was is not None and (now is None or abs(now - was) > 1e-9):
-            shutil.rmtree(source.dir / "work", ignore_errors=True)
-            machines = sorted({a.cpu for a in source.attempts if a.cpu is not None})
-            where = (f"it was learned on {', '.join(machines)}, this is {cpu_name()}" if machines
-                     and machines != [cpu_name()] else "another commit or machine?")
-            raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
-                             f"not the same reward ({where}); nothing kept")
-    if not (scratch / REWARD_FILE).exists():
-        shutil.rmtree(source.dir / "work", ignore_errors=True)
-        raise BenchError(_never_saved(source))
-    (scratch / REWARD_FILE).replace(source.dir / REWARD_FILE)
-    if (scratch / KEPT_REWARD_FILE).exists() and not (source.dir / KEPT_REWARD_FILE).exists():
-        (scratch / KEPT_REWARD_FILE).replace(source.dir / KEPT_REWARD_FILE)  # a paper run's, made before it was kept
-    shutil.rmtree(source.dir / "work", ignore_errors=True)
-
-
-@dataclass(frozen=True)
-class Backfill:
-    """What `backfill_ladder` did: the runs it added the ladder to, those whose reward is not stored here, and
-    those it left because their expert is not the one the budget gives today, or is not on this machine (the
-    ladder is that expert's; a backfill trains nothing)."""
-
-    added: list[Path]
-    no_reward: list[Path]
-    other_expert: list[Path]
-
-
-def backfill_ladder(results: Path) -> Backfill:
-    """The policy-ladder diagnostics (`without_rl_measures`: ladder τ, EPIC, the ladder's falls) for every finished
-    run with a diagnosed learned reward that lacks any (where only the falls are missing, only they are computed),
-    from its stored reward (`reward.pt`, else the half-precision `reward-fp16.pt`: the record then names it in
-    `ladder_from`). Only the diagnostics gain fields; the rest of the record is written back as it was
-    (atomically: a record is never half-written)."""
-    added, no_reward, other_expert = [], [], []
-    for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
-        record = RunRecord.load(path.parent)
-        d = record.diagnostics
-        measured = d.ladder_true_return is not None and d.epic_true_reward_exact is not None
-        if d.auc_reward_expert_vs_random is None or d.gamma is None or (measured and d.ladder_falls is not None):
-            continue
-        stored = _stored_reward(path.parent)
-        if stored is None:
-            no_reward.append(path.parent)
-            continue
-        inputs = _inputs_as_recorded(record, results)
-        if inputs is None:
-            other_expert.append(path.parent)
-            continue
-        reward = AsTrained(load_reward(path.parent / stored), _trained_on(record))
-        if measured:  # only the ladder's falls are new: τ and EPIC stay as computed
-            rungs = policy_ladder(inputs, results)
-            values = fall_diagnostics(rungs, ladder_rewards(reward, rungs))
-        else:
-            values = without_rl_measures(reward, inputs, results, d.gamma)
-        diagnostics = d.model_copy(update={**values, "ladder_from": d.ladder_from if measured else stored})
-        record.model_copy(update={"diagnostics": diagnostics}).write(path.parent)
-        added.append(path.parent)
-    return Backfill(added, no_reward, other_expert)
-
-
-@dataclass(frozen=True)
-class Relearned:
-    """What `relearn_missing` did: the runs whose reward it learned again (now stored beside the record, and the
-    half-precision copy where the budget keeps one), and those it could not, with the one-line reason."""
-
-    relearned: list[Path]
-    failed: list[tuple[Path, str]]
-
-
-def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = None,
-                    on_stage: StageHook = _no_stage) -> Relearned:
-    """For every finished run with a diagnosed learned reward that is not stored here (where given, only those
-    `wanted` says yes to: the caller's choice of methods, envs, settings): learn it again with `relearn_reward` (the record's config,
-    inputs and seed; kept only where its AUCs equal the record's), so that `backfill_ladder` can add the diagnostics
-    introduced after it. Trains no expert: a run whose inputs are not on this machine is left with its reason."""
-    relearned, failed = [], []
-    for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
-        record = RunRecord.load(path.parent)
-        if (record.diagnostics.auc_reward_expert_vs_random is None or record.sweep is not None
-                or record.reward_from is not None or _stored_reward(path.parent) is not None
-                or (wanted is not None and not wanted(record))):
-            continue
-        inputs = _inputs_as_recorded(record, results)
-        if inputs is None:
-            failed.append((path.parent, "its expert or demonstrations are not the budget's today, or not here"))
-            continue
-        try:
-            relearn_reward(record, inputs, results, on_stage)
-        except BenchError as e:
-            failed.append((path.parent, str(e)))
-            continue
-        relearned.append(path.parent)
-    return Relearned(relearned, failed)
-
-
-def _stored_reward(run: Path) -> str | None:
-    """The file a finished run's learned reward is stored in here: `reward.pt`, else the half-precision copy."""
-    return next((f for f in (REWARD_FILE, KEPT_REWARD_FILE) if (run / f).exists()), None)
-
-
-def _inputs_as_recorded(record: RunRecord, results: Path) -> Inputs | None:
-    """The shared inputs of a finished run where they are on this machine and the expert is still the one it used
-    (`peek`: never trains or collects); None otherwise."""
-    inputs = peek(record.env, load_budget(record.budget, {"protocol": record.protocol}), results)
-    return inputs if inputs is not None and record.config.get("expert") == inputs.expert_name else None
-
-
-def _trained_on(record: RunRecord) -> str:
-    """The quantity of its learned reward a finished run's RL trained on (r̃, shaped, logit): as its RL logged it,
-    else as its method config says (records made before RL logged it)."""
-    return (record.cost.rl.reward_source if record.cost.rl and record.cost.rl.reward_source
-            else record.config.get("method", {}).get("reward_source", "r"))
-
-
-def _never_saved(source: RunRecord) -> str:
-    return (f"{source.dir.name}: '{source.method}' learns a reward that is not saved (not a "
-            "methods.base.SavableReward), so there is none to train RL on again")
-
-
-def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_stage: StageHook = _no_stage,
-                        relearn: bool = False) -> RunRecord:
-    """RL and evaluation on the reward a finished run learned (its `reward.pt`), for `rl_timesteps` steps,
-    without relearning it: how the score on one reward depends on RL's length. The run's record has
-    stages "rl" and names the source run (`reward_from`); it stays out of Table 1. `relearn`: where `reward.pt`
-    is not on this machine, learn it again first (`relearn_reward`)."""
-    source = RunRecord.load(source_dir)
-    reward_file = source_dir / REWARD_FILE
-    if not reward_file.exists() and not relearn:
-        raise BenchError(f"{reward_file} is not on this machine (git-ignored, or never saved where the method's "
-                         f"reward is not a SavableReward): `bench rl-length {source_dir} --relearn …` learns it "
-                         "again (checked against the record's AUCs) before RL, or says it saves none")
-    inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
-    if not reward_file.exists():
-        relearn_reward(source, inputs, results, on_stage)
-    key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
-    # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for
-    inputs = dataclasses.replace(inputs, budget=dataclasses.replace(inputs.budget, rl_timesteps=rl_timesteps))
-    trained_on = _trained_on(source)
-
-    def load() -> tuple[Learned, RunLog]:
-        seed_everything(source.seed)  # where `_learn` seeds before fitting: RL then starts as in any run
-        run_log = RunLog()  # nothing is learned here: zero cost
-        run_log.stop()
-        return Learned(reward=load_reward(reward_file), reward_source=trained_on), run_log
-
-    job = Job(source.method, source.env, source.seed)
-    config = {**key_data, "method": source.config.get("method", {})}
-    return _once(out, lambda: _run(job, inputs, results, get_method(source.method), config, out, None, on_stage,
-                                   "all", learn=load, reward_from=key_data["reward_from"]))
