@@ -371,6 +371,8 @@ def backfill(
                                               "again.")] = "all",
     envs: Annotated[str, typer.Option(help="With --relearn: 'all' or the gymnasium ids whose runs to learn "
                                            "again.")] = "all",
+    budgets: Annotated[str, typer.Option(help="With --relearn: 'all' or the budgets whose runs to learn again "
+                                              "(a paper-budget reward takes hours).")] = "all",
 ) -> None:
     """Add diagnostics introduced after a run finished (the policy ladder, EPIC) to its record, from its stored
     reward; runs whose reward is not stored here are counted, not changed, unless --relearn learns them again
@@ -385,14 +387,28 @@ def backfill(
     if relearn:
         chosen = None if methods.strip() == "all" else set(resolve_methods(methods))
         env_ids = set(resolve_envs(envs))
+        budget_ids = set(_budgets(budgets))
         again = relearn_missing(results, wanted=lambda r: (chosen is None or r.method in chosen) and r.env in env_ids
-                                and settings_changes(r) is None)
+                                and r.budget in budget_ids and settings_changes(r) is None)
         console.print(f"rewards learned again: {len(again.relearned)}; not: {len(again.failed)}")
         for path, why in again.failed:
             console.print(f"  {path.relative_to(results)}: {why}")
     done = backfill_ladder(results)
     console.print(f"ladder diagnostics added to {len(done.added)} runs; {len(done.no_reward)} lack a stored reward "
                   f"(learn them again with `bench backfill --relearn`); {len(done.other_expert)} used another expert")
+
+
+def _budgets(arg: str) -> tuple[str, ...]:
+    """A `--budgets` list: budget names, comma-separated (or `all`), each checked."""
+    from bench.core.config import budget_names
+
+    known = budget_names()
+    chosen = tuple(known) if arg.strip() == "all" else tuple(b.strip() for b in arg.split(",") if b.strip())
+    unknown = [b for b in chosen if b not in known]
+    if not chosen or unknown:
+        raise BenchError(f"--budgets: unknown budget(s) {', '.join(unknown) or '(none given)'} "
+                         f"(choose from {', '.join(known)})")
+    return chosen
 
 
 @app.command("demos")
@@ -517,7 +533,6 @@ def report(
     = "quick,paper",
 ) -> None:
     """Write REPORT.md from the finished runs under results/ (never trains anything)."""
-    from bench.core.config import budget_names
     from bench.report.build import write_report
 
     if not results.exists():
@@ -532,12 +547,7 @@ def report(
     if not existing.is_dir() or not os.access(existing, os.W_OK):
         raise BenchError(f"--out {out}: cannot write in {existing}")
 
-    chosen = tuple(b.strip() for b in budgets.split(",") if b.strip())
-    unknown = [b for b in chosen if b not in budget_names()]
-    if not chosen or unknown:
-        raise BenchError(f"--budgets: unknown budget(s) {', '.join(unknown) or '(none given)'} "
-                         f"(choose from {', '.join(budget_names())})")
-    for problem in write_report(results, out, budgets=chosen):
+    for problem in write_report(results, out, budgets=_budgets(budgets)):
         err.print(f"warning: {problem}")
     console.print(f"wrote {out}")
 

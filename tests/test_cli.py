@@ -124,6 +124,7 @@ BAD = {
     "unknown protocol": (["run", "--protocol", "endless"], "protocol"),
     "unknown RL setup": (["run", "--set", "envs.Hopper-v5.rl_algo=sac-magic"], "unknown RL setup 'sac-magic'"),
     "report budget": (["report", "--budgets", "huge"], "unknown budget(s) huge"),
+    "backfill budget": (["backfill", "--relearn", "--budgets", "quick,huge"], "unknown budget(s) huge"),
     "noise σ below 0": (["run", "--set", "methods.solo-irl.noise_std=-0.5"], "noise_std must be ≥ 0"),
     "rl-length of no run": (["rl-length", "no/such/run", "--timesteps", "1000"], "is not a finished run"),
     "rl-length steps": (["rl-length", "no/such/run", "--timesteps", "-5"], "positive step counts"),
