@@ -160,8 +160,8 @@ def _undecided(envs: list[str]) -> str:
 
 def _measure_sentence(recs: list[RunRecord]) -> list[str]:
     """Per env, which measure of a reward computed without RL predicts the score (`RewardMeasure.predicts`: its
-    seed-resampled interval wholly on its own side of 0); where several do, the one with the largest ρ on its side.
-    Said only where a measure other than the AUC has a ρ on some env (the AUC alone is the sentence before)."""
+    seed-resampled interval wholly on its own side of 0); where several do, the one with the largest ρ on its side,
+    and as tied with it those whose ρ prints the same (two decimals). Said only where a measure other than the AUC has a ρ on some env (the AUC alone is the sentence before)."""
     by_measure = {m: c.by_env for m in REWARD_MEASURES if (c := reward_rank_correlation(recs, m)) is not None}
     if not any(m is not AUC and by_env for m, by_env in by_measure.items()):
         return []
@@ -171,10 +171,15 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
         measured = {m: by_env[e] for m, by_env in by_measure.items() if e in by_env}
         found = [m for m, c in measured.items() if m.predicts(c)]
         best = max(found, key=lambda m: m.sign * measured[m].rho) if found else None
-        each = ", ".join(f"{m.label} {correlation_text(c)}" for m, c in measured.items() if m is not best)
+        # a ρ that prints as the best's is not beaten by it: such measures are named as tied, not as beside it
+        tied = [m for m in found if m is not best
+                and round(m.sign * measured[m].rho, 2) == round(best.sign * measured[best].rho, 2)]
+        each = ", ".join(f"{m.label} {correlation_text(c)}" for m, c in measured.items()
+                         if m is not best and m not in tied)
         if best:
-            parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}" + (f", beside {each}" if each
-                                                                                      else ""))
+            parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}"
+                         + "".join(f", tied with **{m.label}** {correlation_text(measured[m])}" for m in tied)
+                         + (f", beside {each}" if each else ""))
         elif all(c.ci95 is None for c in measured.values()):
             parts.append(f"{e} undecided (no seed-resampled interval yet): {each}")
         else:
