@@ -161,7 +161,8 @@ def _undecided(envs: list[str]) -> str:
 def _measure_sentence(recs: list[RunRecord]) -> list[str]:
     """Per env, which measure of a reward computed without RL predicts the score (`RewardMeasure.predicts`: its
     seed-resampled interval wholly on its own side of 0); where several do, the one with the largest ρ on its side,
-    and as tied with it those whose ρ prints the same (two decimals). Said only where a measure other than the AUC has a ρ on some env (the AUC alone is the sentence before)."""
+    and as tied with it those whose ρ prints the same (two decimals). Said only where a measure other than the AUC
+    has a ρ on some env (the AUC alone is the sentence before)."""
     by_measure = {m: c.by_env for m in REWARD_MEASURES if (c := reward_rank_correlation(recs, m)) is not None}
     if not any(m is not AUC and by_env for m, by_env in by_measure.items()):
         return []
