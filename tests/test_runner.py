@@ -291,8 +291,8 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
     res = CliRunner().invoke(app, ["backfill", "--results", str(tmp_path)])
     assert res.exit_code == 0 and "added to 0 runs; 1 lack a stored reward" in res.stdout
     assert RunRecord.load(run.dir).diagnostics.ladder_tau is None
-    # not learned again: a run of another env, method or budget than asked for, or one at other settings than today's (here a method
-    # field the budget no longer gives), which no reward-quality table shows
+    # not learned again: a run of another env, method or budget than asked for, or one at other settings than
+    # today's (here a method field the budget no longer gives), which no reward-quality table shows
     for other in (["--envs", "Hopper-v5"], ["--methods", "red"], ["--budgets", "quick,paper"]):
         res = CliRunner().invoke(app, ["backfill", "--relearn", *other, "--results", str(tmp_path)])
         assert res.exit_code == 0 and "rewards learned again: 0; not: 0" in res.stdout, (other, res.stdout)

@@ -449,7 +449,7 @@ def run_job(
     cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
     config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
     return once(out, lambda: run_stages(job, inputs, results, method, config, out, sweep, on_stage, stages,
-                                   learn=lambda: learn_stage(job, inputs, results, method, cfg, out, on_stage)))
+                                        learn=lambda: learn_stage(job, inputs, results, method, cfg, out, on_stage)))
 
 
 def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):

@@ -65,7 +65,8 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
     method = get_method(source.method)
     cfg = build_config(method.config_cls, source.config.get("method", {}), where=f"method '{source.method}'")
     scratch = source.dir / "work" / "relearn"
-    learned, _ = learn_stage(Job(source.method, source.env, source.seed), inputs, results, method, cfg, scratch, on_stage)
+    job = Job(source.method, source.env, source.seed)
+    learned, _ = learn_stage(job, inputs, results, method, cfg, scratch, on_stage)
     found = diagnose_stage(learned, inputs, results, scratch, gamma=0.99).values  # the AUCs do not depend on γ
     for name in REPRODUCED_DIAGNOSTICS:
         was, now = getattr(source.diagnostics, name), found.get(name)
@@ -141,9 +142,9 @@ class Relearned:
 def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = None,
                     on_stage: StageHook = no_stage) -> Relearned:
     """For every finished run with a diagnosed learned reward that is not stored here (where given, only those
-    `wanted` says yes to: the caller's choice of methods, envs, settings): learn it again with `relearn_reward` (the record's config,
-    inputs and seed; kept only where its AUCs equal the record's), so that `backfill_ladder` can add the diagnostics
-    introduced after it. Trains no expert: a run whose inputs are not on this machine is left with its reason."""
+    `wanted` says yes to: the caller's choice of methods, envs, budgets, settings): learn it again with
+    `relearn_reward` (the record's config, inputs and seed; kept only where its AUCs equal the record's), so that
+    `backfill_ladder` can add the diagnostics introduced after it. Trains no expert: a run whose inputs are not on this machine is left with its reason."""
     relearned, failed = [], []
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         record = RunRecord.load(path.parent)
@@ -217,4 +218,4 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
     job = Job(source.method, source.env, source.seed)
     config = {**key_data, "method": source.config.get("method", {})}
     return once(out, lambda: run_stages(job, inputs, results, get_method(source.method), config, out, None, on_stage,
-                                   "all", learn=load, reward_from=key_data["reward_from"]))
+                                        "all", learn=load, reward_from=key_data["reward_from"]))

@@ -173,8 +173,8 @@ def _measure_sentence(recs: list[RunRecord]) -> list[str]:
         found = [m for m, c in measured.items() if m.predicts(c)]
         best = max(found, key=lambda m: m.sign * measured[m].rho) if found else None
         # a ρ that prints as the best's is not beaten by it: such measures are named as tied, not as beside it
-        tied = [m for m in found if m is not best
-                and round(m.sign * measured[m].rho, 2) == round(best.sign * measured[best].rho, 2)]
+        printed = {m: round(m.sign * measured[m].rho, 2) for m in found}
+        tied = [m for m in found if m is not best and printed[m] == printed[best]]
         each = ", ".join(f"{m.label} {correlation_text(c)}" for m, c in measured.items()
                          if m is not best and m not in tied)
         if best:
