@@ -307,10 +307,11 @@ def test_overlap_is_of_the_intervals_not_of_a_point_with_an_interval(tmp_path):
     assert "**bc** 0.90 [0.80, 1.00]; its interval overlaps red 0.38 [0.10, 0.85]" in text
 
 
-def _three_measures(root, tau_sign: float = 1.0, epic_by_seed: float = 0.0):
+def _three_measures(root, tau_sign: float = 1.0, epic_by_seed: float = 0.0, epic_tie: str | None = None):
     """Five learned-reward methods × 3 seeds on CartPole whose scores rise with the method's index: the AUC falls
     with it (runs against the score), ladder τ rises with it (× `tau_sign`), the EPIC distance falls with it (a
-    distance that predicts the score; with `epic_by_seed` > 0 it falls with the seed's score too: ρ −1)."""
+    distance that predicts the score; with `epic_by_seed` > 0 it falls with the seed's score too: ρ −1; with
+    `epic_tie` that method's seed 1 gets its seed 0's distance, a tie of two runs whose scores differ: ρ −0.99…)."""
     methods = ["solo-irl", "logreg-irl", "red", "gail", "airl"]
     for seed in range(3):
         _write(root, "expert", "CartPole-v1", seed, 100.0)
@@ -321,7 +322,8 @@ def _three_measures(root, tau_sign: float = 1.0, epic_by_seed: float = 0.0):
                          diagnostics={"auc_reward_expert_vs_random": 0.9 - 0.2 * i + 0.01 * seed,
                                       "ladder_tau": tau_sign * (-0.8 + 0.4 * i + 0.01 * seed),
                                       "ladder_tau_discounted": 0.5,
-                                      "epic_distance": 0.9 - 0.2 * i - epic_by_seed * seed,
+                                      "epic_distance": 0.9 - 0.2 * i - epic_by_seed * (
+                                          0 if m == epic_tie and seed == 1 else seed),
                                       "epic_true_reward_exact": i != 0,
                                       "epic_true_reward_pearson": 0.97})
 
@@ -341,10 +343,13 @@ def test_findings_name_the_measure_that_predicts_the_score_on_its_own_side_of_ze
 
 def test_a_measure_whose_rho_prints_as_the_bests_is_named_tied_with_it_not_beside_it(tmp_path):
     """τ's ρ 1.00 and the EPIC distance's −1.00 (on its own side, as large): neither is the better predictor, so
-    the finding names both, the AUC beside them. The rule before named τ alone and put EPIC beside it."""
-    _three_measures(tmp_path, epic_by_seed=0.001)
+    the finding names both, the AUC beside them. The rule before named τ alone and put EPIC beside it. EPIC ties
+    two runs here, so its ρ is −0.99… and only prints as −1.00 (its interval ends at −0.99): a rule that tied only
+    exactly equal ρ would put it beside τ (tried: it fails this test)."""
+    _three_measures(tmp_path, epic_by_seed=0.001, epic_tie="red")
     text = _findings(tmp_path)
-    assert "CartPole-v1 **ladder τ** 1.00 [1.00, 1.00] (9 runs, 3 seeds), tied with **EPIC distance** -1.00" in text
+    assert "CartPole-v1 **ladder τ** 1.00 [1.00, 1.00] (9 runs, 3 seeds), tied with **EPIC distance** -1.00 " \
+           "[-1.00, -0.99]" in text
     assert "beside AUC -0.80" in text and "beside AUC -0.80 [-1.00, -0.80] (9 runs, 3 seeds), EPIC" not in text
 
 
