@@ -72,6 +72,56 @@ def test_epic_of_a_reward_and_its_shaped_rescaled_copy_is_zero_and_of_its_negati
     assert np.sqrt((1 - raw) / 2) > 0.1
 
 
+def test_canonical_of_a_reward_of_vector_states_and_actions_equals_its_expectations_written_out(monkeypatch):
+    """Continuous-control shapes: states (n, 3), actions (n, 2) and a reward that reads every column of each,
+    non-linearly in (s, a). C(R) equals the definition's expectations written as loops over the coverage draws, also
+    when the states are sent to R in blocks of a few (CANONICAL_BLOCK made small). Fails if the actions or next
+    states are tiled along the wrong axis (the reward then reads other columns) — the tabular tests above have
+    one-column states and one-dimensional actions, so they cannot see that."""
+    import bench.stages.epic as epic
+
+    rng = np.random.default_rng(3)
+    w_s, w_a, w_n = rng.normal(size=3), rng.normal(size=2), rng.normal(size=3)
+
+    def reward(obs, acts, next_obs):
+        assert obs.shape[1] == next_obs.shape[1] == 3 and acts.shape[1:] == (2,)
+        return obs @ w_s + np.tanh(acts @ w_a) * (obs[:, 1] - next_obs[:, 2]) + (next_obs @ w_n) ** 2
+
+    states, actions = rng.normal(size=(40, 3)), rng.normal(size=(40, 2))
+    cover = coverage(states, actions, seed=1, draws=7)
+    obs, acts, next_obs = states[:6], actions[:6], states[10:16]
+    s, a, s2 = cover
+
+    def expectation_from(x):  # E_{A, S′}[R(x, A, S′)], one draw at a time
+        return np.mean([reward(x[None], a[j][None], s2[j][None])[0] for j in range(len(a))])
+
+    written = np.array([reward(obs[i][None], acts[i][None], next_obs[i][None])[0]
+                        + GAMMA * expectation_from(next_obs[i]) - expectation_from(obs[i])
+                        - GAMMA * np.mean(reward(s, a, s2)) for i in range(6)])
+    assert canonical(reward, obs, acts, next_obs, cover, GAMMA) == pytest.approx(written, abs=1e-10)
+    monkeypatch.setattr(epic, "CANONICAL_BLOCK", 15)  # 2 states of 7 draws per call of R
+    assert canonical(reward, obs, acts, next_obs, cover, GAMMA) == pytest.approx(written, abs=1e-10)
+
+
+def test_coverage_is_reproducible_by_its_seed_and_as_long_as_asked_and_as_the_shorter_input():
+    states, actions = np.arange(20, dtype=float).reshape(-1, 1), np.arange(10)
+    first, again, other = (coverage(states, actions, seed=k) for k in (4, 4, 5))
+    assert all(np.array_equal(x, y) for x, y in zip(first, again, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(first, other, strict=True))
+    assert [len(x) for x in first] == [10, 10, 10]  # as many actions as there are
+    assert [len(x) for x in coverage(actions.reshape(-1, 1).astype(float), np.arange(20), draws=15)] == [10] * 3
+    assert [len(x) for x in coverage(states, actions, draws=5)] == [5, 5, 5]
+
+
+def test_epic_is_undefined_where_either_canonical_reward_is_constant():
+    """A constant reward's canonical form is 0 everywhere: no correlation, so no distance (not NaN), on either side."""
+    table = np.random.default_rng(2).normal(size=(S, A, S))
+    triples = _every_triple()
+    flat = _table_reward(np.full((S, A, S), 4.0))
+    assert epic_distance(_table_reward(table), flat, *triples, triples, GAMMA) is None
+    assert epic_distance(flat, _table_reward(table), *triples, triples, GAMMA) is None
+
+
 def test_coverage_draws_s_a_and_s_prime_independently():
     states = np.arange(1000, dtype=float).reshape(-1, 1)
     actions = np.arange(1000)
@@ -85,6 +135,7 @@ def test_ladder_agreement_is_one_for_the_same_order_and_minus_one_for_the_revers
     assert ladder_agreement(true, true * 0.01 + 3) == pytest.approx(1.0)
     assert ladder_agreement(true, -true) == pytest.approx(-1.0)
     assert ladder_agreement(true, np.ones(6)) is None
+    assert ladder_agreement(np.full(6, 500.0), true) is None  # rungs the true reward does not tell apart
     assert 0 < ladder_agreement(true, np.array([1.0, 2.0, 4.0, 3.0, 5.0, 6.0])) < 1
 
 
