@@ -8,7 +8,16 @@ import numpy as np
 import pytest
 import torch
 
-from methods.iq_learn import IQLearnConfig, RecoveredReward, SoftQPolicy, iq_loss, soft_value, train_iq
+from methods.iq_learn import (
+    IQLearnConfig,
+    RecoveredReward,
+    SoftQ,
+    SoftQPolicy,
+    TanhGaussianActor,
+    iq_loss,
+    soft_value,
+    train_iq,
+)
 
 
 def test_iq_loss_is_the_hand_computed_value_and_each_term_matters():
@@ -30,6 +39,53 @@ def test_the_soft_value_is_the_temperature_scaled_log_sum_exp():
     assert soft_value(q, 1.0).item() == pytest.approx(np.log(4.0))
     assert soft_value(q * 0.01, 0.01).item() == pytest.approx(0.01 * np.log(4.0))
     assert soft_value(torch.tensor([[1.0, 2.0]]), 1e-3).item() == pytest.approx(2.0, abs=1e-3)  # → max as T → 0
+
+
+def test_the_actors_log_probability_is_the_squashed_gaussians_change_of_variables():
+    """log π(a|s) of a tanh-squashed Gaussian moved into an asymmetric box ([−1, 1] × [0, 4]) equals torch's own
+    transformed distribution's (Normal → tanh → affine), and the action is centre + half-range · tanh(μ + σz).
+    Fails if the Gaussian's normaliser, the tanh Jacobian or the box's scale is dropped from log π."""
+    from torch.distributions import AffineTransform, Normal, TanhTransform, TransformedDistribution
+
+    torch.manual_seed(0)
+    low, high = np.array([-1.0, 0.0], dtype=np.float32), np.array([1.0, 4.0], dtype=np.float32)
+    actor = TanhGaussianActor(3, 2, 16, low, high)
+    obs, noise = torch.randn(5, 3), torch.tensor([0.3, -0.7])
+    action, log_pi = actor.sample(obs, noise=noise)
+    mean, log_std = actor._dist(obs)
+    squash = TransformedDistribution(Normal(mean, log_std.exp()), [TanhTransform(), AffineTransform(
+        torch.tensor([0.0, 2.0]), torch.tensor([1.0, 2.0]))])
+    assert torch.allclose(action, torch.tensor([0.0, 2.0]) + torch.tensor([1.0, 2.0]) * torch.tanh(
+        mean + log_std.exp() * noise))
+    assert torch.allclose(log_pi, squash.log_prob(action).sum(-1), atol=1e-3)
+
+
+def test_the_recovered_reward_is_q_minus_the_discounted_soft_value_of_the_next_state():
+    """A hand-set discrete Q (a linear layer on one-hot states: Q(s, ·) = rows of W), actions numbered from 1 as in a
+    `Discrete(2, start=1)` space: r(s, a, s′) = Q(s, a − 1) − γ T log Σ exp(Q(s′, ·)/T), computed by hand."""
+    w = torch.tensor([[1.0, 3.0, 0.0], [2.0, -1.0, 0.5]])  # Q(s, a) = w[a, s]
+    q = torch.nn.Linear(3, 2, bias=False)
+    with torch.no_grad():
+        q.weight.copy_(w)
+    reward = RecoveredReward(SoftQ(q, None, 0.5), 0.9, 1, 1, torch.device("cpu"))
+    eye = np.eye(3, dtype=np.float32)
+    got = reward.reward(eye[[0, 1]], np.array([2, 1]), eye[[1, 2]])
+    soft = [0.5 * np.log(np.exp(3.0 / 0.5) + np.exp(-1.0 / 0.5)), 0.5 * np.log(np.exp(0.0) + np.exp(0.5 / 0.5))]
+    np.testing.assert_allclose(got, [2.0 - 0.9 * soft[0], 3.0 - 0.9 * soft[1]], rtol=1e-6)
+
+
+def test_the_continuous_soft_value_averages_q_minus_t_log_pi_over_its_draws():
+    """V^π(s) for continuous actions: the mean over the given draws of Q(s, a) − T log π(a|s), each draw the same for
+    every state. Fails if a draw is counted twice, the entropy term's sign flips or the sum is not divided."""
+    torch.manual_seed(1)
+    actor = TanhGaussianActor(2, 1, 8, np.array([-1.0], dtype=np.float32), np.array([1.0], dtype=np.float32))
+    model = SoftQ(torch.nn.Linear(3, 1), actor, 0.2)
+    obs, noise = torch.randn(4, 2), torch.tensor([[0.5], [-1.0], [2.0]])
+    by_hand = torch.zeros(4)
+    for z in noise:
+        a, log_pi = actor.sample(obs, noise=z)
+        by_hand += (model.q_of(obs, a) - 0.2 * log_pi) / 3
+    assert torch.allclose(model.value(obs, 3, noise=noise), by_hand, atol=1e-6)
 
 
 def _chain(n: int = 6):
