@@ -57,6 +57,8 @@ def test_every_committed_record_loads():
     got, records = _all()
     assert not got.problems, got.problems
     assert len(records) + len(got.other_settings) > 100  # a budget change moves records, never loses them
+    # the project's own runs come from its checkout: each names the commit of its code
+    assert not [r.dir for r in [*records, *(r for r, _ in got.other_settings)] if r.git_commit is None]
 
 
 def test_every_committed_record_recomputes_to_its_own_run_key():

@@ -402,6 +402,15 @@ def test_runs_from_a_dirty_tree_are_named(tmp_path):
     text = _text(tmp_path)
     line = next(line for line in text.splitlines() if "uncommitted changes" in line)
     assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line
+    assert "outside a git checkout" not in text
+
+
+def test_runs_made_outside_a_git_checkout_are_named(tmp_path):
+    """An installed copy of the harness has no commit to record: such a run is named, one that has a commit is not."""
+    _record(tmp_path, "bc", "CartPole-v1", 0, 480.0, git_commit=None, git_dirty=None)
+    _record(tmp_path, "bc", "CartPole-v1", 1, 480.0)
+    line = next(line for line in _text(tmp_path).splitlines() if "outside a git checkout" in line)
+    assert "runs/bc/CartPole-v1/quick/seed0-x" in line and "seed1-x" not in line
 
 
 def test_runs_resumed_on_another_kind_of_machine_are_named(tmp_path):

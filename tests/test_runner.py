@@ -138,6 +138,26 @@ def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     assert again.git_commit == git_commit()  # the attempt that finished it
 
 
+def test_a_run_outside_a_git_checkout_finishes_and_says_its_commit_is_unknown(tmp_path, monkeypatch):
+    """An installed copy (no git tree) has no commit and no dirty flag: the run still finishes and writes its record
+    (it failed validation after all its compute before), the commit None and the dirty flag unknown, unless an
+    earlier attempt was dirty."""
+    from bench.core import store
+    from bench.run.pipeline import ATTEMPTS, Job, run_job
+    from bench.run.record import RunRecord
+
+    monkeypatch.setattr(store, "_code_provenance", lambda: (None, None))
+    inputs = prepare("CartPole-v1", load_budget("smoke"), tmp_path)
+    record = run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path)
+    assert record.git_commit is None and record.git_dirty is None and record.attempts[0].git_commit is None
+    assert RunRecord.load(record.dir).git_commit is None  # written and read back
+    (record.dir / "record.json").unlink()
+    (record.dir / "work").mkdir()
+    (record.dir / "work" / ATTEMPTS).write_text(json.dumps([{"git_commit": "0" * 40, "git_dirty": True,
+                                                             "started_at": "2026-01-01T00:00:00+00:00"}]))
+    assert run_job(Job("constant", "CartPole-v1", 0), inputs, tmp_path).git_dirty is True
+
+
 def test_the_dirty_flag_counts_the_code_not_results(tmp_path):
     """A regenerated figure or a finished run under results/ changes no code; an edit to a tracked source does."""
     import subprocess

@@ -253,6 +253,11 @@ def _start_attempt(out: Path, protocol: str) -> list[dict]:
     return attempts
 
 
+def _any_dirty(flags: list[bool | None]) -> bool | None:
+    """True if any attempt ran uncommitted code; unknown (None) if none did but one ran outside a git checkout."""
+    return True if any(flags) else None if None in flags else False
+
+
 def _record(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], **parts) -> RunRecord:
     """A run's record: who ran it and on what, with the `parts` its stages produced (evaluation, cost, ...)."""
     return RunRecord(
@@ -267,7 +272,7 @@ def _record(job: Job, inputs: Inputs, cfg: dict, attempts: list[dict], **parts) 
         command=sys.argv,
         versions=versions(),
         git_commit=attempts[-1]["git_commit"],  # the attempt that finished the run
-        git_dirty=any(a["git_dirty"] for a in attempts),
+        git_dirty=_any_dirty([a["git_dirty"] for a in attempts]),
         attempts=[Attempt(**a) for a in attempts],
         finished_at=utc_now(),
         **parts,

@@ -189,8 +189,9 @@ class Sweep(_Part):
 class Attempt(_Part):
     """One attempt at a run (`bench.core.store.attempt`): a killed run's rerun is another."""
 
-    git_commit: str
-    git_dirty: bool
+    git_commit: str | None = None
+    """None where the code did not run from a git checkout (an installed copy: `versions` names it)."""
+    git_dirty: bool | None = None
     started_at: str
     protocol: str | None = None
     cpu: str | None = None
@@ -225,10 +226,11 @@ class RunRecord(_Part):
     cost: Cost
     command: list[str]
     versions: dict[str, str]
-    git_commit: str
-    """The commit of the attempt that finished the run."""
+    git_commit: str | None = None
+    """The commit of the attempt that finished the run; None where it did not run from a git checkout."""
     git_dirty: bool | None = None
-    """Any attempt ran from a tree with uncommitted changes; None for records made before it was logged."""
+    """Any attempt ran from a tree with uncommitted changes; None where none did but some attempt's tree is not
+    known (outside a git checkout), and for records made before it was logged."""
     attempts: list[Attempt] = []
     finished_at: str | None = None
     dir: Path | None = Field(default=None, exclude=True)

@@ -94,12 +94,21 @@ def ambiguities() -> list[str]:
 
 
 def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
-    """Runs an attempt of which ran code with uncommitted changes: their commit does not name all of their code."""
-    dirty = sorted(str(r.dir.relative_to(results)) for r in records if r.git_dirty)
-    if not dirty:
-        return []
-    return ["**Runs made from a tree with uncommitted changes** (the recorded commit does not name all of their "
-            f"code; `attempts` in each record says which attempt): {', '.join(f'`{d}`' for d in dirty)}.", ""]
+    """Runs an attempt of which ran code with uncommitted changes (their commit does not name all of their code),
+    and runs that finished outside a git checkout (no commit names their code: only `versions` does)."""
+    def named(runs):
+        return ", ".join(f"`{r.dir.relative_to(results)}`" for r in sorted(runs, key=lambda r: str(r.dir)))
+
+    dirty = [r for r in records if r.git_dirty]
+    uncommitted = [r for r in records if r.git_commit is None]
+    out = []
+    if dirty:
+        out += ["**Runs made from a tree with uncommitted changes** (the recorded commit does not name all of their "
+                f"code; `attempts` in each record says which attempt): {named(dirty)}.", ""]
+    if uncommitted:
+        out += ["**Runs made outside a git checkout** (no commit names their code, only the package versions in "
+                f"each record's `versions`): {named(uncommitted)}.", ""]
+    return out
 
 
 def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
