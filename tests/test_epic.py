@@ -233,3 +233,119 @@ def test_the_ladders_falls_are_paid_the_reward_of_each_terminal_state_at_its_fir
     never = _episodes([(0, False), (1, False)])
     assert fall_diagnostics([never, never], [np.ones(2), np.ones(2)]) == {
         "ladder_falls": 0, "ladder_fall_reward": None, "ladder_expert_live_reward": None}
+
+
+class _Constant:
+    """An "expert" that always takes `action`."""
+
+    def __init__(self, action):
+        self.action = np.asarray(action)
+
+    def act(self, obs):
+        return np.tile(self.action, (len(obs),) + (1,) * self.action.ndim)
+
+
+def test_the_continuous_ladder_adds_gaussian_noise_growing_with_the_rung_and_ends_at_the_random_policy():
+    """Box actions in [−1, 3] (half range 2), an expert at 1 (the centre): rung 0 is the expert exactly, each noisy
+    rung's action std is its noise × the half range (clipping aside, so the small rungs are checked closely), the
+    last rung is the random policy itself, and a rung's seed fixes its draws. Fails if the noisy rungs act as the
+    expert, drop the range's scale, or the last rung is a noise of scale 1 instead of the random policy."""
+    import gymnasium as gym
+
+    from bench.core.policies import RandomPolicy
+    from bench.stages.diagnostics import LADDER, ladder_policy
+
+    space = gym.spaces.Box(-1.0, 3.0, (2,), dtype=np.float32)
+    expert, random, obs = _Constant([1.0, 1.0]), RandomPolicy(space, 0), np.zeros((20_000, 1))
+    rungs = [ladder_policy(expert, random, space, noise, 7) for noise in LADDER]
+    assert np.array_equal(rungs[0].act(obs[:5]), expert.act(obs[:5])) and rungs[-1] is random
+    for noise, rung in zip(LADDER[1:3], rungs[1:3], strict=True):
+        assert rung.act(obs).std(axis=0) == pytest.approx([noise * 2.0] * 2, rel=0.03)
+    stds = [rung.act(obs).std() for rung in rungs[1:-1]]
+    assert stds == sorted(stds)
+    for rung in rungs[1:-1]:  # the wide rungs' noise reaches past the box on both sides: clipped into it
+        acted = rung.act(obs)
+        assert acted.min() >= -1.0 and acted.max() <= 3.0 and acted.dtype == space.dtype
+    again = ladder_policy(expert, random, space, 0.25, 7).act(obs[:50])
+    assert np.array_equal(again, ladder_policy(expert, random, space, 0.25, 7).act(obs[:50]))
+    assert not np.array_equal(again, ladder_policy(expert, random, space, 0.25, 8).act(obs[:50]))
+
+
+def test_a_discrete_rungs_epsilon_greedy_draws_are_fixed_by_its_seed():
+    import gymnasium as gym
+
+    from bench.core.policies import RandomPolicy
+    from bench.stages.diagnostics import ladder_policy
+
+    space, obs = gym.spaces.Discrete(4), np.zeros((200, 1))
+
+    def rung(seed):
+        return ladder_policy(_Constant(0), RandomPolicy(space, 0), space, 0.5, seed).act(obs)
+
+    assert np.array_equal(rung(3), rung(3)) and not np.array_equal(rung(3), rung(4))
+    assert 0.3 < (rung(3) != 0).mean() < 0.45  # ε 0.5, and a random action is the expert's one time in 4
+
+
+def _rung(obs, acts, next_obs, rewards, lengths):
+    from bench.core.demos import Demonstrations
+
+    n = len(obs)
+    return Demonstrations(obs=np.asarray(obs, float), next_obs=np.asarray(next_obs, float),
+                          acts=np.asarray(acts, float), rewards=np.asarray(rewards, float),
+                          terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                          episode_lengths=np.asarray(lengths))
+
+
+def test_the_ladders_learned_returns_are_the_rewards_of_each_rungs_own_transitions():
+    """A reward that reads the state, the action and the next state: each rung's learned return is the mean over its
+    episodes of the sum of r(s, a, s′) on its own transitions, discounted from each episode's start. Fails if the
+    action or next state is not passed to the reward."""
+    from bench.stages.diagnostics import ladder_diagnostics
+
+    class Model:
+        def reward(self, obs, acts, next_obs):
+            return obs[:, 0] + 10 * acts[:, 0] + 100 * next_obs[:, 0]
+
+    top = _rung([[1.0], [2.0], [3.0]], [[1.0], [1.0], [0.0]], [[2.0], [3.0], [4.0]], [5, 5, 5], [3])
+    low = _rung([[0.0], [0.0]], [[0.0], [2.0]], [[0.0], [1.0]], [1, 2], [1, 1])
+    got = ladder_diagnostics(Model(), [top, low], 0.5)
+    # top: 211 + 312 + 403 (one episode); low: episodes of 0 and 120
+    assert got["ladder_true_return"] == [15.0, 1.5]
+    assert got["ladder_learned_return"] == pytest.approx([926.0, 60.0])
+    assert got["ladder_discounted_return"] == pytest.approx([211 + 0.5 * 312 + 0.25 * 403, 60.0])
+    assert got["ladder_tau"] == pytest.approx(1.0)
+
+
+def test_epic_diagnostics_read_the_state_and_action_and_have_no_fidelity_where_either_reward_is_flat():
+    """A true reward of the state and the action (exact): a shaped, rescaled copy is at distance 0, the same on a
+    second call (fixed draws), and the written reward's Pearson with the recorded one is 1; where the recorded reward
+    or the written one is constant on the ladder, there is no Pearson (None, not NaN)."""
+    from bench.core.true_rewards import ObservedTrueReward
+    from bench.stages.diagnostics import epic_diagnostics
+
+    rng = np.random.default_rng(0)
+    obs, acts, next_obs = rng.normal(size=(300, 2)), rng.normal(size=(300, 1)), rng.normal(size=(300, 2))
+
+    def true_fn(o, a, n):
+        return o[:, 0] * a[:, 0] - o[:, 1]
+
+    rungs = [_rung(obs[:150], acts[:150], next_obs[:150], true_fn(obs[:150], acts[:150], next_obs[:150]), [150]),
+             _rung(obs[150:], acts[150:], next_obs[150:], true_fn(obs[150:], acts[150:], next_obs[150:]), [150])]
+
+    class Model:
+        def reward(self, o, a, n):
+            return 2.0 * true_fn(o, a, n) + GAMMA * n[:, 1] ** 2 - o[:, 1] ** 2
+
+    true = ObservedTrueReward(true_fn, True, "")
+    got = epic_diagnostics(Model(), rungs, true, GAMMA)
+    assert got["epic_distance"] == pytest.approx(0.0, abs=1e-4) and got["epic_true_reward_pearson"] == pytest.approx(1.0)
+    class Other:
+        def reward(self, o, a, n):
+            return true_fn(o, a, n) + np.sin(3 * o[:, 0])
+
+    other = epic_diagnostics(Other(), rungs, true, GAMMA)["epic_distance"]
+    assert 0.05 < other == epic_diagnostics(Other(), rungs, true, GAMMA)["epic_distance"]  # the same draws each call
+    flat_recorded = [_rung(d.obs, d.acts, d.next_obs, np.ones(len(d.obs)), [150]) for d in rungs]
+    assert epic_diagnostics(Model(), flat_recorded, true, GAMMA)["epic_true_reward_pearson"] is None
+    flat_written = ObservedTrueReward(lambda o, a, n: np.ones(len(o)), False, "constant")
+    assert epic_diagnostics(Model(), rungs, flat_written, GAMMA)["epic_true_reward_pearson"] is None
