@@ -1,0 +1,102 @@
+"""The report's per-run measures (bench/report/measures.py) on hand-made records: each verdict at its boundary and
+on records that lack what it reads, where a wrong rule gives an answer instead of none (or crashes)."""
+
+from __future__ import annotations
+
+import pytest
+from fakes import record
+
+from bench.report.measures import (
+    AUC,
+    CONTROL_CEILING,
+    REWARD_MEASURES,
+    RL_FLOOR,
+    control_check,
+    failure_lies_with,
+    pays_the_fall,
+    pays_the_ladder_fall,
+    rl_paid,
+    terminal_reward_per_step,
+)
+from bench.report.stats import Correlation
+
+EPIC = next(m for m in REWARD_MEASURES if m.field == "epic_distance")
+
+
+def _correlation(ci):
+    return Correlation(rho=0.5 if ci is None or ci[0] > -ci[1] else -0.5, ci95=ci, runs=9, seeds=3)
+
+
+@pytest.mark.parametrize(("measure", "ci", "predicts"), [
+    (AUC, (0.1, 0.6), True), (AUC, (-0.2, 0.6), False), (AUC, (0.0, 0.6), False), (AUC, None, False),
+    (EPIC, (-0.6, -0.1), True), (EPIC, (-0.6, 0.2), False), (EPIC, (-0.6, 0.0), False), (EPIC, (0.1, 0.6), False)])
+def test_a_measure_predicts_the_score_only_where_its_interval_lies_wholly_on_its_own_side_of_zero(measure, ci,
+                                                                                                predicts):
+    """An interval that reaches 0 (or past it) predicts nothing; a distance predicts below 0. Fails if the upper end
+    is read for a measure that rises with the score, or a bound of exactly 0 counts."""
+    assert measure.predicts(_correlation(ci)) is predicts
+
+
+def _runs(method, normalised_scores):
+    """Runs whose returns are their normalised scores × 100 (expert 100, random 0)."""
+    return [record(method, "Hopper-v5", seed, 100.0 * v) for seed, v in enumerate(normalised_scores)]
+
+
+def test_a_control_holds_at_its_bound_and_names_the_seeds_past_it_only_where_there_are_several():
+    ends = (100.0, 0.0)  # (expert, random)
+    assert control_check("survival", _runs("constant", [CONTROL_CEILING]), ends).holds  # "≤ 0.15"
+    assert control_check("ceiling", _runs("env-reward", [RL_FLOOR]), ends).holds  # "≥ 0.7"
+    two = control_check("survival", _runs("constant", [0.05, 0.2]), ends)
+    assert two.value == pytest.approx(0.125) and two.holds and two.outside == [(1, pytest.approx(0.2))]  # the mean holds, one seed does not
+    one = control_check("survival", _runs("constant", [0.2]), ends)
+    assert not one.holds and one.outside == []  # one seed: the mean is the seed, said once
+
+
+def _tally(terminations=10, absorbing_value_sum=10.0, steps=1000, live_sum=1510.0):
+    return {"steps": steps, "absorbing_steps": 0, "reward_sum_live": live_sum, "reward_sum_absorbing": 0.0,
+            "terminations": terminations, "absorbing_value_sum": absorbing_value_sum}
+
+
+def _rl_run(tally, bootstrapped=True, env="BipedalWalker-v3"):
+    config = {"rl_hyperparams": {"gamma": 0.5}}
+    if env == "BipedalWalker-v3":  # chosen by the budget there; Hopper's revised `fixed` env always bootstraps
+        config["absorbing_in_rl"] = "bootstrapped" if bootstrapped else "stepped"
+    cost = {"rl": {"env_steps": 1000, "wall_s": 1.0, **({"tally": tally} if tally is not None else {})}}
+    return record("red", env, 0, 1.0, protocol="fixed", config=config, cost=cost)
+
+
+def test_the_terminal_reward_per_step_is_read_only_where_rl_bootstrapped_falls():
+    """RL's γ 0.5 (the record's, not the default 0.99): 10 falls paid 10 in all, 1 each = γ r(s_T)/(1 − γ), so
+    r(s_T) = 1 per step, against (1510 − 10) / 1000 = 1.5 per live step: the fall is not what the reward asks for;
+    at 1 per live step it is a tie, not paid more either; at 0.5 it is paid. None where RL did not bootstrap, fell
+    nowhere, or has no tally (a rule joining these with "and" answers, or divides by zero)."""
+    run = _rl_run(_tally())
+    assert terminal_reward_per_step(run) == pytest.approx(1.0) and pays_the_fall(run) is False
+    assert pays_the_fall(_rl_run(_tally(live_sum=1010.0))) is False
+    assert pays_the_fall(_rl_run(_tally(live_sum=510.0))) is True
+    assert terminal_reward_per_step(_rl_run(_tally(), env="Hopper-v5")) == pytest.approx(1.0)
+    assert terminal_reward_per_step(_rl_run(_tally(), bootstrapped=False)) is None
+    assert terminal_reward_per_step(_rl_run(_tally(terminations=0))) is None
+    assert terminal_reward_per_step(_rl_run(None)) is None and pays_the_fall(_rl_run(None)) is None
+    assert rl_paid(_rl_run(_tally(), bootstrapped=False)) == "0% (1.5 / –)"
+    assert rl_paid(_rl_run(_tally())) == "0% (1.5 / –); 10 falls bootstrapped (1 each: r(s_T) 1 per step)"
+    assert rl_paid(_rl_run(None)) == "–"
+    stepped = {**_tally(), "absorbing_steps": 500, "reward_sum_absorbing": 100.0}
+    assert rl_paid(_rl_run(stepped, bootstrapped=False)) == "50% (3 / 0.2)"
+    unset = _rl_run(_tally()).model_copy(update={"config": {"absorbing_in_rl": "bootstrapped"}})
+    assert terminal_reward_per_step(unset) == pytest.approx(0.01 / 0.99)  # no γ recorded: the pipeline's 0.99
+
+
+def _diagnosed(**d):
+    return record("red", "Hopper-v5", 0, 1.0, diagnostics=d)
+
+
+def test_the_ladder_fall_and_the_failure_verdicts_need_both_of_their_numbers():
+    assert pays_the_ladder_fall(_diagnosed(ladder_fall_reward=2.0, ladder_expert_live_reward=1.0)) is True
+    assert pays_the_ladder_fall(_diagnosed(ladder_fall_reward=1.0, ladder_expert_live_reward=1.0)) is False
+    assert pays_the_ladder_fall(_diagnosed(ladder_fall_reward=2.0)) is None
+    assert pays_the_ladder_fall(_diagnosed(ladder_expert_live_reward=1.0)) is None
+    assert failure_lies_with(_diagnosed(discounted_return_policy=5.0, discounted_return_expert=5.0)) == "reward"
+    assert failure_lies_with(_diagnosed(discounted_return_policy=4.0, discounted_return_expert=5.0)) == "RL"
+    assert failure_lies_with(_diagnosed(discounted_return_policy=5.0)) is None
+    assert failure_lies_with(_diagnosed(discounted_return_expert=5.0)) is None
