@@ -31,7 +31,7 @@ test: setup
 
 # The maths, the reward wrapper, the statistics and the validators: a couple of minutes here.
 FAST_TESTS := tests/test_maths.py tests/test_wrapper.py tests/test_stats.py tests/test_irl.py tests/test_config.py \
-              tests/test_demos.py tests/test_envs.py
+              tests/test_demos.py tests/test_envs.py tests/test_epic.py tests/test_report_measures.py
 test-fast: setup
 	$(BIN)/python -m pytest -q $(FAST_TESTS)
 
