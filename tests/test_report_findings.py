@@ -292,11 +292,21 @@ def test_the_weight_decay_table_counts_a_seed_once_too(tmp_path):
     assert "| 0, 1 |" in row and "9.00 → 2.00" in row  # seed 0's reward-only run (3.0) and seed 1's grid run (1.0)
 
 
-def test_the_report_counts_the_runs_that_keep_their_learned_reward(tmp_path):
-    _grid(tmp_path, {"solo-irl": [10.0, 20.0], "bc": [50.0, 60.0]})
-    (tmp_path / "runs" / "solo-irl" / "CartPole-v1" / "quick" / "seed1-paper" / "reward-fp16.pt").write_bytes(b"x")
+def test_the_report_counts_the_runs_that_keep_their_learned_reward_and_where_the_others_were_learned(tmp_path):
+    """Of four solo-irl runs one keeps its reward; of the three that do not, one ran on an AVX512 machine, one on
+    two kinds (resumed elsewhere), one before the CPU was logged: a relearn reproduces a reward only on its kind."""
+    def attempts(*cpus):
+        return [{"git_commit": "0" * 40, "git_dirty": False, "started_at": "2026-12-20T00:00:00+00:00",
+                 **({"cpu": c} if c else {})} for c in cpus]
+
+    _grid(tmp_path, {"bc": [50.0, 60.0]})
+    for seed, cpus in enumerate([("AMD EPYC, AVX2",), ("AMD EPYC, AVX512",), ("AMD EPYC, AVX2", "AMD EPYC, AVX512"),
+                                 (None,)]):
+        _write(tmp_path, "solo-irl", "CartPole-v1", seed, 10.0, attempts=attempts(*cpus))
+    (tmp_path / "runs" / "solo-irl" / "CartPole-v1" / "quick" / "seed0-paper" / "reward-fp16.pt").write_bytes(b"x")
     text = build(tmp_path, tmp_path / "figures")[0].split("## Learned rewards kept")[1]
-    assert "| `quick` | `paper` | 2 | 1 | 1 |" in text  # bc learns no reward: not counted
+    # bc learns no reward: not counted
+    assert "| `quick` | `paper` | 4 | 1 | 3 | AMD EPYC, AVX512 1; not recorded 1; several kinds 1 |" in text
 
 
 def test_overlap_is_of_the_intervals_not_of_a_point_with_an_interval(tmp_path):

@@ -7,6 +7,7 @@ from collections import Counter
 
 from bench.core.store import KEPT_REWARD_FILE
 from bench.report.records import Report, method_info
+from bench.run.record import RunRecord
 
 
 def render(report: Report) -> list[str]:
@@ -14,16 +15,31 @@ def render(report: Report) -> list[str]:
     if not learners:
         return []
     runs, kept = Counter(), Counter()
+    lost: dict[tuple[str, str], Counter] = {}  # per section: the machines the rewards not kept were learned on
     for r in learners:
         section = (r.budget, r.protocol)
         runs[section] += 1
-        kept[section] += r.dir is not None and (r.dir / KEPT_REWARD_FILE).exists()
+        if r.dir is not None and (r.dir / KEPT_REWARD_FILE).exists():
+            kept[section] += 1
+        else:
+            lost.setdefault(section, Counter())[learned_on(r)] += 1
     lines = ["## Learned rewards kept", "",
              f"Runs whose learned reward is committed beside their record (`{KEPT_REWARD_FILE}`, half precision; "
              "`methods.base.load_reward` reads it), of the runs at today's settings that learn one: the others "
-             "need their reward learned again before a new diagnostic can be computed for them.", "",
-             "| budget | protocol | runs that learn a reward | reward kept | not kept |", "|---|---|---|---|---|"]
+             "need their reward learned again before a new diagnostic can be computed for them. `bench backfill "
+             "--relearn` keeps a relearned reward only where its AUCs equal the record's, which a seed reproduces "
+             "on the kind of machine that learned it, not across kinds: the last column says which kinds those are.",
+             "", "| budget | protocol | runs that learn a reward | reward kept | not kept | not kept, learned on |",
+             "|---|---|---|---|---|---|"]
     for (budget, protocol), n in sorted(runs.items()):
         k = kept[(budget, protocol)]
-        lines.append(f"| `{budget}` | `{protocol}` | {n} | {k} | {n - k} |")
+        machines = "; ".join(f"{m} {c}" for m, c in sorted(lost.get((budget, protocol), Counter()).items())) or "–"
+        lines.append(f"| `{budget}` | `{protocol}` | {n} | {k} | {n - k} | {machines} |")
     return [*lines, ""]
+
+
+def learned_on(record: RunRecord) -> str:
+    """The kind of CPU the run's attempts ran on (`Attempt.cpu`): "several kinds" where they differ, "not recorded"
+    for runs made before it was logged."""
+    kinds = {a.cpu for a in record.attempts if a.cpu is not None}
+    return kinds.pop() if len(kinds) == 1 else "several kinds" if kinds else "not recorded"
