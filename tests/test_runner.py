@@ -321,6 +321,12 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
     path.write_text(json.dumps(elsewhere))
     res = CliRunner().invoke(app, ["backfill", "--relearn", "--results", str(tmp_path)])
     assert res.exit_code == 0 and "rewards learned again: 0; not: 0" in res.stdout, res.stdout
+    # learned on another kind of machine: not tried (its AUCs would not be reproduced), named with the reason
+    moved = {**stripped, "attempts": [{**a, "cpu": "another kind of CPU"} for a in stripped["attempts"]]}
+    path.write_text(json.dumps(moved))
+    res = CliRunner().invoke(app, ["backfill", "--relearn", "--results", str(tmp_path)])
+    assert res.exit_code == 0 and "rewards learned again: 0; not: 1" in res.stdout, res.stdout
+    assert "learned on another kind of CPU, this is" in " ".join(res.stdout.split()) and not (run.dir / "work").exists()
     path.write_text(json.dumps(stripped))
     # learned again (the same reward: its AUCs are checked against the record's), then backfilled
     res = CliRunner().invoke(app, ["backfill", "--relearn", "--envs", "CartPole-v1", "--results", str(tmp_path)])

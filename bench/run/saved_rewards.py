@@ -144,13 +144,20 @@ def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = 
     """For every finished run with a diagnosed learned reward that is not stored here (where given, only those
     `wanted` says yes to: the caller's choice of methods, envs, budgets, settings): learn it again with
     `relearn_reward` (the record's config, inputs and seed; kept only where its AUCs equal the record's), so that
-    `backfill_ladder` can add the diagnostics introduced after it. Trains no expert: a run whose inputs are not on this machine is left with its reason."""
+    `backfill_ladder` can add the diagnostics introduced after it. Trains no expert: a run whose inputs are not on
+    this machine is left with its reason, as is one whose attempts ran only on other kinds of CPU (`Attempt.cpu`;
+    tried where none is recorded)."""
     relearned, failed = [], []
     for path in sorted((results / "runs").glob(f"*/*/*/*/{RECORD}")):
         record = RunRecord.load(path.parent)
         if (record.diagnostics.auc_reward_expert_vs_random is None or record.sweep is not None
                 or record.reward_from is not None or _stored_reward(path.parent) is not None
                 or (wanted is not None and not wanted(record))):
+            continue
+        machines = sorted({a.cpu for a in record.attempts if a.cpu is not None})
+        if machines and cpu_name() not in machines:  # its AUCs would not be reproduced: hours for a refusal
+            failed.append((path.parent, f"learned on {', '.join(machines)}, this is {cpu_name()}: a seed "
+                                        "reproduces a reward only on its own kind of machine; relearn it there"))
             continue
         inputs = _inputs_as_recorded(record, results)
         if inputs is None:
