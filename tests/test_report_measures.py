@@ -24,7 +24,8 @@ EPIC = next(m for m in REWARD_MEASURES if m.field == "epic_distance")
 
 
 def _correlation(ci):
-    return Correlation(rho=0.5 if ci is None or ci[0] > -ci[1] else -0.5, ci95=ci, runs=9, seeds=3)
+    """A ρ inside its interval (`predicts` reads the interval alone)."""
+    return Correlation(rho=0.5 if ci is None else sum(ci) / 2, ci95=ci, runs=9, seeds=3)
 
 
 @pytest.mark.parametrize(("measure", "ci", "predicts"), [
