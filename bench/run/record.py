@@ -241,6 +241,12 @@ class RunRecord(_Part):
         return self.stages == "reward"
 
     @property
+    def machines(self) -> list[str]:
+        """The kinds of CPU its attempts ran on, where recorded (`Attempt.cpu`): a seed reproduces a run bit for bit
+        on one kind, not across kinds."""
+        return sorted({a.cpu for a in self.attempts if a.cpu is not None})
+
+    @property
     def on_saved_reward(self) -> bool:
         return self.stages == "rl"
 

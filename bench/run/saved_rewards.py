@@ -72,7 +72,7 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
         was, now = getattr(source.diagnostics, name), found.get(name)
         if was is not None and (now is None or abs(now - was) > 1e-9):
             shutil.rmtree(source.dir / "work", ignore_errors=True)
-            machines = _machines(source)
+            machines = source.machines
             where = (f"it was learned on {', '.join(machines)}, this is {cpu_name()}" if machines
                      and machines != [cpu_name()] else "another commit or machine?")
             raise BenchError(f"learned again, {source.dir.name}'s reward has {name} = {now}, its record {was}: "
@@ -154,9 +154,8 @@ def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = 
                 or record.reward_from is not None or _stored_reward(path.parent) is not None
                 or (wanted is not None and not wanted(record))):
             continue
-        machines = _machines(record)
-        if machines and cpu_name() not in machines:  # its AUCs would not be reproduced: hours for a refusal
-            failed.append((path.parent, f"learned on {', '.join(machines)}, this is {cpu_name()}: a seed "
+        if record.machines and cpu_name() not in record.machines:  # its AUCs would not be reproduced: an hour lost
+            failed.append((path.parent, f"learned on {', '.join(record.machines)}, this is {cpu_name()}: a seed "
                                         "reproduces a reward only on its own kind of machine; relearn it there"))
             continue
         inputs = _inputs_as_recorded(record, results)
@@ -170,11 +169,6 @@ def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = 
             continue
         relearned.append(path.parent)
     return Relearned(relearned, failed)
-
-
-def _machines(record: RunRecord) -> list[str]:
-    """The kinds of CPU the run's attempts ran on, where recorded (`Attempt.cpu`)."""
-    return sorted({a.cpu for a in record.attempts if a.cpu is not None})
 
 
 def _stored_reward(run: Path) -> str | None:

@@ -114,8 +114,7 @@ def dirty_runs(records: list[RunRecord], results: Path) -> list[str]:
 def mixed_machine_runs(records: list[RunRecord], results: Path) -> list[str]:
     """Runs whose attempts ran on more than one kind of CPU (`Attempt.cpu`): resumed elsewhere, such a run is not
     bit-identical to an uninterrupted one (float kernels differ between machines), only equally valid."""
-    mixed = sorted(str(r.dir.relative_to(results)) for r in records
-                   if len({a.cpu for a in r.attempts if a.cpu is not None}) > 1)
+    mixed = sorted(str(r.dir.relative_to(results)) for r in records if len(r.machines) > 1)
     if not mixed:
         return []
     return ["**Runs resumed on another kind of machine** (a seed reproduces a run bit for bit on one kind of CPU, "

@@ -3,7 +3,7 @@ is not kept must be relearned (`bench rl-length --relearn`'s check) before one c
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, defaultdict
 
 from bench.core.store import KEPT_REWARD_FILE
 from bench.report.records import Report, method_info
@@ -15,14 +15,14 @@ def render(report: Report) -> list[str]:
     if not learners:
         return []
     runs, kept = Counter(), Counter()
-    lost: dict[tuple[str, str], Counter] = {}  # per section: the machines the rewards not kept were learned on
+    lost: defaultdict[tuple[str, str], Counter] = defaultdict(Counter)  # per section: where the rest were learned
     for r in learners:
         section = (r.budget, r.protocol)
         runs[section] += 1
         if r.dir is not None and (r.dir / KEPT_REWARD_FILE).exists():
             kept[section] += 1
         else:
-            lost.setdefault(section, Counter())[learned_on(r)] += 1
+            lost[section][learned_on(r)] += 1
     lines = ["## Learned rewards kept", "",
              f"Runs whose learned reward is committed beside their record (`{KEPT_REWARD_FILE}`, half precision; "
              "`methods.base.load_reward` reads it), of the runs at today's settings that learn one: the others "
@@ -33,13 +33,13 @@ def render(report: Report) -> list[str]:
              "|---|---|---|---|---|---|"]
     for (budget, protocol), n in sorted(runs.items()):
         k = kept[(budget, protocol)]
-        machines = "; ".join(f"{m} {c}" for m, c in sorted(lost.get((budget, protocol), Counter()).items())) or "–"
+        machines = "; ".join(f"{m} {c}" for m, c in sorted(lost[(budget, protocol)].items())) or "–"
         lines.append(f"| `{budget}` | `{protocol}` | {n} | {k} | {n - k} | {machines} |")
     return [*lines, ""]
 
 
 def learned_on(record: RunRecord) -> str:
-    """The kind of CPU the run's attempts ran on (`Attempt.cpu`): "several kinds" where they differ, "not recorded"
-    for runs made before it was logged."""
-    kinds = {a.cpu for a in record.attempts if a.cpu is not None}
-    return kinds.pop() if len(kinds) == 1 else "several kinds" if kinds else "not recorded"
+    """The kind of CPU the run's attempts ran on (`RunRecord.machines`): "several kinds" where they differ, "not
+    recorded" for runs made before it was logged."""
+    kinds = record.machines
+    return kinds[0] if len(kinds) == 1 else "several kinds" if kinds else "not recorded"
