@@ -327,8 +327,9 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
     res = CliRunner().invoke(app, ["backfill", "--relearn", "--results", str(tmp_path)])
     assert res.exit_code == 0 and "rewards learned again: 0; not: 1" in res.stdout, res.stdout
     assert "learned on another kind of CPU, this is" in " ".join(res.stdout.split()) and not (run.dir / "work").exists()
-    path.write_text(json.dumps(stripped))
-    # learned again (the same reward: its AUCs are checked against the record's), then backfilled
+    # learned again (the same reward: its AUCs are checked against the record's), then backfilled; a run resumed
+    # here and finished on another kind of machine is still tried (a rule reading the finishing attempt's CPU is not)
+    path.write_text(json.dumps({**stripped, "attempts": [*stripped["attempts"], moved["attempts"][0]]}))
     res = CliRunner().invoke(app, ["backfill", "--relearn", "--envs", "CartPole-v1", "--results", str(tmp_path)])
     assert res.exit_code == 0 and "rewards learned again: 1; not: 0" in res.stdout, res.stdout
     assert (run.dir / "reward.pt").exists() and not (run.dir / "work").exists()
