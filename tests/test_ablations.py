@@ -193,11 +193,36 @@ def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
     (learned.dir / REWARD_FILE).unlink()
     tampered = json.loads(record_before)
     tampered["diagnostics"]["auc_f_expert_vs_random"] += 0.01  # a record the relearned reward does not match
-    tampered["attempts"][0]["cpu"] = "another CPU, AVX512"
+    here = tampered["attempts"][0]["cpu"]
+    tampered["attempts"].append({**tampered["attempts"][0], "cpu": "another CPU, AVX512"})  # mixed: still tried
     (learned.dir / "record.json").write_text(json.dumps(tampered))
-    with pytest.raises(BenchError, match="not the same reward .it was learned on another CPU, AVX512, this is "):
+    with pytest.raises(BenchError, match=f"not the same reward .it was learned on .*{here}.*another CPU, AVX512, "):
         run_on_saved_reward(learned.dir, 2048, tmp_path, relearn=True)
     assert not (learned.dir / REWARD_FILE).exists() and not (learned.dir / "work").exists()
+
+
+def test_rl_length_refuses_to_relearn_a_reward_learned_only_on_another_kind_of_cpu(tmp_path, monkeypatch):
+    """`bench rl-length --relearn` on a run whose attempts all ran on another kind of CPU: one line naming both
+    kinds, before anything is prepared or learned (its seed would not give the recorded reward here; a check after
+    learning costs the hour it saves)."""
+    from fakes import write_record
+
+    from bench.core.errors import BenchError
+    from bench.run import saved_rewards
+
+    run = tmp_path / "runs/solo-irl/CartPole-v1/quick/seed0-a"
+    write_record(run, "solo-irl", stages="reward", diagnostics={"auc_reward_expert_vs_random": 0.9})
+    record = json.loads((run / "record.json").read_text())
+    record["attempts"] = [{"started_at": "2026-01-01T00:00:00+00:00", "cpu": "another CPU, AVX512"}]
+    (run / "record.json").write_text(json.dumps(record))
+
+    def never(*_a, **_k):
+        raise AssertionError("prepared or learned a reward it cannot reproduce")
+    monkeypatch.setattr(saved_rewards, "prepare", never)
+    monkeypatch.setattr(saved_rewards, "relearn_reward", never)
+    with pytest.raises(BenchError, match=r"seed0-a: learned on another CPU, AVX512, this is .*: a seed reproduces"):
+        saved_rewards.run_on_saved_reward(run, 1024, tmp_path, relearn=True)
+    assert not (run / "work").exists()
 
 
 def test_a_stage_one_only_ablation_learns_f_alone_and_the_report_shows_no_r(tmp_path):

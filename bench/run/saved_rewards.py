@@ -154,9 +154,9 @@ def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = 
                 or record.reward_from is not None or _stored_reward(path.parent) is not None
                 or (wanted is not None and not wanted(record))):
             continue
-        if record.machines and cpu_name() not in record.machines:  # its AUCs would not be reproduced: an hour lost
-            failed.append((path.parent, f"learned on {', '.join(record.machines)}, this is {cpu_name()}: a seed "
-                                        "reproduces a reward only on its own kind of machine; relearn it there"))
+        elsewhere = _learned_elsewhere(record)
+        if elsewhere is not None:
+            failed.append((path.parent, elsewhere))
             continue
         inputs = _inputs_as_recorded(record, results)
         if inputs is None:
@@ -174,6 +174,16 @@ def relearn_missing(results: Path, wanted: Callable[[RunRecord], bool] | None = 
 def _stored_reward(run: Path) -> str | None:
     """The file a finished run's learned reward is stored in here: `reward.pt`, else the half-precision copy."""
     return next((f for f in (REWARD_FILE, KEPT_REWARD_FILE) if (run / f).exists()), None)
+
+
+def _learned_elsewhere(record: RunRecord) -> str | None:
+    """Why a finished run's reward is not worth learning again here: every attempt of it ran on another kind of CPU
+    (`Attempt.cpu`), where a seed gives other floating-point results, so its AUCs would not be reproduced and the
+    learning (up to an hour) would be thrown away. None where one ran here, or none is recorded (then it is tried)."""
+    if record.machines and cpu_name() not in record.machines:
+        return (f"learned on {', '.join(record.machines)}, this is {cpu_name()}: a seed reproduces a reward only on "
+                "its own kind of machine; relearn it there")
+    return None
 
 
 def _inputs_as_recorded(record: RunRecord, results: Path) -> Inputs | None:
@@ -207,6 +217,9 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
         raise BenchError(f"{reward_file} is not on this machine (git-ignored, or never saved where the method's "
                          f"reward is not a SavableReward): `bench rl-length {source_dir} --relearn …` learns it "
                          "again (checked against the record's AUCs) before RL, or says it saves none")
+    elsewhere = None if reward_file.exists() else _learned_elsewhere(source)
+    if elsewhere is not None:  # refused before `prepare`, which may train an expert
+        raise BenchError(f"{source_dir.name}: {elsewhere}")
     inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
     if not reward_file.exists():
         relearn_reward(source, inputs, results, on_stage)
