@@ -317,7 +317,8 @@ def test_deviations_name_the_envs_of_a_per_env_setting():
 def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
     def record(method, seed, reward_std):
         return typed(method, "CartPole-v1", seed, 500.0, "paper", eval={"n_episodes": 1, "terminated": [False]},
-                     diagnostics={"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std})
+                     diagnostics={"auc_reward_expert_vs_random": 0.5, "reward_std_expert_and_random": reward_std,
+                                  "mean_reward_expert": -0.00348})
 
     # seed 2: weight decay's residue (2.3e-7, LogReg-IRL on BipedalWalker-v3); seed 3: the smallest reward that
     # ranks states here (3e-4)
@@ -325,6 +326,8 @@ def test_reward_quality_names_learned_rewards_that_collapsed_to_a_constant():
                            record("logreg-irl", 2, 2.3e-7), record("logreg-irl", 3, 3e-4)], "paper")
     flagged = next(line for line in text.splitlines() if line.startswith("Learned rewards that came out constant"))
     assert "logreg-irl on CartPole-v1 seed 0" in flagged and "logreg-irl on CartPole-v1 seed 2" in flagged
+    assert "seed 0 (-0.00348)" in flagged  # its value, sign kept (two decimals print -0.00)
+    assert "under budget `paper`, protocol `paper`" in flagged  # two sections' lists never read as one said twice
     assert "seed 1" not in flagged and "seed 3" not in flagged
     assert "constant on" not in flagged  # the control itself
     assert "came out constant" not in reward_quality([record("logreg-irl", 1, 0.3)], "paper")

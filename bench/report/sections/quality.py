@@ -125,10 +125,17 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
             f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} | "
             f"{fmt(d.ladder_tau)} ({fmt(d.ladder_tau_discounted)}) | {epic_cell(d)} | {ladder_falls_cell(d)} |"
         )
-    flat = [f"{r.method} on {r.env} seed {r.seed}" for r in recs if constant_reward(r)]
-    if flat:
-        lines += ["", "Learned rewards that came out constant (the same value on every expert and random state): "
+    flat = [f"{r.method} on {r.env} seed {r.seed} ({_significant(r.diagnostics.mean_reward_expert)})"
+            for r in recs if constant_reward(r)]
+    if flat:  # the section is named: the same run of two protocols must not read as one paragraph said twice
+        lines += ["", f"Learned rewards that came out constant under budget `{recs[0].budget}`, protocol "
+                  f"`{recs[0].protocol}` (the same value on every expert and random state, in brackets): "
                   f"{', '.join(flat)}. A constant reward ranks nothing: where it is positive, RL on it earns what the "
                   "`constant` row earns (survival alone, on an env that ends episodes early); where negative, it "
                   "pays for ending episodes."]
     return "\n".join(lines)
+
+
+def _significant(value: float | None) -> str:
+    """Three significant figures (a collapsed reward is often ~1e-3: two decimals would print its sign away)."""
+    return "–" if value is None else f"{value:.3g}"
