@@ -28,6 +28,11 @@ def fmt(x) -> str:
     return f"{x:.2f}" if isinstance(x, int | float) else "–"
 
 
+def fmt_significant(x) -> str:
+    """Three significant figures, for values that two decimals would print as 0.00 (a collapsed reward's ~1e-3)."""
+    return f"{x:.3g}" if isinstance(x, int | float) else "–"
+
+
 FIGDIR = "{FIGDIR}"
 
 

@@ -180,9 +180,10 @@ def _learned_elsewhere(record: RunRecord) -> str | None:
     """Why a finished run's reward is not worth learning again here: every attempt of it ran on another kind of CPU
     (`Attempt.cpu`), where a seed gives other floating-point results, so its AUCs would not be reproduced and the
     learning (up to an hour) would be thrown away. None where one ran here, or none is recorded (then it is tried)."""
-    if record.machines and cpu_name() not in record.machines:
-        return (f"learned on {', '.join(record.machines)}, this is {cpu_name()}: a seed reproduces a reward only on "
-                "its own kind of machine; relearn it there")
+    machines, here = record.machines, cpu_name()
+    if machines and here not in machines:
+        return (f"learned on {', '.join(machines)}, this is {here}: a seed reproduces a reward only on its own kind "
+                "of machine; relearn it there")
     return None
 
 
@@ -213,15 +214,15 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
     is not on this machine, learn it again first (`relearn_reward`)."""
     source = RunRecord.load(source_dir)
     reward_file = source_dir / REWARD_FILE
-    if not reward_file.exists() and not relearn:
+    missing = not reward_file.exists()
+    if missing and not relearn:
         raise BenchError(f"{reward_file} is not on this machine (git-ignored, or never saved where the method's "
                          f"reward is not a SavableReward): `bench rl-length {source_dir} --relearn …` learns it "
                          "again (checked against the record's AUCs) before RL, or says it saves none")
-    elsewhere = None if reward_file.exists() else _learned_elsewhere(source)
-    if elsewhere is not None:  # refused before `prepare`, which may train an expert
+    if missing and (elsewhere := _learned_elsewhere(source)) is not None:  # before `prepare`: it may train an expert
         raise BenchError(f"{source_dir.name}: {elsewhere}")
     inputs = prepare(source.env, load_budget(source.budget, {"protocol": source.protocol}), results)
-    if not reward_file.exists():
+    if missing:
         relearn_reward(source, inputs, results, on_stage)
     key_data, out = saved_reward_dir(source, rl_timesteps, inputs, results)
     # after the env's own overrides (prepare applies them), so that nothing replaces the steps asked for

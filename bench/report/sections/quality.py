@@ -3,7 +3,7 @@ diagnostics in a collapsed table."""
 
 from __future__ import annotations
 
-from bench.report.fmt import fmt, mean_of
+from bench.report.fmt import fmt, fmt_significant, mean_of
 from bench.report.measures import (
     constant_reward,
     policy_ended,
@@ -125,7 +125,7 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
             f"{fmt(d.spearman_true_reward)} | {fmt(d.spearman_reward_distance)} | "
             f"{fmt(d.ladder_tau)} ({fmt(d.ladder_tau_discounted)}) | {epic_cell(d)} | {ladder_falls_cell(d)} |"
         )
-    flat = [f"{r.method} on {r.env} seed {r.seed} ({_significant(r.diagnostics.mean_reward_expert)})"
+    flat = [f"{r.method} on {r.env} seed {r.seed} ({fmt_significant(r.diagnostics.mean_reward_expert)})"
             for r in recs if constant_reward(r)]
     if flat:  # the section is named: the same run of two protocols must not read as one paragraph said twice
         lines += ["", f"Learned rewards that came out constant under budget `{recs[0].budget}`, protocol "
@@ -134,8 +134,3 @@ def reward_quality(records: list[RunRecord], budget: str) -> str:
                   "`constant` row earns (survival alone, on an env that ends episodes early); where negative, it "
                   "pays for ending episodes."]
     return "\n".join(lines)
-
-
-def _significant(value: float | None) -> str:
-    """Three significant figures (a collapsed reward is often ~1e-3: two decimals would print its sign away)."""
-    return "–" if value is None else f"{value:.3g}"
