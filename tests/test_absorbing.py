@@ -162,9 +162,10 @@ def test_the_tally_counts_terminations_and_the_absorbing_value_paid():
     venv = LearnedRewardVecEnv(DummyVecEnv([lambda: Monitor(spec.make_for_rl())]), REWARDS["constant +1"],
                                bootstrap_gamma=GAMMA)
     tally = StepTally()
-    rewards, _, _ = _run(TallyingVecEnv(venv, tally), HORIZON)
-    assert tally.steps == 5 and tally.absorbing_steps == 0 and tally.terminations == 1
-    assert tally.absorbing_value_sum == pytest.approx(GAMMA / (1 - GAMMA))
+    env = TallyingVecEnv(venv, tally)
+    rewards = [r for _ in range(2) for r in _run(env, HORIZON)[0]]  # two episodes: the tally sums over both
+    assert tally.steps == 10 and tally.absorbing_steps == 0 and tally.terminations == 2
+    assert tally.absorbing_value_sum == pytest.approx(2 * GAMMA / (1 - GAMMA))
     assert tally.reward_sum_live == pytest.approx(sum(rewards))
     # What the report reads per live step is the reward itself, +1, the bootstrapped value left out.
     assert RLSteps(**tally.to_dict()).reward_mean_live == pytest.approx(1.0)
@@ -204,3 +205,19 @@ def test_a_budget_chooses_how_rl_meets_the_absorbing_state_and_the_scored_env_st
         assert not any(scored.step(scored.action_space.sample())[2] for _ in range(200))
     with pytest.raises(BenchError, match="never ends an episode"):
         get_spec("CartPole-v1").under("fixed").with_absorbing_in_rl("bootstrapped")
+
+
+@pytest.mark.parametrize("policy_acts_at_the_fall", [True, False])
+def test_the_absorbing_states_action_is_the_policys_own_or_else_the_terminating_steps(policy_acts_at_the_fall):
+    """A state-action reward's absorbing value: the policy's action at s_T where the RL stage gave one, else the
+    action of the step that fell. The toy's fall (t = 5) comes after an action of 0 and the policy takes 1 there, so
+    the two give different values."""
+    reward = REWARDS["state-action"]
+    env = LearnedRewardVecEnv(DummyVecEnv([lambda: Monitor(_spec(5).make_for_rl())]), reward, bootstrap_gamma=GAMMA)
+    if policy_acts_at_the_fall:
+        env.absorbing_action = policy
+    _, dones, infos = _run(env, HORIZON)
+    final = infos[-1]["terminal_observation"][None]
+    action = policy(final) if policy_acts_at_the_fall else np.array([0])
+    assert dones[-1] and policy(final)[0] == 1
+    assert infos[-1][ABSORBING_VALUE] == pytest.approx(GAMMA * reward.reward(final, action, final)[0] / (1 - GAMMA))
