@@ -444,6 +444,27 @@ def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_mo
     assert terminal_reward_per_step(at_half) == pytest.approx(0.07)
 
 
+def test_a_constant_learned_reward_is_said_to_ask_for_neither_falling_nor_living(tmp_path):
+    """Two failures by the reward on Hopper under `fixed` whose terminal states earn a hair (1e-9) more per step than
+    their live ones: red's reward has a spread and pays the fall; logreg-irl's came out constant (spread 1e-7) and
+    is named apart as asking for neither, not counted among those that pay it."""
+    # r(s_T) = v·0.01/0.99 (RL's γ 0.99) against the live mean (5 − 2v)/100, the bootstrapped values left out
+    value = (0.05 + 1e-9) / (0.01 / 0.99 + 0.02)
+    tally = {"steps": 100, "absorbing_steps": 0, "reward_sum_live": 5.0, "reward_sum_absorbing": 0.0,
+             "terminations": 2, "absorbing_value_sum": 2 * value}
+    _write(tmp_path, "expert", "Hopper-v5", 0, 100.0, protocol="fixed")
+    _write(tmp_path, "random", "Hopper-v5", 0, 0.0, protocol="fixed")
+    for method, spread in (("red", 0.5), ("logreg-irl", 1e-7)):
+        _write(tmp_path, method, "Hopper-v5", 0, 10.0, protocol="fixed",
+               diagnostics={"discounted_return_policy": 5.0, "discounted_return_expert": 5.0,
+                            "reward_std_expert_and_random": spread},
+               cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally}})
+    text = _findings(tmp_path)
+    assert ("of the 2 whose RL bootstrapped its falls, 1 pays the fall (red Hopper-v5): the terminal states" in text)
+    assert ("; 1 learned a constant reward (logreg-irl Hopper-v5), which makes a fall worth exactly what living is: "
+            "it asks for neither" in text)
+
+
 def test_of_the_rewards_that_pay_rls_fall_those_that_pay_the_ladders_falls_too_are_told_apart(tmp_path):
     """Two failures by the reward on Hopper under `fixed`, both paying RL's falls (r(s_T) 0.0202 beside 0.01 live
     per step). red's reward pays the ladder's falls 3.0 beside the expert rung's 1.0 live: a measure over the ladder

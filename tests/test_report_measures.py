@@ -88,6 +88,21 @@ def test_the_terminal_reward_per_step_is_read_only_where_rl_bootstrapped_falls()
     assert terminal_reward_per_step(unset) == pytest.approx(0.01 / 0.99)  # no γ recorded: the pipeline's 0.99
 
 
+def test_a_reward_that_came_out_constant_neither_pays_nor_refuses_the_fall():
+    """A collapsed reward (logreg-irl's on BipedalWalker: spread 3e-7 over the diagnostic states) is paid r(s_T)
+    and its live steps the same up to float rounding: 7e-8 more per step at the fall must not read as "pays the
+    fall", for RL's falls or the ladder's. The same numbers with a spread above `CONSTANT_REWARD_STD` do pay it:
+    a rule that ignores the collapse, or drops the fall for every reward, fails."""
+    live, fall = -0.0034776, -0.0034775
+    tally = _tally(terminations=1, absorbing_value_sum=fall * 0.5 / 0.5, steps=1000, live_sum=live * 1000 + fall)
+    ladder = {"ladder_fall_reward": fall, "ladder_expert_live_reward": live}
+    for spread, verdict in ((3e-7, None), (1e-3, True)):
+        run = _rl_run(tally).model_copy(update={"diagnostics": _diagnosed(
+            reward_std_expert_and_random=spread, **ladder).diagnostics})
+        assert terminal_reward_per_step(run) == pytest.approx(fall)
+        assert pays_the_fall(run) is verdict and pays_the_ladder_fall(run) is verdict
+
+
 def _diagnosed(**d):
     return record("red", "Hopper-v5", 0, 1.0, diagnostics=d)
 

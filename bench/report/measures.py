@@ -135,17 +135,21 @@ def terminal_reward_per_step(record: RunRecord) -> float | None:
 def pays_the_fall(record: RunRecord) -> bool | None:
     """The learned reward pays RL's terminal states more per step than RL's live steps (`terminal_reward_per_step`
     above `RLSteps.reward_mean_live`): staying absorbed beats going on at what RL earned, so falling is what the
-    reward asks for. None where RL bootstrapped no fall."""
+    reward asks for. None where RL bootstrapped no fall, and for a reward that came out constant
+    (`constant_reward`): it makes a fall worth exactly what living is, and its r(s_T) and live reward differ only
+    by float rounding."""
     per_step = terminal_reward_per_step(record)
-    return None if per_step is None else per_step > record.cost.rl.tally.reward_mean_live
+    if per_step is None or constant_reward(record):
+        return None
+    return per_step > record.cost.rl.tally.reward_mean_live
 
 
 def pays_the_ladder_fall(record: RunRecord) -> bool | None:
     """The RL-free view of `pays_the_fall`: the learned reward pays the policy ladder's terminal states more per
     step than the ladder's expert its live steps (`diagnostics.fall_diagnostics`). None where no ladder episode
-    fell or the record predates the measure."""
+    fell, the record predates the measure, or the reward came out constant (as in `pays_the_fall`)."""
     d = record.diagnostics
-    if d.ladder_fall_reward is None or d.ladder_expert_live_reward is None:
+    if d.ladder_fall_reward is None or d.ladder_expert_live_reward is None or constant_reward(record):
         return None
     return d.ladder_fall_reward > d.ladder_expert_live_reward
 

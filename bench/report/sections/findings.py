@@ -23,12 +23,14 @@ from bench.report.measures import (
     FAILED_BELOW,
     REWARD_MEASURES,
     RL_FLOOR,
+    constant_reward,
     control_check,
     correlation_text,
     failure_lies_with,
     pays_the_fall,
     pays_the_ladder_fall,
     reward_rank_correlation,
+    terminal_reward_per_step,
 )
 from bench.report.records import (
     Part,
@@ -243,13 +245,16 @@ def _fall_clause(by_the_reward: list[RunRecord]) -> str:
     """Of the failures by the reward whose RL bootstrapped its falls, how many rewards pay the fall
     (`measures.pays_the_fall`), per method × env."""
     pays = [(r, p) for r in by_the_reward if (p := pays_the_fall(r)) is not None]
-    if not pays:
+    level = [r for r in by_the_reward if constant_reward(r) and terminal_reward_per_step(r) is not None]
+    if not pays and not level:
         return ""
     paying = [r for r, p in pays if p]
-    return (f"; of the {len(pays)} whose RL bootstrapped its falls, {len(paying)} pay{'s' if len(paying) == 1 else ''}"
-            " the fall" + (f" ({_cells(paying)})" if paying else "") + ": the terminal states RL fell into earn "
-            "more per step, r(s_T), than its live steps, so falling is what the reward asks for"
-            + _ladder_fall_clause(paying))
+    return (f"; of the {len(pays) + len(level)} whose RL bootstrapped its falls, {len(paying)} "
+            f"pay{'s' if len(paying) == 1 else ''} the fall" + (f" ({_cells(paying)})" if paying else "")
+            + ": the terminal states RL fell into earn more per step, r(s_T), than its live steps, so falling is what "
+            "the reward asks for" + _ladder_fall_clause(paying)
+            + (f"; {len(level)} learned a constant reward ({_cells(level)}), which makes a fall worth exactly what "
+               "living is: it asks for neither" if level else ""))
 
 
 def _ladder_fall_clause(paying: list[RunRecord]) -> str:
