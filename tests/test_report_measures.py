@@ -90,11 +90,12 @@ def test_the_terminal_reward_per_step_is_read_only_where_rl_bootstrapped_falls()
 
 def test_a_reward_that_came_out_constant_neither_pays_nor_refuses_the_fall():
     """A collapsed reward (logreg-irl's on BipedalWalker: spread 3e-7 over the diagnostic states) is paid r(s_T)
-    and its live steps the same up to float rounding: 7e-8 more per step at the fall must not read as "pays the
-    fall", for RL's falls or the ladder's. The same numbers with a spread above `CONSTANT_REWARD_STD` do pay it:
-    a rule that ignores the collapse, or drops the fall for every reward, fails."""
+    and its live steps the same up to float rounding (the record: 7e-8 more per step at the fall; here 1e-7), which
+    must not read as "pays the fall", for RL's falls or the ladder's. The same numbers with a spread above
+    `CONSTANT_REWARD_STD` do pay it: a rule that ignores the collapse, or drops the fall for every reward, fails."""
     live, fall = -0.0034776, -0.0034775
-    tally = _tally(terminations=1, absorbing_value_sum=fall * 0.5 / 0.5, steps=1000, live_sum=live * 1000 + fall)
+    # at RL's γ 0.5 the bootstrapped value γ r(s_T)/(1 − γ) is r(s_T) itself
+    tally = _tally(terminations=1, absorbing_value_sum=fall, steps=1000, live_sum=live * 1000 + fall)
     ladder = {"ladder_fall_reward": fall, "ladder_expert_live_reward": live}
     for spread, verdict in ((3e-7, None), (1e-3, True)):
         run = _rl_run(tally).model_copy(update={"diagnostics": _diagnosed(
