@@ -189,12 +189,12 @@ class SoftQPolicy:
     def __init__(self, model: SoftQ, space: gym.Space, device: torch.device) -> None:
         self.model, self.space, self.device = model, space, device
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
-        if self.model.actor is None:
-            return self.model.q(o).argmax(dim=1).cpu().numpy() + self.space.start
-        return self.model.actor.mean_action(o).cpu().numpy()
+        with torch.no_grad():  # a context, not a decorator: mutmut leaves decorated functions unmutated
+            if self.model.actor is None:
+                return self.model.q(o).argmax(dim=1).cpu().numpy() + self.space.start
+            return self.model.actor.mean_action(o).cpu().numpy()
 
 
 class RecoveredReward(SavedReward):
@@ -207,19 +207,19 @@ class RecoveredReward(SavedReward):
         self.q, self.actor, self.temperature = model.q, model.actor, model.temperature
         self.gamma, self.samples, self.discrete_start, self.device = gamma, samples, discrete_start, device
 
-    @torch.no_grad()
     def reward(self, obs: np.ndarray, acts: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
-        model = SoftQ(self.q, self.actor, self.temperature)
-        o, o2 = (torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device) for x in (obs, next_obs))
-        a = np.asarray(acts)
-        if self.discrete_start is not None:
-            a = a.reshape(-1) - self.discrete_start
-        a = torch.as_tensor(a, dtype=torch.float32, device=self.device)
-        noise = None
-        if self.actor is not None:  # the same draws for every transition: a function of (s, a, s′) alone
-            gen = torch.Generator(device=self.device).manual_seed(0)
-            noise = torch.randn((self.samples, a.shape[1]), generator=gen, device=self.device)
-        return (model.q_of(o, a) - self.gamma * model.value(o2, self.samples, noise=noise)).cpu().numpy()
+        with torch.no_grad():  # as in SoftQPolicy.act
+            model = SoftQ(self.q, self.actor, self.temperature)
+            o, o2 = (torch.as_tensor(np.asarray(x), dtype=torch.float32, device=self.device) for x in (obs, next_obs))
+            a = np.asarray(acts)
+            if self.discrete_start is not None:
+                a = a.reshape(-1) - self.discrete_start
+            a = torch.as_tensor(a, dtype=torch.float32, device=self.device)
+            noise = None
+            if self.actor is not None:  # the same draws for every transition: a function of (s, a, s′) alone
+                gen = torch.Generator(device=self.device).manual_seed(0)
+                noise = torch.randn((self.samples, a.shape[1]), generator=gen, device=self.device)
+            return (model.q_of(o, a) - self.gamma * model.value(o2, self.samples, noise=noise)).cpu().numpy()
 
 
 def _fit(task: Task, cfg: IQLearnConfig, seed: int, log: RunLog) -> SoftQ:
