@@ -8,9 +8,11 @@ from fakes import record
 
 from bench.report.measures import (
     AUC,
+    CONSTANT_REWARD_STD,
     CONTROL_CEILING,
     REWARD_MEASURES,
     RL_FLOOR,
+    constant_reward,
     control_check,
     failure_lies_with,
     pays_the_fall,
@@ -102,6 +104,26 @@ def test_a_reward_that_came_out_constant_neither_pays_nor_refuses_the_fall():
             reward_std_expert_and_random=spread, **ladder).diagnostics})
         assert terminal_reward_per_step(run) == pytest.approx(fall)
         assert pays_the_fall(run) is verdict and pays_the_ladder_fall(run) is verdict
+
+
+def test_a_reward_is_constant_below_its_spread_bound_and_a_control_never_is():
+    """`constant` is +1 by design and CartPole's `env-reward` too: neither has collapsed. A learned reward with a
+    spread under `CONSTANT_REWARD_STD` has; at the bound it has not. Fails if controls are not exempted, or the
+    bound is inclusive."""
+    def run(method, spread):
+        return record(method, "Hopper-v5", 0, 1.0, diagnostics={"reward_std_expert_and_random": spread})
+
+    assert constant_reward(run("logreg-irl", 0.0)) and not constant_reward(run("logreg-irl", CONSTANT_REWARD_STD))
+    assert not constant_reward(run("constant", 0.0)) and not constant_reward(run("env-reward", 0.0))
+    assert not constant_reward(record("logreg-irl", "Hopper-v5", 0, 1.0))  # no spread measured: no verdict
+
+
+def test_a_run_without_rl_has_no_rl_tally_to_read():
+    """bc trains no RL (`cost.rl` is None): no r(s_T), "–" for what RL was paid (a rule that reads the tally
+    regardless crashes)."""
+    bc = record("bc", "Hopper-v5", 0, 1.0, protocol="fixed")
+    assert bc.cost.rl is None
+    assert terminal_reward_per_step(bc) is None and rl_paid(bc) == "–" and pays_the_fall(bc) is None
 
 
 def _diagnosed(**d):
