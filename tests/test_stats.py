@@ -261,3 +261,15 @@ def test_rank_correlation_interval_resamples_seeds_not_runs():
     assert (one.runs, five.runs) == (6, 30)
     width = lambda c: c.ci95[1] - c.ci95[0]  # noqa: E731
     assert width(five) == pytest.approx(width(one), rel=0.25)
+
+
+def test_a_methods_interval_does_not_depend_on_which_other_methods_share_the_call():
+    """Findings bootstraps the compared methods, the normalised-scores table every method of an env set: the same
+    scores must get the same interval in both (and in the profile's bands). Fails where a method's resampling
+    seed is its index among the call's methods."""
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(size=(3, 4)), rng.uniform(size=(3, 4))
+    assert aggregates({"gail": a})["gail"] == aggregates({"bc": b, "gail": a})["gail"]
+    taus = np.linspace(0, 1, 5)
+    alone, together = performance_profiles({"gail": a}, taus)[1], performance_profiles({"bc": b, "gail": a}, taus)[1]
+    np.testing.assert_array_equal(alone["gail"], together["gail"])

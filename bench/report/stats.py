@@ -3,6 +3,7 @@ confidence intervals, and performance profiles. Pure functions over one layout: 
 
 from __future__ import annotations
 
+import zlib
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -187,14 +188,21 @@ def _percentile_ci(boot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.percentile(boot, 2.5, axis=0), np.percentile(boot, 97.5, axis=0)
 
 
+def method_seed(method: str, seed: int) -> int:
+    """A method's own resampling seed, from its name: its interval is then the same in every table and sentence
+    that bootstraps the same scores, whichever other methods share the call (an index in the call's method list
+    gave Findings and the normalised-scores table different intervals for one method's one set of scores)."""
+    return seed + zlib.crc32(method.encode())
+
+
 def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -> dict[str, dict[str, tuple]]:
     """Mean and IQM of normalised scores with 95% stratified-bootstrap percentile CIs (rliable's point estimates
     and interval definition; resamples drawn by `stratified_resamples`, seeded)."""
     from rliable import metrics
 
     out = {}
-    for k, (m, x) in enumerate(sorted(scores.items())):
-        boot = stratified_resamples(x, reps, seed + k)
+    for m, x in sorted(scores.items()):
+        boot = stratified_resamples(x, reps, method_seed(m, seed))
         means = boot.mean(axis=(1, 2))
         iqms = _iqm(boot)
         out[m] = {"mean": (float(metrics.aggregate_mean(x)), *map(float, _percentile_ci(means))),
@@ -209,9 +217,9 @@ def performance_profiles(scores: dict[str, np.ndarray], taus: np.ndarray, reps: 
     from rliable import library as rly
 
     profiles, bands = {}, {}
-    for k, (m, x) in enumerate(sorted(scores.items())):
+    for m, x in sorted(scores.items()):
         profiles[m] = rly.score_distributions(x, taus)
-        boot = stratified_resamples(x, reps, seed + k).reshape(reps, -1)
+        boot = stratified_resamples(x, reps, method_seed(m, seed)).reshape(reps, -1)
         fractions = (boot[:, :, None] > taus[None, None, :]).mean(axis=1)
         bands[m] = np.stack(_percentile_ci(fractions))
     return profiles, bands
