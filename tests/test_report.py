@@ -150,6 +150,24 @@ def test_a_control_that_holds_on_the_mean_names_the_seed_past_its_bound(tmp_path
             "seed 2 (0.29).") in text.split("## How to read")[0]
 
 
+def test_a_control_within_its_bound_on_every_seed_says_so(tmp_path):
+    """Issue 51 asks the bound of every seed; a mean that holds with no seed past it says so, one seed alone does
+    not claim "every seed"."""
+    for seed, constant in ((0, 0.0), (1, 100.0), (2, 140.0)):
+        _record(tmp_path, "expert", "Hopper-v5", seed, 1000.0, protocol="fixed")
+        _record(tmp_path, "random", "Hopper-v5", seed, 0.0, protocol="fixed")
+        _record(tmp_path, "constant", "Hopper-v5", seed, constant, protocol="fixed")
+    _record(tmp_path, "expert", "CartPole-v1", 0, 500.0, protocol="fixed")
+    _record(tmp_path, "random", "CartPole-v1", 0, 0.0, protocol="fixed")
+    _record(tmp_path, "constant", "CartPole-v1", 0, 10.0, protocol="fixed")
+    findings = _text(tmp_path).split("## How to read")[0]
+    assert "`constant` ≤ 0.15 normalised (mean over seeds) on CartPole-v1, Hopper-v5: holds." in findings
+    (tmp_path / "runs" / "constant" / "CartPole-v1").rename(tmp_path / "cp-constant")
+    findings = _text(tmp_path).split("## How to read")[0]
+    assert ("`constant` ≤ 0.15 normalised (mean over seeds) on Hopper-v5: holds, and on every seed."
+            in findings)
+
+
 def test_a_ceiling_that_earns_its_score_unhealthy_is_named_with_its_upright_steps():
     """Under `fixed` the true reward pays forward motion fallen too; a ceiling policy upright on 99 of the expert's
     1000 steps is named with both counts, one upright on 900 is not, and where the bonus was not summed (older
