@@ -72,6 +72,9 @@ def test_the_recovered_reward_is_q_minus_the_discounted_soft_value_of_the_next_s
     got = reward.reward(eye[[0, 1]], np.array([2, 1]), eye[[1, 2]])
     soft = [0.5 * np.log(np.exp(3.0 / 0.5) + np.exp(-1.0 / 0.5)), 0.5 * np.log(np.exp(0.0) + np.exp(0.5 / 0.5))]
     np.testing.assert_allclose(got, [2.0 - 0.9 * soft[0], 3.0 - 0.9 * soft[1]], rtol=1e-6)
+    # as a VecEnv hands them: float64 observations, one action per row in a column
+    as_env = reward.reward(eye[[0, 1]].astype(np.float64), np.array([[2], [1]]), eye[[1, 2]].astype(np.float64))
+    np.testing.assert_allclose(as_env, got, rtol=1e-6)
 
 
 def test_the_continuous_soft_value_averages_q_minus_t_log_pi_over_its_draws():
@@ -159,3 +162,5 @@ def test_continuous_actions_the_actor_follows_the_expert():
     np.testing.assert_array_equal(r1, r2)  # a function of the transition: the same draws every call,
     alone = np.concatenate([reward.reward(x[i:i + 1], a[i:i + 1], nxt[i:i + 1]) for i in range(8)])
     np.testing.assert_allclose(alone, r1, atol=1e-5)  # whatever batch it is in (to float rounding)
+    as_env = reward.reward(*(v[:8].astype(np.float64) for v in (x, a, nxt)))  # MuJoCo's observations are float64
+    np.testing.assert_allclose(as_env, r1, rtol=1e-6)
