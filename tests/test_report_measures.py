@@ -139,3 +139,15 @@ def test_the_ladder_fall_and_the_failure_verdicts_need_both_of_their_numbers():
     assert failure_lies_with(_diagnosed(discounted_return_policy=4.0, discounted_return_expert=5.0)) == "RL"
     assert failure_lies_with(_diagnosed(discounted_return_policy=5.0)) is None
     assert failure_lies_with(_diagnosed(discounted_return_expert=5.0)) is None
+
+
+def test_a_constant_reward_fails_by_the_reward_whatever_rounding_says_of_its_returns():
+    """A collapsed reward ranks nothing: the expert's γ-return above the policy's by float rounding does not make
+    its failure RL's. Fails if `failure_lies_with` compares the returns of a constant reward; a reward with spread
+    keeps the comparison."""
+    def run(std):
+        return record("logreg-irl", "BipedalWalker-v3", 1, -128.0, diagnostics=dict(
+            discounted_return_policy=1.23357, discounted_return_expert=1.23361, reward_std_expert_and_random=std))
+
+    assert failure_lies_with(run(2.3e-6)) == "reward"
+    assert failure_lies_with(run(10 * CONSTANT_REWARD_STD)) == "RL"

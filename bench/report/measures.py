@@ -242,11 +242,15 @@ def failure_lies_with(record: RunRecord) -> Literal["reward", "RL"] | None:
     """Where a failed run's failure lies, read from the learned reward's own γ-returns (RL's γ): "reward" where the
     trained policy's evaluation episodes earn at least the held-out expert episodes' (the reward ranks what RL found
     at or above the expert, though its true score is far below: the reward orders them wrongly), "RL" where they
-    earn less (the reward ranks the expert above the policy and RL did not get there). None where the record lacks either γ-return (made before the policy's
-    was logged)."""
+    earn less (the reward ranks the expert above the policy and RL did not get there). None where the record lacks
+    either γ-return (made before the policy's was logged). A reward that came out constant (`constant_reward`) ranks
+    no policy above another, so the failure is the reward's, whichever way float rounding orders its γ-returns
+    (LogReg-IRL on BipedalWalker-v3 seed 1: 1.23357 against the expert's 1.23361)."""
     d = record.diagnostics
     if d.discounted_return_policy is None or d.discounted_return_expert is None:
         return None
+    if constant_reward(record):
+        return "reward"
     return "reward" if d.discounted_return_policy >= d.discounted_return_expert else "RL"
 
 
