@@ -282,6 +282,70 @@ def test_dimension_lift_names_the_dimension_that_makes_random_states_score_high(
     assert flipped[0] == -lifts[0]
     d = reward_diagnostics(_FirstDimReward(), held_out, random)
     assert d["reward_lift_by_dim"] == lifts and d["reward_std_expert_and_random"] > 0
+    # each held-out state takes its own random state's value: half the random states have s[0] = 0, half 10, so
+    # r = s[0] lifts by 5 − mean(expert s[0]) on average over 100 draws (sd 0.5), 0 or 10 if one draw served all
+    halves = far.copy()
+    halves[:, 0] = np.where(np.arange(len(far)) % 2 == 0, 0.0, 10.0)
+    mixed = dataclasses.replace(held_out, obs=halves, next_obs=halves)
+    lift = lift_by_dimension(lambda o, a, n: o[:, 0], held_out, mixed)[0]
+    assert lift == pytest.approx(5.0 - held_out.obs[:, 0].mean(), abs=2.0)
+
+
+class _TransitionReward:
+    """r(s, a, s′) = (s[0] + a + 2·s′[1])^power: a reward that reads every argument it is handed."""
+
+    def __init__(self, power: int = 1) -> None:
+        self.power = power
+
+    def reward(self, obs, acts, next_obs):
+        return (obs[:, 0] + acts + 2 * next_obs[:, 1]) ** self.power
+
+
+class _WithStateScore(_TransitionReward):
+    """The same reward with SOLO-IRL's f beside it: f(s) = −| |s| − 1 |, highest on the unit ring."""
+
+    def state_score(self, obs):
+        return -np.abs(np.linalg.norm(obs, axis=1) - 1)
+
+
+def _with_true_reward(demos, seed: int):
+    """`demos` with actions in {0, 1, 2} and the true reward set to `_TransitionReward`'s, so a learned reward
+    equal to it correlates at exactly 1."""
+    acts = np.random.default_rng(seed).integers(0, 3, len(demos.obs))
+    return dataclasses.replace(demos, acts=acts, rewards=_TransitionReward().reward(demos.obs, acts, demos.next_obs))
+
+
+def test_reward_diagnostics_correlate_the_whole_transition_with_the_true_reward_and_score_f_apart():
+    """Pearson and Spearman over expert, random and noisy-expert transitions: 1 and 1 for the true reward, a monotone
+    copy keeps Spearman at 1 and lowers Pearson, and a noisy set whose true reward disagrees lowers both (it is
+    counted). f (where the model has one) gets its own AUC, spread and lifts. A constant reward has nothing to
+    correlate. Fails if a transition's action or next state is not handed to the reward, if the noisy set or f's
+    numbers are dropped, or if a constant reward's NaN correlations are recorded."""
+    held_out = _with_true_reward(ring(5, 20, seed=1), 3)
+    far = far_from_ring(100, seed=2)
+    random = _with_true_reward(dataclasses.replace(held_out, obs=far, next_obs=far[::-1]), 4)
+    exact = reward_diagnostics(_TransitionReward(), held_out, random)
+    assert exact["pearson_true_reward"] == pytest.approx(1.0) and exact["spearman_true_reward"] == pytest.approx(1.0)
+    cubed = reward_diagnostics(_TransitionReward(3), held_out, random)
+    assert cubed["spearman_true_reward"] == pytest.approx(1.0) and cubed["pearson_true_reward"] < 0.99
+    against = dataclasses.replace(held_out, rewards=-held_out.rewards)
+    counted = reward_diagnostics(_TransitionReward(), held_out, random, noisy=against)
+    assert counted["pearson_true_reward"] < 0.9 and counted["spearman_true_reward"] < 0.9
+
+    model = _WithStateScore()
+    d = reward_diagnostics(model, held_out, random)
+    e_f, b_f = model.state_score(held_out.obs), model.state_score(random.obs)
+    assert d["auc_f_expert_vs_random"] == auc(e_f, b_f) == 1.0  # far states lie 0.5 off the ring or more
+    assert d["f_std_expert_and_random"] == pytest.approx(float(np.std(np.r_[e_f, b_f])))
+    assert d["f_lift_by_dim"] == lift_by_dimension(lambda o, a, n: model.state_score(o), held_out, random)
+    assert "auc_f_expert_vs_random" not in exact  # no f, no f numbers
+
+    class Constant:
+        def reward(self, obs, acts, next_obs):
+            return np.zeros(len(obs))
+
+    flat = reward_diagnostics(Constant(), held_out, random, train=held_out)
+    assert not {"pearson_true_reward", "spearman_true_reward", "spearman_reward_distance"} & set(flat)
 
 
 def test_solo_irl_norm_standardises_what_every_discriminator_sees():
@@ -322,7 +386,7 @@ def test_discounted_return_diagnostic_sees_what_the_state_auc_does_not():
     random = dataclasses.replace(held_out, obs=far, next_obs=far, episode_lengths=np.full(40, 5))
     d = reward_diagnostics(_DistanceReward(+1.0), held_out, random, gamma=0.99)
     assert d["auc_reward_expert_vs_random"] < 0.5
-    assert d["discounted_return_expert"] > d["discounted_return_random"] > 0
+    assert d["discounted_return_expert"] > d["discounted_return_random"] > 0 and d["gamma"] == 0.99
     flipped = reward_diagnostics(_DistanceReward(-1.0), held_out, random, gamma=0.99)
     assert flipped["auc_reward_expert_vs_random"] > 0.5
     assert flipped["discounted_return_expert"] < flipped["discounted_return_random"] < 0  # dying early pays
