@@ -35,9 +35,10 @@ HOW_TO_READ = ("Normalised scores", "Each run's (mean return − random) / (expe
                "expert vs random states) and its run's normalised score, over the runs of the reward-learning "
                f"methods (controls left out), pooled and within each env, each with a seed-resampled interval (all "
                "runs of a resampled seed together: they share its RNG stream, so runs are not independent, seeds "
-               "are). Three seeds allow only 10 distinct resamples up to order, so these intervals are coarse, and "
-               "where seeds hold unequal numbers of runs (seed 0 on every env, seeds 1–2 on one) a point estimate "
-               f"can sit at an interval's edge; {RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
+               "are). Three seeds allow only 10 distinct resamples up to order (of 27 ordered draws, 6 are the full "
+               "sample itself), so these intervals are coarse: a point estimate can sit at an interval's edge, and "
+               "a resample of one seed alone reaches ±1.00 where that seed's few runs happen to rank perfectly; "
+               f"{RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
                "rliable's 95% bands")
 
 
