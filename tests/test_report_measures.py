@@ -53,6 +53,9 @@ def test_a_control_holds_at_its_bound_and_names_the_seeds_past_it_only_where_the
     assert two.value == pytest.approx(0.125) and two.holds and two.outside == [(1, pytest.approx(0.2))]  # the mean holds, one seed does not
     one = control_check("survival", _runs("constant", [0.2]), ends)
     assert not one.holds and one.outside == []  # one seed: the mean is the seed, said once
+    assert not two.on_every_seed and not one.on_every_seed
+    assert not control_check("survival", _runs("constant", [0.1]), ends).on_every_seed  # holds, but one seed
+    assert control_check("survival", _runs("constant", [0.1, 0.15]), ends).on_every_seed
 
 
 def _tally(terminations=10, absorbing_value_sum=10.0, steps=1000, live_sum=1510.0):

@@ -38,6 +38,12 @@ class ControlCheck:
     holds: bool
     outside: list[tuple[int, float]]
     """(seed, normalised score) of each seed past the bound, where there are several seeds."""
+    seeds: int
+
+    @property
+    def on_every_seed(self) -> bool:
+        """Holds on the mean and on each of several seeds (one seed's mean is that seed: nothing more to say)."""
+        return self.holds and self.seeds > 1 and not self.outside
 
 
 def control_check(kind: Literal["survival", "ceiling"], runs: list[RunRecord], ends: tuple[float, float]
@@ -51,7 +57,8 @@ def control_check(kind: Literal["survival", "ceiling"], runs: list[RunRecord], e
 
     value = normalise(float(np.mean([r.score for r in runs])), ends)
     seeds = [(r.seed, normalise(r.score, ends)) for r in sorted(runs, key=lambda r: r.seed)]
-    return ControlCheck(value, holds(value), [(s, v) for s, v in seeds if len(seeds) > 1 and not holds(v)])
+    return ControlCheck(value, holds(value), [(s, v) for s, v in seeds if len(seeds) > 1 and not holds(v)],
+                        len(seeds))
 
 
 def beyond_survival(record: RunRecord) -> float | None:

@@ -292,10 +292,9 @@ def _control_status(recs: list[RunRecord]) -> list[str]:
                   for e in envs}
         failing = [f"{e} ({c.value:.2f})" for e, c in checks.items() if not c.holds]
         outside = [f"{e} seed {s} ({v:.2f})" for e, c in checks.items() if c.holds for s, v in c.outside]
-        # "every seed" only where every env has several: one seed's mean is that seed
-        seeded = all(len({r.seed for r in recs if r.method == control and r.env == e}) > 1 for e in envs)
+        every_seed = all(c.on_every_seed for c in checks.values())
         out.append(f"`{control}` {bound} normalised (mean over seeds) on {', '.join(envs)}: "
-                   + ("holds" + (", and on every seed" if seeded and not outside else "") if not failing
+                   + ("holds" + (", and on every seed" if every_seed else "") if not failing
                       else f"FAILS on {', '.join(failing)}")
                    + (f"; alone past the bound: {', '.join(outside)}" if outside else "") + ".")
     return out
