@@ -5,6 +5,10 @@ Supervised learning on expert (s, a) pairs with the Table 4 network:
 - continuous actions: squared loss (Eq. 28), the output clipped to the action bounds at evaluation.
 "The other settings of the network were the same as those of IRL": width, dropout (0, 0.7, 0.7, 0), leaky
 ReLU, 1000 epochs × 100 steps, batch 1024. The paper gives no learning rate for BC; we take f's (4e-5).
+
+`normalize_obs` (off in the paper's config) puts the demonstrations' per-dimension standardisation in front of the
+network, as imitation's BC does through its policy's features extractor: MuJoCo's state dimensions differ in spread
+by ~600× (Hopper: 0.01 to 6.1), and an unnormalised network at a few thousand steps fits the wide ones only.
 """
 
 from __future__ import annotations
@@ -16,9 +20,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from bench.core.config import option_added_later
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
-from methods.nets import PAPER_DROPOUT, descend, table4_mlp
+from methods.nets import PAPER_DROPOUT, Standardise, descend, table4_mlp
 
 
 @dataclass(frozen=True)
@@ -32,6 +37,9 @@ class BCConfig:
     epochs: int = 1000
     steps_per_epoch: int = 100
     batch_size: int = 1024
+    normalize_obs: bool = option_added_later(False)
+    """Standardise observations by the demonstrations' mean and std inside the policy (imitation's BC does; the
+    paper does not say)."""
 
 
 class BCPolicy:
@@ -50,13 +58,17 @@ class BCLearner:
     """The Table 4 network and its optimiser, trained on (s, a) pairs a batch at a time: the `bc` row's learner, and
     DAgger's, which goes on training it on the data it aggregates."""
 
-    def __init__(self, n_obs: int, space: gym.Space, cfg: BCConfig, seed: int, device: torch.device) -> None:
+    def __init__(self, demo_obs: np.ndarray, space: gym.Space, cfg: BCConfig, seed: int, device: torch.device) -> None:
+        """`demo_obs`: the demonstrations' observations, which fix the input size and, with `normalize_obs`, the
+        standardisation (kept for every later batch: DAgger's rounds train through the same one)."""
         self.space, self.cfg, self.device = space, cfg, device
         self.discrete = isinstance(space, gym.spaces.Discrete)
         torch.manual_seed(seed)
         self.gen = torch.Generator(device=device).manual_seed(seed)
         n_out = int(space.n) if self.discrete else int(np.prod(space.shape))
-        self.net = table4_mlp(n_obs, n_out, cfg.hidden, cfg.dropout).to(device)
+        net = table4_mlp(demo_obs.shape[1], n_out, cfg.hidden, cfg.dropout)
+        self.net = (torch.nn.Sequential(Standardise.of(np.asarray(demo_obs, dtype=np.float64)), net)
+                    if cfg.normalize_obs else net).to(device)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
 
     def train(self, obs: np.ndarray, acts: np.ndarray, steps: int) -> float:
@@ -83,7 +95,7 @@ class BCLearner:
 
 def fit_bc(task: Task, cfg: BCConfig, seed: int, log: RunLog) -> BCLearner:
     """BC on the demonstrations: `epochs` × `steps_per_epoch` steps, the loss logged per epoch."""
-    learner = BCLearner(task.demos.obs.shape[1], task.spec.spaces[1], cfg, seed, task.device)
+    learner = BCLearner(task.demos.obs, task.spec.spaces[1], cfg, seed, task.device)
     for epoch in range(cfg.epochs):
         log.log(epoch, loss=learner.train(task.demos.obs, task.demos.acts, cfg.steps_per_epoch))
     return learner

@@ -11,6 +11,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Literal
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -87,6 +88,25 @@ def table4_mlp(
         if dropout[i] > 0:
             layers.append(nn.Dropout(dropout[i]) if masks == "torch" else Bits16Dropout(dropout[i]))
     return nn.Sequential(*layers)
+
+
+class Standardise(nn.Module):
+    """(x − mean) / std per dimension, the statistics kept as buffers (saved and loaded with the network)."""
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
+
+    @classmethod
+    def of(cls, states: np.ndarray) -> Standardise:
+        """Standardise by `states`' mean and std. A dimension that never varies in them (BipedalWalker's last lidar
+        ray on flat ground) is only centred: divided by ~0, any deviation from it would become ~1e4."""
+        std = states.std(0)
+        return cls(states.mean(0), np.where(std > 1e-6, std + 1e-6, 1.0))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
 
 
 def mlp(n_in: int, hidden: int, n_hidden: int, n_out: int, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:

@@ -38,7 +38,7 @@ from methods.lmdp import (
     d2_logit,
     lmdp_net,
 )
-from methods.nets import LEAKY_SLOPE, Init, descend, initialise, without_weight_grads
+from methods.nets import LEAKY_SLOPE, Init, Standardise, descend, initialise, without_weight_grads
 
 
 @dataclass(frozen=True)
@@ -137,14 +137,7 @@ def reconstruction(target: torch.Tensor, fake: torch.Tensor, norm: str) -> torch
     return (sq if norm == "squared" else torch.sqrt(sq + 1e-12)).mean()
 
 
-class _Standardise(nn.Module):
-    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
-        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.mean) / self.std
+_Standardise = Standardise  # the name the rewards saved before it moved to methods.nets unpickle by
 
 
 WHY_INVERTED = (
@@ -197,11 +190,7 @@ class SoloIRL:
         def disc(net: nn.Module) -> nn.Module:
             if not cfg.normalize_obs:
                 return net
-            states = np.concatenate([obs, next_obs])
-            std = states.std(0)
-            # A dimension the expert never varies (BipedalWalker's last lidar ray on flat ground) is only centred:
-            # divided by ~0 it would turn any deviation, the generator's noise included, into ~1e4.
-            return nn.Sequential(_Standardise(states.mean(0), np.where(std > 1e-6, std + 1e-6, 1.0)), net)
+            return nn.Sequential(Standardise.of(np.concatenate([obs, next_obs])), net)
 
         def prob(logit: torch.Tensor) -> torch.Tensor:
             logit = logit.float()
