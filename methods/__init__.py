@@ -19,6 +19,8 @@ BUILTIN_MODULES = (
     "methods.adversarial",
     "methods.iq_learn",
     "methods.dagger",
+    "methods.bc_imitation",
+    "methods.dagger_imitation",
 )
 ENTRY_POINT_GROUP = "bench.methods"
 
