@@ -72,6 +72,55 @@ def test_bc_continuous_regresses_and_clips(tmp_path):
     assert np.all(np.abs(learned.policy.act(obs * 100)) <= 2.0)
 
 
+def _sign_task(n: int = 4096, seed: int = 0):
+    """A tiny discrete task (CartPole's spaces) whose label is the sign of a dimension that spans 0.01, beside three
+    dimensions of noise ~1000× wider: the scales of a MuJoCo state (Hopper's spreads run from 0.01 to 6.1)."""
+    from bench.core.demos import Demonstrations
+
+    rng = np.random.default_rng(seed)
+    obs = np.column_stack([rng.normal(0, 0.01, n), rng.normal(0, 10, n), rng.normal(5, 10, n),
+                           rng.normal(-3, 10, n)]).astype(np.float32)
+    acts = (obs[:, 0] > 0).astype(np.int64)
+    demos = Demonstrations(obs, np.roll(obs, -1, axis=0), acts, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool),
+                           np.array([n]))
+    return demos, obs, acts
+
+
+def _accuracy(policy, seed: int = 1) -> float:
+    _, obs, acts = _sign_task(2048, seed)  # held-out states of the same task
+    return float(np.mean(policy.act(obs) == acts))
+
+
+def test_bc_with_standardised_inputs_learns_a_narrow_dimension_that_a_raw_one_misses(tmp_path):
+    """The label lives in the narrowest dimension. With `normalize_obs` BC reads it (held-out accuracy ≥ 0.95); on
+    raw inputs the same steps leave it near chance, which is why quick standardises. A BC that ignored its
+    observations, or trained on shuffled actions, scores ~0.5 either way and fails the first assertion."""
+    demos, _, _ = _sign_task()
+    bc = get_method("bc")
+    settings = dict(hidden=64, epochs=10, steps_per_epoch=20, batch_size=256, lr=1e-3, dropout=(0, 0, 0, 0))
+    task = _task(demos, tmp_path)
+    standardised = bc.fit(task, bc.config_cls(**settings, normalize_obs=True), seed=0, log=RunLog())
+    raw = bc.fit(task, bc.config_cls(**settings), seed=0, log=RunLog())
+    assert _accuracy(standardised.policy) >= 0.95
+    assert _accuracy(raw.policy) < 0.8
+    net = standardised.policy.net
+    with torch.no_grad():
+        z = net[0](torch.as_tensor(demos.obs))  # the standardisation: the demonstrations' own mean and std
+    np.testing.assert_allclose(z.mean(0).numpy(), 0, atol=1e-4)
+    np.testing.assert_allclose(z.std(0, unbiased=False).numpy(), 1, atol=1e-3)
+
+
+def test_imitation_bc_cross_check_learns_the_same_task(tmp_path):
+    """imitation's own BC (the `bc-imitation` row: its tuned policy with a running normalisation) on the same task."""
+    demos, _, _ = _sign_task()
+    method = get_method("bc-imitation")
+    log = RunLog()
+    learned = method.fit(_task(demos, tmp_path), method.config_cls(n_epochs=3), seed=0, log=log)
+    assert _accuracy(learned.policy) >= 0.9
+    losses = [v for _, v in log.curves["loss"]]
+    assert len(losses) == 3 and losses[-1] < losses[0]
+
+
 class _OnlyR:
     def reward(self, obs, acts, next_obs):
         return np.zeros(len(obs))
