@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.logging import RichHandler
 from rich.table import Table
 
-from bench.core.errors import BenchError
+from bench.core.errors import BenchError, comma_list
 
 if TYPE_CHECKING:
     from bench.run.record import RunRecord
@@ -63,12 +63,20 @@ def guarded(fn: F) -> F:
         except BenchError as e:
             print(f"bench: error: {e}", file=sys.stderr)
             raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            # checkpoints and records are written whole (store.atomic_write): a rerun continues from them
+            print("bench: interrupted; rerun the same command to resume", file=sys.stderr)
+            raise typer.Exit(130) from None
         except OSError as e:
-            if e.errno not in (errno.ENOSPC, errno.EDQUOT):
-                raise
             # files are written whole or not at all (store.atomic_write): what finished before is intact
-            print(f"bench: error: no space left to write {e.filename or 'the results'}; nothing half-written "
-                  "was kept: free space and rerun (finished work is not redone)", file=sys.stderr)
+            if e.errno in (errno.ENOSPC, errno.EDQUOT):
+                print(f"bench: error: no space left to write {e.filename or 'the results'}; nothing half-written "
+                      "was kept: free space and rerun (finished work is not redone)", file=sys.stderr)
+            elif e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+                print(f"bench: error: cannot write {e.filename or 'the results'}: {e.strerror}; nothing half-written "
+                      "was kept: make it writable and rerun (finished work is not redone)", file=sys.stderr)
+            else:
+                raise
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
@@ -142,7 +150,7 @@ seed plus offsets (`bench.core.seeding`)."""
 
 def _seeds(arg: str) -> list[int]:
     try:
-        seeds = [int(s) for s in arg.split(",") if s.strip()]
+        seeds = [int(s) for s in comma_list(arg, "--seeds")]
     except ValueError:
         raise BenchError(f"--seeds expects comma-separated integers, got '{arg}'") from None
     if not seeds or any(s < 0 or s >= SEED_LIMIT for s in seeds):
@@ -324,7 +332,7 @@ def sweep(
     if field not in fields:
         raise BenchError(f"method '{method}' has no config field '{name}' (fields: {', '.join(sorted(fields))})")
     try:
-        values = [float(v) for v in raw.split(",") if v.strip()]
+        values = [float(v) for v in comma_list(raw, "--param")]
     except ValueError:
         raise BenchError(f"--param values must be numbers, got '{raw}'") from None
     seed_list = _seeds(seeds)
@@ -349,7 +357,7 @@ def rl_length(
     from bench.run.saved_rewards import run_on_saved_reward
 
     try:
-        steps = [int(float(t)) for t in timesteps.split(",") if t.strip()]
+        steps = [int(float(t)) for t in comma_list(timesteps, "--timesteps")]
     except ValueError:
         raise BenchError(f"--timesteps must be numbers, got '{timesteps}'") from None
     if not steps or min(steps) < 1:
@@ -398,12 +406,18 @@ def backfill(
                   f"(learn them again with `bench backfill --relearn`); {len(done.other_expert)} used another expert")
 
 
+def _can_write_in(directory: Path) -> bool:
+    """Whether `directory` can be written in, or created under its nearest existing ancestor."""
+    existing = next(p for p in (directory.resolve(), *directory.resolve().parents) if p.exists())
+    return existing.is_dir() and os.access(existing, os.W_OK)
+
+
 def _budgets(arg: str) -> tuple[str, ...]:
     """A `--budgets` list: budget names, comma-separated (or `all`), each checked."""
     from bench.core.config import budget_names
 
     known = budget_names()
-    chosen = tuple(known) if arg.strip() == "all" else tuple(b.strip() for b in arg.split(",") if b.strip())
+    chosen = tuple(known) if arg.strip() == "all" else tuple(comma_list(arg, "--budgets"))
     unknown = [b for b in chosen if b not in known]
     if not chosen or unknown:
         raise BenchError(f"--budgets: unknown budget(s) {', '.join(unknown) or '(none given)'} "
@@ -543,11 +557,16 @@ def report(
         out = Path("REPORT.md") if results.resolve() == Path("results").resolve() else results / "REPORT.md"
     if out.is_dir():
         raise BenchError(f"--out {out} is a directory: name the report's file")
-    existing = next(p for p in (out.resolve().parent, *out.resolve().parents) if p.exists())
-    if not existing.is_dir() or not os.access(existing, os.W_OK):
-        raise BenchError(f"--out {out}: cannot write in {existing}")
+    if not _can_write_in(out.parent):
+        raise BenchError(f"--out {out}: cannot write in {out.parent}")
+    figures = results / "figures"
+    if not _can_write_in(figures):  # a results tree shared read-only: the figures go beside the report
+        figures = out.parent / "figures"
+        if not _can_write_in(figures):
+            raise BenchError(f"cannot write the figures in {results / 'figures'} or beside --out in {figures}")
+        print(f"bench: note: {results / 'figures'} cannot be written; the figures go to {figures}", file=sys.stderr)
 
-    for problem in write_report(results, out, budgets=_budgets(budgets)):
+    for problem in write_report(results, out, figures_dir=figures, budgets=_budgets(budgets)):
         err.print(f"warning: {problem}")
     console.print(f"wrote {out}")
 

@@ -7,7 +7,7 @@ import importlib
 from importlib.metadata import entry_points
 from typing import Any
 
-from bench.core.errors import BenchError
+from bench.core.errors import BenchError, comma_list
 
 BUILTIN_MODULES = (
     "methods.bc",
@@ -71,7 +71,7 @@ def get_method(name: str) -> Any:
 
 def resolve_methods(arg: str) -> list[str]:
     """`all` or a comma-separated list; every name is checked before anything runs."""
-    names = list(available()) if arg.strip() == "all" else [m.strip() for m in arg.split(",") if m.strip()]
+    names = list(available()) if arg.strip() == "all" else comma_list(arg, "--methods")
     if not names:
         raise BenchError("no method given: use --methods all or a comma-separated list (see `bench list`)")
     for name in names:

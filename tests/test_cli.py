@@ -142,6 +142,10 @@ BAD = {
                                 "PPO takes no parameter 'not_a_kwarg'"),
     "a learning rate that is a word": (["run", "--set", "rl_hyperparams.PPO.learning_rate=abc"],
                                        "PPO's 'learning_rate' must be a number"),
+    "an empty seed": (["run", "--seeds", "0,,1"], "--seeds has an empty item in '0,,1'"),
+    "an empty method": (["run", "--methods", "bc,,red"], "--methods has an empty item in 'bc,,red'"),
+    "an empty env": (["run", "--envs", "CartPole-v1,"], "--envs has an empty item"),
+    "an empty budget": (["report", "--budgets", "quick,,paper"], "--budgets has an empty item"),
 }
 
 
@@ -452,3 +456,75 @@ def test_a_full_disk_is_one_line_and_exit_2(tmp_path, results, monkeypatch):
                               "--results", str(results)])
     assert res.exit_code == 2 and "no space left to write" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert _snapshot(results) == before
+
+
+@pytest.mark.parametrize("error, message, code", [
+    (PermissionError(13, "Permission denied", "RESULTS/runs/bc/locked/record.json"),
+     "cannot write RESULTS/runs/bc/locked/record.json: Permission denied", 2),
+    (KeyboardInterrupt(), "interrupted; rerun the same command to resume", 130),
+])
+def test_a_directory_below_results_that_cannot_be_written_and_an_interrupt_are_one_line(
+        results, monkeypatch, error, message, code):
+    """A permission error anywhere under the results (the up-front probe checks only its top) and SIGINT (Python's
+    KeyboardInterrupt): one line on stderr, nothing already written touched."""
+    from bench.run import runner as runner_mod
+
+    def fails(*args, **kwargs):
+        if isinstance(error, OSError):
+            error.filename = error.filename.replace("RESULTS", str(results))
+        raise error
+
+    monkeypatch.setattr(runner_mod, "run_grid", fails)
+    before = _snapshot(results)
+    res = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                              "--results", str(results)])
+    assert res.exit_code == code, res.output
+    assert message.replace("RESULTS", str(results)) in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert _snapshot(results) == before
+
+
+def test_a_report_of_a_read_only_results_tree_writes_its_figures_beside_out(tmp_path, monkeypatch):
+    """The results tree can be read but not written (shared read-only): REPORT.md goes to --out and its figures to
+    figures/ beside it, with one note; nothing under the results changes."""
+    import os
+
+    from fakes import write_record
+
+    results = tmp_path / "shared-results"
+    for method, value in (("expert", 500.0), ("random", 20.0), ("bc", 400.0)):
+        write_record(results / "runs" / method / "CartPole-v1" / "quick" / "seed0", method, "CartPole-v1", 0, value)
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p).startswith(str(results)) and mode == os.W_OK
+                        else real_access(p, mode))
+    before = _snapshot(results)
+    out = tmp_path / "mine" / "REPORT.md"
+    res = runner.invoke(app, ["report", "--results", str(results), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "the figures go to" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert out.exists() and (out.parent / "figures").is_dir()
+    assert "](figures/" in out.read_text()
+    assert _snapshot(results) == before
+
+
+def test_a_torch_save_that_fails_on_a_full_disk_is_a_full_disk_and_leaves_no_temp_file(tmp_path, monkeypatch):
+    """torch.save reports a full disk as a RuntimeError; atomic_write turns it into ENOSPC (which the CLI prints as
+    its one disk-full line) where the disk is full, keeps it otherwise, and removes its temp file either way."""
+    import errno as errno_
+    import shutil
+    from collections import namedtuple
+
+    from bench.core.store import atomic_write
+
+    def torch_save(tmp):
+        tmp.write_bytes(b"half")
+        raise RuntimeError("[enforce fail at inline_container.cc:603] . unexpected pos 64 vs 0: file write failed")
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9, 0))
+    with pytest.raises(OSError) as full:
+        atomic_write(tmp_path / "reward.pt", torch_save)
+    assert full.value.errno == errno_.ENOSPC and full.value.filename == str(tmp_path / "reward.pt")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, 10**12))
+    with pytest.raises(RuntimeError, match="file write failed"):
+        atomic_write(tmp_path / "reward.pt", torch_save)
+    assert list(tmp_path.iterdir()) == []

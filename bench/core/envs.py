@@ -15,7 +15,7 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 
-from bench.core.errors import BenchError
+from bench.core.errors import BenchError, comma_list
 
 BENCHMARK_ENVS = ("CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5")
 
@@ -473,7 +473,7 @@ def get_spec(env_id: str) -> EnvSpec:
 
 def resolve_envs(arg: str) -> list[str]:
     """`all` or a comma-separated list of ids; every id is checked before anything runs."""
-    ids = list(BENCHMARK_ENVS) if arg.strip() == "all" else [e.strip() for e in arg.split(",") if e.strip()]
+    ids = list(BENCHMARK_ENVS) if arg.strip() == "all" else comma_list(arg, "--envs")
     if not ids:
         raise BenchError("no env given: use --envs all or a comma-separated list of gymnasium ids")
     for env_id in ids:

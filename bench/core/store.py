@@ -3,10 +3,12 @@ file or the new one, never half of one; a run counts as finished only when its r
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Iterator
@@ -37,11 +39,20 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        write(tmp_path)
+        try:
+            write(tmp_path)
+        except RuntimeError as e:  # torch.save reports a failed write so, not as an OSError
+            if "write" in str(e) and shutil.disk_usage(path.parent).free < FULL_DISK_BYTES:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from e
+            raise
         os.chmod(tmp_path, 0o644)
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+
+
+FULL_DISK_BYTES = 64 * 2**20
+"""Free space below which a writer's failure (torch's RuntimeError) is read as a full disk."""
 
 
 def _json_default(o: Any) -> Any:
