@@ -8,7 +8,7 @@ SEEDS  ?= 0
 PROTOCOL ?= paper
 export BENCH_THREADS ?= 1
 
-.PHONY: setup bench test test-fast mutants keep-mutants ablations smoke report lint clean
+.PHONY: setup bench test test-slow test-fast mutants keep-mutants ablations smoke report lint clean
 
 setup: $(STAMP)
 
@@ -26,8 +26,15 @@ bench: setup
 	$(BIN)/bench run --methods all --envs all --budget $(BUDGET) --seeds $(SEEDS) --protocol $(PROTOCOL)
 	$(BIN)/bench report
 
+# Two sets that together are the whole suite: `make test` everything not marked slow (minutes), `make test-slow` the
+# end-to-end and kill-and-resume tests. Both on 2 workers (pytest-xdist); a hung test fails with its stack after
+# --timeout seconds (pytest-timeout). PYTEST_ARGS adds options (CI: --durations=15).
+PYTEST := $(BIN)/python -m pytest -q -n 2 --timeout 900 $(PYTEST_ARGS)
 test: setup
-	$(BIN)/python -m pytest -q
+	$(PYTEST) -m "not slow"
+
+test-slow: setup
+	$(PYTEST) -m slow
 
 # The maths, the reward wrapper, the statistics and the validators: a couple of minutes here.
 FAST_TESTS := tests/test_maths.py tests/test_wrapper.py tests/test_stats.py tests/test_irl.py tests/test_config.py \

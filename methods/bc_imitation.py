@@ -11,6 +11,7 @@ differ the difference is the learner's, not the data's.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,6 +93,9 @@ class ImitationBC:
         from imitation.data import rollout
 
         observation_space, action_space = task.spec.spaces
+        if len(task.demos) < cfg.batch_size:  # imitation refuses a batch larger than the data (a smoke run's few steps)
+            cfg = dataclasses.replace(cfg, batch_size=len(task.demos))
+            log.metrics["batch_size_used"] = cfg.batch_size
         trainer, losses = imitation_bc(task, cfg, seed, log, observation_space, action_space)
         trainer.set_demonstrations(rollout.flatten_trajectories(task.demos.to_trajectories()))
         trainer.train(n_epochs=cfg.n_epochs, on_epoch_end=losses.end_epoch, progress_bar=False)

@@ -115,11 +115,22 @@ def test_adversarial_methods_train_on_this_stack(tmp_path, cartpole_demos, name)
         assert evaluate(learned.policy, CART, 2, seed=0).returns.shape == (2,)
 
 
+@pytest.mark.slow
 def test_every_method_runs_the_smoke_pipeline_on_a_discrete_and_a_continuous_env(tmp_path):
+    from methods import available
+
+    _smoke_pipeline(list(available()), tmp_path)
+
+
+def test_a_policy_method_and_a_reward_method_run_the_smoke_pipeline_on_a_discrete_and_a_continuous_env(tmp_path):
+    """The fast set's share of the test above: BC (a policy) and RED (a reward, then RL on it)."""
+    _smoke_pipeline(["bc", "red"], tmp_path)
+
+
+def _smoke_pipeline(names: list[str], tmp_path) -> None:
     from bench.run.runner import run_grid
     from methods import available
 
-    names = list(available())
     records = run_grid(names, ["CartPole-v1", "Pendulum-v1"], [0], load_budget("smoke"), tmp_path)
     done = {(r.method, r.env) for r in records}
     assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}

@@ -282,6 +282,7 @@ def _bench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_smoke_run_end_to_end_and_deterministic(tmp_path):
     """Expert → demos → BC → evaluation → record, through a real subprocess; twice, with the same numbers."""
     records = []

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from stable_baselines3 import PPO
 
 from bench.core.config import load_budget
@@ -14,6 +15,7 @@ from bench.core.envs import get_spec
 from bench.stages.experts import expert_key
 
 
+@pytest.mark.slow
 def test_killed_expert_training_resumes(tmp_path):
     results = tmp_path / "results"
     args = [sys.executable, "-m", "bench.cli", "experts", "train", "CartPole-v1", "--budget", "smoke",

@@ -56,6 +56,7 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
     assert "seed1-x/record.json" in (tmp_path / "REPORT.md").read_text()
 
 
+@pytest.mark.slow
 def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path, monkeypatch):
     from bench.core.config import load_budget
     from bench.run.pipeline import Job, prepare, run_job

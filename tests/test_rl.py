@@ -36,8 +36,9 @@ def _kill_after(step: int):
 
 @pytest.mark.parametrize("env_id, algo, steps", [
     ("CartPole-v1", AlgoSpec("PPO", 4096, hyperparams={"n_steps": 256, "batch_size": 64}), 4096),
-    ("Pendulum-v1", AlgoSpec("TD3", 1200, hyperparams={"learning_starts": 200, "batch_size": 64,
-                                                      "action_noise_std": 0.1}), 1200),
+    pytest.param("Pendulum-v1", AlgoSpec("TD3", 1200, hyperparams={"learning_starts": 200, "batch_size": 64,
+                                                                   "action_noise_std": 0.1}), 1200,
+                 marks=pytest.mark.slow),  # CartPole's run keeps the resume in the fast set
 ])
 def test_killed_rl_resumes_from_its_checkpoint(tmp_path, monkeypatch, env_id, algo, steps):
     monkeypatch.setattr(resumable, "MIN_CHECKPOINT_STEPS", 0)  # checkpoint every 5% even of a short run
@@ -156,6 +157,7 @@ def _weights(run) -> dict:
     return {k: v.clone() for k, v in run.policy.model.policy.state_dict().items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id, protocol, algo, steps", [
     ("CartPole-v1", "paper", AlgoSpec("PPO", 4096, hyperparams={"n_steps": 256, "batch_size": 64}), 4096),
     # The Hopper grid's own setting: PPO behind VecNormalize, a fall bootstrapped as absorbing (`fixed`).

@@ -50,6 +50,7 @@ def test_expand_orders_reference_rows_first():
                                                    ("random", 1), ("bc", 1)]
 
 
+@pytest.mark.slow
 def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
     clean, killed = tmp_path / "clean", tmp_path / "killed"
     _wait(_bench([*GRID, "--seeds", "0,1"], clean))
@@ -93,6 +94,7 @@ def test_kill_and_rerun_equals_an_uninterrupted_run(tmp_path):
     assert len((run / "record.json").read_text().splitlines()) > 1
 
 
+@pytest.mark.slow
 def test_two_runners_on_one_results_dir(tmp_path):
     procs = [_bench([*GRID, "--seeds", "0,1"], tmp_path) for _ in range(2)]
     for p in procs:
