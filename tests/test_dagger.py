@@ -65,3 +65,18 @@ def test_a_mislabelling_oracle_is_caught(cartpole_pd, tmp_path):
     seen = {tuple(o) for o in task.demos.obs}
     new = np.array([tuple(o) not in seen for o in data.obs])
     assert new.sum() >= 500 and np.mean(data.acts[new] == cartpole_pd.act(data.obs[new])) < 0.1
+
+
+def test_imitations_own_dagger_cross_check_aggregates_its_rounds_and_learns_the_expert(cartpole_pd, tmp_path):
+    """The `dagger-imitation` row: imitation's SimpleDAggerTrainer and its own BC, the harness's oracle. Its data
+    ends as the demonstrations plus every round's env steps, and the learner drives CartPole as the expert does."""
+    from bench.stages.evaluate import evaluate
+    from methods import get_method
+
+    task = _task(cartpole_pd, tmp_path)
+    method = get_method("dagger-imitation")
+    cfg = method.config_cls(total_timesteps=2000, rollout_round_min_episodes=1, n_epochs=3, batch_size=32)
+    log = RunLog()
+    learned = method.fit(task, cfg, 0, log)
+    assert log.metrics["dagger_rounds"] >= 2 and log.env_steps >= 2000
+    assert evaluate(learned.policy, task.spec, 3, seed=0).mean > 400
