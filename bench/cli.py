@@ -148,6 +148,16 @@ SEED_LIMIT = 2**31
 seed plus offsets (`bench.core.seeding`)."""
 
 
+def _demos_n(arg: str) -> int:
+    try:
+        n = int(arg)
+    except ValueError:
+        raise BenchError(f"--demos-n expects a whole number of episodes, got '{arg}'") from None
+    if n < 1:
+        raise BenchError(f"--demos-n expects at least 1 episode, got {n}")
+    return n
+
+
 def _seeds(arg: str) -> list[int]:
     try:
         seeds = [int(s) for s in comma_list(arg, "--seeds")]
@@ -218,6 +228,8 @@ def run(
     = False,
     stages: Annotated[str, typer.Option(help="all, or reward: reward learning and its diagnostics only (no RL, "
                                               "no evaluation; kept out of Table 1).")] = "all",
+    demos_n: Annotated[str | None, typer.Option(help="Give each method only the first N demonstration episodes "
+                                                     "(the demo-count axis; default: all).")] = None,
 ) -> None:
     """Run methods × envs × seeds: expert → demos → method → evaluation → a record under results/runs/."""
     from rich.progress import (
@@ -233,7 +245,8 @@ def run(
     from bench.run.runner import estimate, run_grid
     from methods import resolve_methods
 
-    b = _budget(budget, config, set_, protocol)
+    b = _budget(budget, config, [*(set_ or []), *([f"demos_n={_demos_n(demos_n)}"] if demos_n is not None else [])],
+                protocol)
     method_names, env_ids, seed_list = resolve_methods(methods), resolve_envs(envs), _seeds(seeds)
     if stages not in ("all", "reward"):
         raise BenchError(f"--stages must be all or reward, got '{stages}'")

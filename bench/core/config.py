@@ -44,6 +44,10 @@ class Budget:
     with no termination. `bench run --protocol` sets it."""
     demo_episodes: int = 50
     """Expert demonstration episodes given to every method."""
+    demos_n: int | None = None
+    """Give each method only the first N episodes of the demonstrations (the same file: N = 4 is a prefix of N = 20;
+    the baseline and every other input unchanged); None: all of them. `bench run --demos-n`. In the run key only
+    where it leaves episodes out."""
     baseline_episodes: int = 50
     """Uniform-random-policy episodes (LogReg-IRL's baseline trajectories)."""
     eval_episodes: int | None = None
@@ -70,7 +74,8 @@ class Budget:
     reward diagnostic never needs it relearned. Not in any run key: it changes what is kept, not what is run."""
 
     def __post_init__(self) -> None:
-        for name in ("expert_timesteps", "eval_episodes", "rl_timesteps", "demo_episodes", "baseline_episodes"):
+        for name in ("expert_timesteps", "eval_episodes", "rl_timesteps", "demo_episodes", "baseline_episodes",
+                     "demos_n"):
             value = getattr(self, name)
             if value is not None and value < 1:
                 spec = " or left out (the env spec's value)" if name in _SPEC_VALUED else ""

@@ -70,6 +70,13 @@ class Demonstrations:
     def episode_returns(self) -> np.ndarray:
         return np.add.reduceat(self.rewards, np.concatenate([[0], np.cumsum(self.episode_lengths)[:-1]]))
 
+    def head(self, n: int) -> Demonstrations:
+        """The first `n` episodes, whole."""
+        if not 1 <= n <= self.n_episodes:
+            raise BenchError(f"asked for the first {n} episodes of {self.n_episodes}")
+        end = int(np.sum(self.episode_lengths[:n]))
+        return Demonstrations(*(getattr(self, k)[:end] for k in ARRAYS), self.episode_lengths[:n].copy())
+
     def episodes(self) -> list[slice]:
         ends = np.cumsum(self.episode_lengths)
         return [slice(int(e - n), int(e)) for e, n in zip(ends, self.episode_lengths, strict=True)]

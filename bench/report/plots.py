@@ -274,3 +274,22 @@ def performance_profile(taus: np.ndarray, profiles: dict[str, np.ndarray], bands
     ax.set(xlabel="normalised score τ (0: random, 1: expert)", ylabel="fraction of runs with score > τ", title=title)
     ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     return _save(fig, path)
+
+
+@drawn_once
+def demo_count_curves(points: pd.DataFrame, styles: dict, title: str, path: Path) -> Path:
+    """Normalised score against the number of demonstration episodes N (log x): per method (`points`: method, n,
+    mean, low, high) its mean over seeds and the seed-resampled 95% interval as a band; the expert (1) and random
+    (0) as reference lines."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for method, rows in points.groupby("method", sort=False):
+        rows = rows.sort_values("n")
+        st = styles[method]
+        ax.plot(rows["n"], rows["mean"], color=st.color, ls=st.linestyle, marker="o", ms=4, lw=1.3, label=method)
+        ax.fill_between(rows["n"], rows["low"], rows["high"], color=st.color, alpha=0.15, lw=0)
+    ax.axhline(1.0, color="black", lw=1, ls="--", label="expert")
+    ax.axhline(0.0, color="grey", lw=1, ls="--", label="random")
+    ax.set(xscale="log", title=title, xlabel="demonstration episodes N", ylabel="normalised score")
+    ax.set_xticks(sorted(points["n"].unique()), [str(n) for n in sorted(points["n"].unique())])
+    ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
+    return _save(fig, path)

@@ -68,6 +68,9 @@ class Collected:
     """Reward-only runs (`bench run --stages reward`): reward learning and its diagnostics, no RL, no score."""
     on_saved_reward: list[RunRecord] = field(default_factory=list)
     """RL on another run's saved reward (`bench rl-length`): the score against RL's length, never in Table 1."""
+    fewer_demos: list[RunRecord] = field(default_factory=list)
+    """Runs given only the first N demonstration episodes (`bench run --demos-n`): the score against N, never in
+    Table 1."""
 
 
 def section_of(budget: str, protocol: str) -> str:
@@ -94,6 +97,8 @@ def collect(results: Path) -> Collected:
             out.reward_only.append(rec)
         elif rec.on_saved_reward:  # another run's reward, RL of another length: not a Table 1 run
             out.on_saved_reward.append(rec)
+        elif rec.config.get("demos_n") is not None:  # fewer demonstrations than the grid's: the demo-count axis
+            out.fewer_demos.append(rec)
         else:
             out.records.append(rec)
     changes = {id(r): settings_changes(r) for r in out.records}  # None: today's settings
@@ -207,6 +212,7 @@ def load_report(results: Path, figures: Path, budgets: tuple[str, ...] = REPORTE
     got.records = [r for r in got.records if r.budget in budgets]
     got.reward_only = [r for r in got.reward_only if r.budget in budgets]
     got.on_saved_reward = [r for r in got.on_saved_reward if r.budget in budgets]
+    got.fewer_demos = [r for r in got.fewer_demos if r.budget in budgets]
     got.other_settings = [(r, o) for r, o in got.other_settings if r.budget in budgets]
     return Report(got, budgets, results, figures)
 

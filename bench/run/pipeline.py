@@ -105,6 +105,8 @@ class Inputs:
     demos_digest: str | None = None
     """SHA-256 of a user-supplied demonstrations file's bytes (None for the harness's own, which are named by how
     they were collected): in the run key, so a file overwritten with other data is another run, not a finished one."""
+    demos_n: int | None = None
+    """How many of the file's episodes `demos` holds where the budget's `demos_n` left some out; None: all."""
 
 
 def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
@@ -123,7 +125,17 @@ def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None 
             path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
         )
         source = str(path.relative_to(results))
-    return Inputs(spec, budget, expert, key.name, demos, source, digest)
+    demos, kept = _first_episodes(demos, budget.demos_n, source)
+    return Inputs(spec, budget, expert, key.name, demos, source, digest, kept)
+
+
+def _first_episodes(demos: Demonstrations, n: int | None, source: str) -> tuple[Demonstrations, int | None]:
+    """The first `n` episodes of `demos` and `n`, or all of them and None (`n` None or every episode)."""
+    if n is None or n == demos.n_episodes:
+        return demos, None
+    if n > demos.n_episodes:
+        raise BenchError(f"--demos-n {n}: {source} holds {demos.n_episodes} episodes")
+    return demos.head(n), n
 
 
 def env_spec(env_id: str, budget: Budget) -> EnvSpec:
@@ -328,8 +340,9 @@ def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
     path = _demonstrations_path(results, env_id, budget, key)
     if not (key.dir(results) / "model.zip").exists() or not path.exists():
         return None
-    return Inputs(spec, budget, load_expert(key, results), key.name, demos_mod.load(path, spec, user_supplied=False),
-                  str(path.relative_to(results)))
+    source = str(path.relative_to(results))
+    demos, kept = _first_episodes(demos_mod.load(path, spec, user_supplied=False), budget.demos_n, source)
+    return Inputs(spec, budget, load_expert(key, results), key.name, demos, source, demos_n=kept)
 
 
 def job_out_dir(job: Job, inputs: Inputs, results: Path, stages: Stages = "all") -> Path:
@@ -469,6 +482,7 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
         "demos": inputs.demos_source,
         **({"demos_sha256": inputs.demos_digest} if inputs.demos_digest else {}),  # user files only: old keys stay
         "demo_transitions": len(inputs.demos),
+        **({"demos_n": inputs.demos_n} if inputs.demos_n is not None else {}),  # N = all keeps today's keys
         "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
         **(rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
         **({"sweep": sweep} if sweep is not None else {}),
