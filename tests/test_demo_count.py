@@ -79,7 +79,8 @@ def _write(root, method: str, seed: int, value: float, n: int | None) -> None:
     config = {"demos_n": n} if n is not None else {}
     name = f"seed{seed}-n{n or 20}"
     write_record(root / "runs" / method / "CartPole-v1" / "quick" / name, method, "CartPole-v1", seed, value,
-                 protocol="fixed", config=config, demos={"source": "demos/test.npz", "episodes": n or 20,
+                 protocol="fixed", config=config, cost={"reward_or_policy_learning": {"env_steps": 0, "wall_s": 360.0},
+                                                        "eval": {"wall_s": 0.0}}, demos={"source": "demos/test.npz", "episodes": n or 20,
                                                          "transitions": 500 * (n or 20), "length_mean": 500.0,
                                                          "return_mean": 500.0, "return_std": 0.0})
 
@@ -100,5 +101,6 @@ def test_the_report_plots_score_against_demonstrations_and_says_where_each_metho
     assert "reaches 0.9 (mean over seeds) bc at N = 20, gail at N = 4." in section
     assert "changes from N = 4 (gail > bc) to N = 20 (bc > gail)." in section
     assert (tmp_path / "figures" / "demos-quick-fixed-CartPole-v1.png").exists()
+    assert "The demonstration-count runs of this section (Score against demonstrations), besides: 12 records of this section sum to **1.2 h**" in text
     table1 = text.split("### Table 1")[1].split("###")[0]
     assert "0.20" not in table1 and "20.00" not in table1  # only the grid's own runs there

@@ -27,8 +27,11 @@ def render(report: Report, part: Part) -> list[str]:
     rows = _cost_rows(section)
     if not rows:
         return []
-    return ["### Cost", "", _cost_total(section), "", "<details><summary>Cost per cell (env steps, wall time)</summary>",
-            "", rows, "", "</details>", ""]
+    fewer = [r for r in report.got.fewer_demos if section_key(r) == part.key]
+    extra = ([f"The demonstration-count runs of this section (Score against demonstrations), besides: "
+              f"{_cost_total(fewer)[4:]}", ""] if fewer else [])
+    return ["### Cost", "", _cost_total(section), "", *extra,
+            "<details><summary>Cost per cell (env steps, wall time)</summary>", "", rows, "", "</details>", ""]
 
 
 def cost_table(records: list[RunRecord], budget: str) -> str:
