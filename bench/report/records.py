@@ -4,6 +4,7 @@ methods and envs. Shared by every section; imports no section."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -155,6 +156,12 @@ def env_order(present: set[str]) -> list[str]:
 def main_runs(recs: list[RunRecord]) -> list[RunRecord]:
     """Runs of the grid proper (sweep runs are reported in Fig. 8 only)."""
     return [r for r in recs if r.sweep is None]
+
+
+def run_curves(record: RunRecord) -> dict:
+    """The run's logged curves (curves.json: name → [(step, value)]), or none where it kept none."""
+    path = record.dir / "curves.json"
+    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def first_run(recs: list[RunRecord], method: str, env: str) -> RunRecord | None:

@@ -17,7 +17,7 @@ from bench.core.envs import SPECS
 from bench.report import stats
 from bench.report.fmt import with_ci
 from bench.report.measures import UPRIGHT_SHARE, beyond_survival, healthy_reward, upright_steps
-from bench.report.records import Part, Report, env_order, ordered, paper_row
+from bench.report.records import Part, Report, env_order, ordered, paper_row, run_curves
 from bench.run.record import RunRecord
 
 if sys.version_info >= (3, 11):
@@ -119,7 +119,18 @@ def cells(recs: list[RunRecord], anchors: list[Anchor], protocol: str) -> list[C
 
 
 def seed_account(record: RunRecord, expert_return: float) -> str:
-    """What a seed's evaluation episodes show: falls, stands still, or its score alone."""
+    """What a seed's evaluation episodes show (falls, stands still, or its score alone) and, for a policy trained
+    with RL (GAIL's and AIRL's generator), what its last training episodes returned: a policy that earns the
+    expert's return while it trains (actions sampled) and not when evaluated (its deterministic actions), or one
+    still climbing when its steps ran out."""
+    account = _evaluation_account(record, expert_return)
+    if training := run_curves(record).get("generator_true_return"):
+        last = [v for _, v in training[-max(1, len(training) // 10):]]
+        account += f"; its generator's last training episodes returned {np.mean(last):.0f} (sampled actions)"
+    return account
+
+
+def _evaluation_account(record: RunRecord, expert_return: float) -> str:
     horizon = gym_spec(record.env).max_episode_steps
     bonus = healthy_reward(record.env)
     if bonus is not None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from bench.report.records import (
     first_run,
     method_info,
     methods_where,
+    run_curves,
 )
 from bench.run.record import RunRecord
 
@@ -45,11 +45,6 @@ def render(report: Report, part: Part) -> list[str]:
     return ["### Figures", "", *[f"{f}\n" for f in figs]] if figs else []
 
 
-def _curves(record: RunRecord) -> dict:
-    path = record.dir / "curves.json"
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
 def figures_section(recs: list[RunRecord], part: Part, results: Path, figures: Path) -> list[str]:
     import pandas as pd
 
@@ -63,7 +58,7 @@ def figures_section(recs: list[RunRecord], part: Part, results: Path, figures: P
         spec = get_spec(env).under(part.protocol)
         irl = [r for r in (first_run(recs, m, env) for m in methods_where(lambda i: i.kind == "lmdp")) if r]
         for r in (r for r in irl if method_info(r.method).generators):  # Figs. 6-7: the methods with generators
-            if curves := _curves(r):
+            if curves := run_curves(r):
                 # the paper's method keeps the file name its figures always had
                 suffix = "" if method_info(r.method).paper_row else f"-{r.method}"
                 p = plots.training_dynamics(curves, f"{r.method}, {where}, seed {r.seed}",
@@ -93,7 +88,7 @@ def figures_section(recs: list[RunRecord], part: Part, results: Path, figures: P
                                       figures / f"lifts-{budget}-{env}.png")
             out.append(img(p, figures, f"Dimension lifts, {where}"))
         rl = {m: [c for r in sorted(recs, key=lambda r: r.seed) if r.method == m and r.env == env
-                  and (c := _curves(r).get("rl_true_return"))]
+                  and (c := run_curves(r).get("rl_true_return"))]
               for m in methods_where(lambda i: i.diagnosed or i.control is not None)}
         rl = {m: c for m, c in rl.items() if c}
         if rl:
