@@ -45,7 +45,8 @@ def _inputs(record: RunRecord) -> Inputs:
     budget = _budget(record).for_env(record.env)
     spec = env_spec(record.env, budget)
     expert = expert_key(spec, budget).name
-    return Inputs(spec, budget, None, expert, _Transitions(record.demos.transitions), record.demos.source)
+    return Inputs(spec, budget, None, expert, _Transitions(record.demos.transitions), record.demos.source,
+                  demos_n=record.config.get("demos_n"))
 
 
 def _all():
@@ -63,7 +64,7 @@ def test_every_committed_record_loads():
 
 def test_every_committed_record_recomputes_to_its_own_run_key():
     got, records = _all()
-    records = [*records, *got.on_saved_reward]
+    records = [*records, *got.on_saved_reward, *got.fewer_demos]
     drifted = []
     for r in records:
         inputs = _inputs(r)
