@@ -305,7 +305,7 @@ def test_smoke_run_end_to_end_and_deterministic(tmp_path):
     assert res.returncode == 0 and _snapshot(tmp_path / "a") == before
 
 
-@pytest.mark.parametrize("method", ["solo-irl", "logreg-irl"])
+@pytest.mark.parametrize("method", [pytest.param("solo-irl", marks=pytest.mark.slow), "logreg-irl"])
 def test_perf_prints_every_variant_against_the_peak(method):
     out = runner.invoke(app, ["--threads", "1", "perf", "--method", method, "--hidden", "32", "--batch", "32",
                               "--steps", "3", "--peak-size", "128"])  # a small peak: bf16 is emulated on AVX2

@@ -53,6 +53,7 @@ def _bf16_is_emulated() -> bool:
 @pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc only")
 @pytest.mark.skipif(_bf16_is_emulated(), reason="bf16 is emulated on this CPU: a step takes seconds, its allocations "
                     "differ, and the default's faults vary from 0 to thousands between runs (seen on AVX2)")
+@pytest.mark.slow  # two subprocesses at the paper's network size
 def test_paper_size_steps_reuse_freed_activations():
     default, kept = _faults_per_step("default"), _faults_per_step("keep")
     assert kept < default / 10, (default, kept)
