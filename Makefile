@@ -33,7 +33,13 @@ PYTEST := $(BIN)/python -m pytest -q -n 2 --timeout 900 $(PYTEST_ARGS)
 test: setup
 	$(PYTEST) -m "not slow"
 
-test-slow: setup
+# Ray (~240 MB installed) only for the slow set's Ray-executor test: `make test` does without it.
+RAY_STAMP := $(VENV)/.installed-ray
+$(RAY_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e ".[dev,ray]"
+	touch $@
+
+test-slow: setup $(RAY_STAMP)
 	$(PYTEST) -m slow
 
 # The maths, the reward wrapper, the statistics and the validators: a couple of minutes here.
