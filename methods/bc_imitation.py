@@ -5,7 +5,7 @@ Nothing here is the harness's own learner: imitation's policy (`FeedForward32Pol
 by the action and value heads, observations through a running normalisation), its loss (negative log-likelihood of
 the expert's action minus `ent_weight` × entropy, plus `l2_weight` × the squared weights) and its training loop. The
 defaults are imitation's tuned settings for seals' Hopper (`benchmarking/example_bc_seals_hopper_best_hp_eval.json`
-in its repository), used on every env: a reader sees our BC beside imitation's on identical data, and where the two
+in its repository), used on every env but Walker2d, where the quick budget takes its tuned seals/Walker2d ones: a reader sees our BC beside imitation's on identical data, and where the two
 differ the difference is the learner's, not the data's.
 """
 

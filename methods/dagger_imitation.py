@@ -2,7 +2,8 @@
 cross-check of the `dagger` row (same demonstrations, oracle, protocol and seeds).
 
 The defaults are imitation's tuned settings for seals' Hopper (`benchmarking/example_dagger_seals_hopper_best_hp_eval.json`
-in its repository), used on every env: 1e5 env steps, at least 10 episodes a round, β decaying as 0.7^round
+in its repository), used on every env but Walker2d (the quick budget takes its seals/Walker2d ones there: 5 epochs
+a round, at least 5 episodes): 1e5 env steps, at least 10 episodes a round, β decaying as 0.7^round
 (`ExponentialBetaSchedule`), and after each round one pass over all the data aggregated so far (the demonstrations
 included) of imitation's BC with its tuned policy (`methods.bc_imitation`) at batch 16, lr 1e-3, L2 1e-4.
 """

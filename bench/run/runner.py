@@ -271,7 +271,8 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                 learn = (f"{sum(steps):,} gradient steps" if steps else
                          f"{cfg.steps:,} gradient steps" if hasattr(cfg, "steps") else  # IQ-Learn's offline steps
                          f"{getattr(cfg, 'total_timesteps', 0):,} env steps" if hasattr(cfg, "total_timesteps")
-                         else f"{cfg.epochs} epochs" if hasattr(cfg, "epochs") else "nothing to learn")
+                         else f"{getattr(cfg, 'epochs', getattr(cfg, 'n_epochs', 0))} epochs"
+                         if hasattr(cfg, "epochs") or hasattr(cfg, "n_epochs") else "nothing to learn")
                 rl_algo = b.rl_for(spec)
                 rl = (f"{rl_algo.timesteps:,} env steps ({rl_algo.algo})"
                       if method.returns == "reward" else "–")
