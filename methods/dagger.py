@@ -12,7 +12,9 @@ demonstrations: the report marks its row as such. Env steps are counted in the c
 from __future__ import annotations
 
 import math
+import shutil
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.policies import BasePolicy
@@ -87,6 +89,14 @@ class BCTrainerForDAgger:
         self.rounds += 1
 
 
+def fresh_scratch(task: Task) -> Path:
+    """imitation's DAgger scratch directory, emptied: its trainer aggregates every file it finds under a round's
+    directory, so the rounds a killed run left there would join a rerun's data (DAgger here does not resume)."""
+    scratch = task.workdir / "dagger"
+    shutil.rmtree(scratch, ignore_errors=True)
+    return scratch
+
+
 def train_dagger(task: Task, cfg: DAggerConfig, seed: int, log: RunLog) -> tuple[BCLearner, BCTrainerForDAgger]:
     from imitation.algorithms.dagger import LinearBetaSchedule, SimpleDAggerTrainer
 
@@ -94,7 +104,7 @@ def train_dagger(task: Task, cfg: DAggerConfig, seed: int, log: RunLog) -> tuple
     venv = make_env(task.spec, 1, seed)
     bc_trainer = BCTrainerForDAgger(learner, venv.observation_space, venv.action_space, log)
     trainer = SimpleDAggerTrainer(
-        venv=venv, scratch_dir=task.workdir / "dagger", rng=np.random.default_rng(seed),
+        venv=venv, scratch_dir=fresh_scratch(task), rng=np.random.default_rng(seed),
         expert_policy=ExpertOracle(task.expert, venv.observation_space, venv.action_space),
         expert_trajs=task.demos.to_trajectories(), beta_schedule=LinearBetaSchedule(cfg.rampdown_rounds),
         bc_trainer=bc_trainer,

@@ -19,7 +19,7 @@ from bench.core.policies import SB3Policy
 from methods import register
 from methods.base import Learned, ReportInfo, RunLog, Task
 from methods.bc_imitation import ImitationBCConfig, imitation_bc
-from methods.dagger import ExpertOracle
+from methods.dagger import ExpertOracle, fresh_scratch
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class ImitationDAgger:
         venv = make_env(task.spec, 1, seed)
         bc_trainer, losses = imitation_bc(task, cfg, seed, log, venv.observation_space, venv.action_space)
         trainer = SimpleDAggerTrainer(
-            venv=venv, scratch_dir=task.workdir / "dagger", rng=np.random.default_rng(seed),
+            venv=venv, scratch_dir=fresh_scratch(task), rng=np.random.default_rng(seed),
             expert_policy=ExpertOracle(task.expert, venv.observation_space, venv.action_space),
             expert_trajs=task.demos.to_trajectories(), beta_schedule=ExponentialBetaSchedule(cfg.beta_decay),
             bc_trainer=bc_trainer)

@@ -3,6 +3,8 @@ oracle."""
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import torch
 
@@ -80,3 +82,20 @@ def test_imitations_own_dagger_cross_check_aggregates_its_rounds_and_learns_the_
     learned = method.fit(task, cfg, 0, log)
     assert log.metrics["dagger_rounds"] >= 2 and log.env_steps >= 2000
     assert evaluate(learned.policy, task.spec, 3, seed=0).mean > 400
+
+
+def test_rounds_a_killed_run_left_in_the_scratch_directory_never_join_a_reruns_data(cartpole_pd, tmp_path):
+    """imitation's trainer aggregates every file under a round's directory: a killed run's rounds left in work/
+    would be read again by the rerun (seen: a killed dagger-imitation run left rounds 0-4). The rerun's data is the
+    demonstrations plus its own env steps, as in a clean directory."""
+    task = _task(cartpole_pd, tmp_path)
+    cfg = DAggerConfig(**BC, total_timesteps=600, rampdown_rounds=1, rollout_round_min_episodes=1,
+                       rollout_round_min_timesteps=200)
+    train_dagger(task, cfg, 0, RunLog())
+    left = tmp_path / "dagger" / "demos"
+    for round_dir in sorted(left.iterdir()):  # the first run's rounds, copied under new names as a second run's
+        for f in list(round_dir.iterdir()):  # each a saved dataset: a directory
+            shutil.copytree(f, round_dir / f"killed-{f.name}")
+    log = RunLog()
+    _, data = train_dagger(task, cfg, 0, log)
+    assert len(data.obs) == len(task.demos) + log.env_steps
