@@ -3,6 +3,7 @@ confidence intervals, and performance profiles. Pure functions over one layout: 
 
 from __future__ import annotations
 
+import warnings
 import zlib
 from collections import defaultdict
 from dataclasses import dataclass
@@ -208,6 +209,14 @@ def aggregates(scores: dict[str, np.ndarray], reps: int = 2000, seed: int = 0) -
         out[m] = {"mean": (float(metrics.aggregate_mean(x)), *map(float, _percentile_ci(means))),
                   "iqm": (float(metrics.aggregate_iqm(x)), *map(float, _percentile_ci(iqms)))}
     return out
+
+
+def mean_over_seeds(method: str, seeds: dict[int, float]) -> np.ndarray:
+    """One method's mean of one cell's per-seed scores and its 95% interval (`aggregates` of one env): (point, low,
+    high)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable: its random_state deprecation
+        return np.array(aggregates({method: np.array(list(seeds.values()))[:, None]})[method]["mean"])
 
 
 def performance_profiles(scores: dict[str, np.ndarray], taus: np.ndarray, reps: int = 2000, seed: int = 0

@@ -6,7 +6,6 @@ evaluation episodes show (a policy that falls, one that stands still, or a plain
 from __future__ import annotations
 
 import sys
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,10 +110,8 @@ def cells(recs: list[RunRecord], anchors: list[Anchor], protocol: str) -> list[C
     for method in ordered({m for m, _ in means} & set(BASELINES)):
         for env in env_order({e for m, e in means if m == method and e in ends}):
             seeds = {s: stats.normalise(v, ends[env]) for s, v in sorted(means[(method, env)].items())}
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable
-                agg = stats.aggregates({method: np.array(list(seeds.values()))[:, None]})
-            out.append(Cell(method, env, seeds, agg[method]["mean"], anchor_for(anchors, method, env, protocol)))
+            out.append(Cell(method, env, seeds, stats.mean_over_seeds(method, seeds),
+                            anchor_for(anchors, method, env, protocol)))
     return out
 
 

@@ -28,8 +28,8 @@ def render(report: Report, part: Part) -> list[str]:
     if not rows:
         return []
     fewer = [r for r in report.got.fewer_demos if section_key(r) == part.key]
-    extra = ([f"The demonstration-count runs of this section (Score against demonstrations), besides: "
-              f"{_cost_total(fewer)[4:]}", ""] if fewer else [])
+    extra = ([_cost_total(fewer, "The demonstration-count runs of this section (Score against demonstrations), "
+                          "besides:"), ""] if fewer else [])
     return ["### Cost", "", _cost_total(section), "", *extra,
             "<details><summary>Cost per cell (env steps, wall time)</summary>", "", rows, "", "</details>", ""]
 
@@ -63,7 +63,7 @@ def _cost_rows(section: list[RunRecord]) -> str:
     return "\n".join(lines)
 
 
-def _cost_total(recs: list[RunRecord]) -> str:
+def _cost_total(recs: list[RunRecord], lead: str = "All") -> str:
     """What the section's grid cost in all: the sum of every record's stage wall times (reference rows included),
     the figure a user needs to plan a rerun; the table above gives means per cell."""
     def hours(stage: str, rs: list[RunRecord]) -> float:
@@ -76,5 +76,5 @@ def _cost_total(recs: list[RunRecord]) -> str:
     per_seed = ", ".join(f"seed {s} {sum(hours(st, rs) for st in stages):.1f} h ({len(rs)} record{'' if len(rs) == 1 else 's'})"
                          for s, rs in sorted(by_seed.items()))
     learn, rl, ev = (hours(st, recs) for st in stages)
-    return (f"All {len(recs)} records of this section sum to **{learn + rl + ev:.1f} h** of wall time (learning "
+    return (f"{lead} {len(recs)} records of this section sum to **{learn + rl + ev:.1f} h** of wall time (learning "
             f"{learn:.1f} h, RL {rl:.1f} h, evaluation {ev:.1f} h): {per_seed}.")

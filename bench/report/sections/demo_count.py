@@ -5,7 +5,6 @@ a table of the same numbers, and a computed sentence per env: the smallest N at 
 
 from __future__ import annotations
 
-import warnings
 from collections import defaultdict
 
 import numpy as np
@@ -50,12 +49,6 @@ def points(grid: list[RunRecord], fewer: list[RunRecord]) -> dict[str, dict[tupl
     return out
 
 
-def _interval(seeds: dict[int, float], method: str) -> np.ndarray:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # arch, inside rliable
-        return stats.aggregates({method: np.array(list(seeds.values()))[:, None]})[method]["mean"]
-
-
 def part_section(report: Report, part: Part, fewer: list[RunRecord]) -> list[str]:
     from bench.report import plots
 
@@ -65,7 +58,7 @@ def part_section(report: Report, part: Part, fewer: list[RunRecord]) -> list[str
         cells = by_env[env]
         methods = ordered({m for m, _ in cells})
         ns = sorted({n for _, n in cells})
-        means = {k: _interval(v, k[0]) for k, v in cells.items()}
+        means = {k: stats.mean_over_seeds(k[0], v) for k, v in cells.items()}
         lines += [f"| {env}: method | " + " | ".join(f"N = {n}" for n in ns) + " |", "|---|" + "---|" * len(ns)]
         for m in methods:
             lines.append(f"| {m} | " + " | ".join(with_ci(means[(m, n)], len(cells[(m, n)])) if (m, n) in cells
