@@ -4,8 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 BUDGET ?= quick
-SEEDS  ?= 0
-PROTOCOL ?= paper
+SEEDS  ?= 0,1,2
+PROTOCOL ?= fixed
 export BENCH_THREADS ?= 1
 
 .PHONY: setup bench test test-slow test-fast mutants keep-mutants ablations smoke report lint clean

@@ -98,6 +98,14 @@ def _expected_wall(rows: list[PlannedJob]) -> str:
             f"others from runs on other machines; {len(waiting) - len(known)} with no finished run to go by")
 
 
+def _plan_line(rows: list[PlannedJob]) -> str:
+    """Before a run: how many of its jobs are left and their expected wall, or that none is."""
+    waiting = [row for row in rows if row.waiting]
+    if not waiting:
+        return f"all {len(rows)} jobs finished: nothing to run (the records are reused)"
+    return f"{len(waiting)} of {len(rows)} jobs to run; {_expected_wall(rows)}"
+
+
 def _budget(name: str, config: Path | None, sets: list[str] | None, protocol: str | None = None):
     from bench.core.config import deep_merge, load_budget, parse_set, read_toml
 
@@ -268,6 +276,8 @@ def run(
         console.print(_expected_wall(rows))
         return
 
+    if demos is None:  # what is left, before any of it starts (user demonstrations have no committed inputs)
+        console.print(_plan_line(estimate(method_names, env_ids, seed_list, b, results, stages)))
     grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
     if quiet():
         run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(summary_line(r)),
@@ -582,6 +592,40 @@ def report(
     for problem in write_report(results, out, figures_dir=figures, budgets=_budgets(budgets)):
         err.print(f"warning: {problem}")
     console.print(f"wrote {out}")
+
+
+@app.command()
+@guarded
+def table(
+    results: Results = Path("results"),
+    budget: Annotated[str | None, typer.Option(help="Only this budget's runs (default: every budget).")] = None,
+    protocol: Annotated[str | None, typer.Option(help="Only this protocol's runs: paper or fixed.")] = None,
+    json_lines: Annotated[bool, typer.Option("--json", help="JSON lines instead of CSV.")] = False,
+) -> None:
+    """The runs the report counts (today's settings, one record per run) as tidy rows on stdout: CSV, or JSON lines."""
+    from bench.core.config import budget_names
+    from bench.core.envs import PROTOCOLS
+    from bench.report.frame import runs_frame
+    from bench.report.records import collect
+
+    if budget is not None and budget not in budget_names():
+        raise BenchError(f"--budget: unknown budget '{budget}' (choose from {', '.join(budget_names())})")
+    if protocol is not None and protocol not in PROTOCOLS:
+        raise BenchError(f"--protocol: unknown protocol '{protocol}' (choose from {', '.join(PROTOCOLS)})")
+    if not results.is_dir():
+        raise BenchError(f"--results {results} is not a directory of runs")
+    frame = runs_frame(collect(results).records, results)
+    if budget is not None:
+        frame = frame[frame.budget == budget]
+    if protocol is not None:
+        frame = frame[frame.protocol == protocol]
+    if json_lines:
+        import json
+
+        for row in frame.astype(object).where(frame.notna(), None).to_dict(orient="records"):
+            sys.stdout.write(json.dumps(row, ensure_ascii=False) + "\n")
+    else:
+        frame.to_csv(sys.stdout, index=False)
 
 
 @app.command()

@@ -4,6 +4,7 @@ other shared settings than their budget's today — REPORT.md's "Records at othe
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -115,3 +116,23 @@ def test_the_committed_report_says_each_thing_once_and_shows_exactly_the_committ
     assert not [line for line in text.splitlines() if len(line) > 400 and not line.startswith("|")]
     linked = set(re.findall(r"\]\(results/figures/([^)]+\.png)\)", text))
     assert linked == {p.name for p in (RESULTS / "figures").glob("*.png")}
+
+
+def _make_default(makefile: str, name: str) -> str:
+    return re.search(rf"^{name}\s*\?=\s*(\S+)", makefile, flags=re.M).group(1)
+
+
+def test_make_bench_over_the_committed_results_has_no_job_to_run():
+    """`make bench` on a fresh clone reruns nothing: its own `bench run` command, with the Makefile's defaults, finds
+    every job finished in the committed results (its dry run lists none to run or partial)."""
+    from typer.testing import CliRunner
+
+    from bench.cli import app
+
+    makefile = (RESULTS.parent / "Makefile").read_text()
+    recipe = re.search(r"^bench:.*\n\t\$\(BIN\)/bench (run [^\n]+)", makefile, flags=re.M).group(1)
+    args = re.sub(r"\$\((\w+)\)", lambda m: _make_default(makefile, m.group(1)), recipe).split()
+    res = CliRunner().invoke(app, [*args, "--results", str(RESULTS), "--dry-run"], env={"COLUMNS": "250"})
+    assert res.exit_code == 0, res.output
+    assert "to run" not in res.output and "partial" not in res.output
+    assert re.search(r"^\d+ finished$", res.output, flags=re.M)

@@ -10,13 +10,18 @@ from bench.run.record import RunRecord
 
 
 def cell(recs: list[RunRecord], score=lambda r: r.eval.mean) -> str:
-    if not recs:
+    return cell_of([score(r) for r in recs], [r.eval.n_episodes for r in recs])
+
+
+def cell_of(seed_means, episodes) -> str:
+    """"mean ± std (n=seeds×episodes)" of the seeds' mean returns (std over seeds, ddof 0)."""
+    means = np.asarray(list(seed_means), dtype=float)
+    if not len(means):
         return "–"
-    means = np.array([score(r) for r in recs])
-    eps = "/".join(str(e) for e in sorted({r.eval.n_episodes for r in recs}))
-    if len(recs) == 1:  # a spread over one seed is undefined, not zero
+    eps = "/".join(str(e) for e in sorted({int(e) for e in episodes}))
+    if len(means) == 1:  # a spread over one seed is undefined, not zero
         return f"{means[0]:.2f} (n=1×{eps})"
-    return f"{means.mean():.2f} ± {means.std():.2f} (n={len(recs)}×{eps})"
+    return f"{means.mean():.2f} ± {means.std():.2f} (n={len(means)}×{eps})"
 
 
 def with_ci(point_low_high: np.ndarray, seeds: int) -> str:

@@ -8,9 +8,8 @@ from collections import defaultdict
 import numpy as np
 
 from bench.core.envs import SPECS, get_spec
-from bench.report.fmt import (
-    cell,
-)
+from bench.report.fmt import cell, cell_of
+from bench.report.frame import runs_frame
 from bench.report.measures import (
     CONTROL_CEILING,
     RL_FLOOR,
@@ -78,11 +77,14 @@ def table1(records: list[RunRecord], budget: str) -> str:
     for r in recs:
         by[(r.method, r.env)].append(r)
     lines = ["| method | " + " | ".join(f"{e} | paper" for e in envs) + " |", "|---|" + "---|---|" * len(envs)]
+    frame = runs_frame(recs).groupby(["method", "env"])  # the rows `bench table` exports
     for m in ordered(k[0] for k in by):
         cells = []
         for e in envs:
             paper = SPECS[e].paper_scores.get(paper_row(m) or "") if e in SPECS else None
-            cells += [cell(by[(m, e)]), f"{paper:.2f}" if paper is not None else "–"]
+            runs = frame.get_group((m, e)) if (m, e) in frame.groups else None
+            cells += [cell_of(runs.true_return, runs.episodes) if runs is not None else "–",
+                      f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m}{ORACLE_MARK if queries_expert(m) else ''} | " + " | ".join(cells) + " |")
     fixed = any(r.protocol == "fixed" for r in recs)
     survival_control, ceiling_control = control_method("survival"), control_method("ceiling")
