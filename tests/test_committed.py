@@ -136,3 +136,20 @@ def test_make_bench_over_the_committed_results_has_no_job_to_run():
     assert res.exit_code == 0, res.output
     assert "to run" not in res.output and "partial" not in res.output
     assert re.search(r"^\d+ finished$", res.output, flags=re.M)
+
+
+def test_the_committed_report_opens_with_the_verdict_and_a_ranking_of_every_method():
+    """REPORT.md's first 40 lines: the best method, whether the paper's method reproduces, and the ranking table with
+    a row for every method of the headline part's Table 1; no Findings bullet wraps past 3 lines."""
+    from test_report_findings import _bullets
+
+    text = (RESULTS.parent / "REPORT.md").read_text()
+    opening = "\n".join(text.splitlines()[:40])
+    assert "- Best under budget `quick`, protocol `fixed`, by IQM" in opening and " reproduce?** **" in opening
+    ranked = {line.split("|")[1].strip().split(" (")[0] for line in opening.split("### Ranking")[1].splitlines()
+              if line.startswith("| ") and not line.startswith("| method")}
+    table1 = text.split("## Budget `quick`, protocol `fixed`")[1].split("### Table 1")[1].split("\n\n")[1]
+    methods = {line.split("|")[1].strip().split(" (")[0] for line in table1.splitlines()[2:]} - {"expert", "random"}
+    assert ranked == methods
+    findings = text.split("## Findings")[1].split("## How to read")[0]
+    assert not [b for b in _bullets(findings) if len(b) > 3]

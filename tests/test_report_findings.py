@@ -27,6 +27,25 @@ def _findings(root, budgets=("quick", "paper")) -> str:
     return text.split("## Findings")[1].split("## How to read")[0]
 
 
+def _report(root, budgets=("quick", "paper")) -> str:
+    return unwrapped(build(root, root / "figures", budgets)[0])
+
+
+FAILURE_COLUMNS = ("runs below", "by the reward", "pays RL's fall", "pays the ladder's falls too", "constant reward",
+                   "by RL", "unattributed")
+
+
+def _failures(root) -> dict[tuple[str, str], dict[str, str]]:
+    """The rows of the report's tables of failed runs: (method, env) → column → cell."""
+    text = build(root, root / "figures", ("quick", "paper"))[0]
+    rows = {}
+    for table in text.split("### Where learned rewards fail")[1:]:
+        for line in table.split("\n\n")[1].splitlines()[2:]:
+            method, env, *cells = (c.strip() for c in line.strip("|").split("|"))
+            rows[(method, env)] = dict(zip(FAILURE_COLUMNS, cells, strict=True))
+    return rows
+
+
 def _grid(root, scores: dict[str, list[float]], env="CartPole-v1", protocol="paper", budget="quick", aucs=None):
     """Expert 100, random 0 on `env`; each method's seeds score the given returns (so normalised = return/100)."""
     for seed in range(max(len(v) for v in scores.values())):
@@ -49,7 +68,8 @@ def test_methods_whose_interval_overlaps_the_best_are_named_and_controls_never_w
     _grid(tmp_path, {"bc": [50.0, 90.0, 95.0], "gail": [40.0, 85.0, 60.0], "red": [0.0, 1.0, 2.0],
                      "env-reward": [100.0, 100.0, 100.0]})
     text = _findings(tmp_path)
-    assert "**bc**" in text and "its interval overlaps gail" in text and "red" not in text.split("Controls")[0]
+    best = next(line for line in text.splitlines() if "Best" in line)
+    assert "**bc**" in best and "its interval overlaps gail" in best and "red" not in best
     assert "Controls, not ranked: env-reward." in text  # the best score, and not the best method
 
 
@@ -60,10 +80,9 @@ def test_a_method_of_one_seed_is_not_separated_and_one_on_fewer_envs_is_named_as
     _grid(tmp_path, {"bc": [90.0, 92.0, 94.0], "iq-learn": [10.0, 12.0, 14.0], "red": [5.0], "gail": [99.0] * 3})
     _grid(tmp_path, {"bc": [90.0, 92.0, 94.0], "iq-learn": [10.0, 12.0, 14.0], "red": [5.0]}, env="Hopper-v5")
     text = _findings(tmp_path)
-    assert ("Best by IQM of normalised scores over CartPole-v1, Hopper-v5 (3 seeds), of the 3 methods that ran on "
+    assert ("by IQM of normalised scores over CartPole-v1, Hopper-v5 (3 seeds), of the 3 methods that ran on "
             "all of them: **bc** 0.92 [0.91, 0.93]; no other method's interval overlaps it; red 0.05 ran one seed: "
-            "no interval, so not separated from it either; not compared, for want of runs on every one of these "
-            "envs: gail (none on Hopper-v5).") in text
+            "not separated (no interval); not compared: gail (no runs on Hopper-v5).") in text
 
 
 def test_one_seed_gives_no_interval_and_separates_nothing(tmp_path):
@@ -100,7 +119,8 @@ def test_an_env_of_one_seed_is_undecided_not_unranked(tmp_path):
     text = _findings(tmp_path)
     assert "it ranks rewards on CartPole-v1; undecided on Hopper-v5 (no seed-resampled interval yet)." in text
     assert "not on Hopper-v5" not in text
-    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in text
+    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (3 runs, 1 seed), ladder τ" in \
+        _report(tmp_path)
     # A second seed with one reward run: two seeds, and still too few runs per seed for an interval (a resample of
     # that seed alone has one run), so still undecided: the rule is the interval, not the number of seeds.
     _write(tmp_path, "expert", "Hopper-v5", 1, 100.0)
@@ -109,7 +129,7 @@ def test_an_env_of_one_seed_is_undecided_not_unranked(tmp_path):
                                                               "ladder_tau": 0.5})
     text = _findings(tmp_path)
     assert "undecided on Hopper-v5 (no seed-resampled interval yet)." in text and "not on Hopper-v5" not in text
-    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (4 runs, 2 seeds)" in text
+    assert "Hopper-v5 undecided (no seed-resampled interval yet): AUC 1.00 [–] (4 runs, 2 seeds)" in _report(tmp_path)
 
 
 def _solo(root, aucs: dict[str, float], paper_score: float | None):
@@ -141,15 +161,39 @@ def test_the_reproduction_verdict_flips_with_the_reward_auc_and_with_the_paper_b
     assert "no `paper`-budget run scored" in verdicts["undecided"]
 
 
-def test_findings_are_short(tmp_path):
+def _bullets(findings: str) -> list[list[str]]:
+    """Findings' list items, each as its wrapped lines (the ranking table and blank lines apart)."""
+    items: list[list[str]] = []
+    for line in findings.splitlines():
+        if line.lstrip().startswith("- "):
+            items.append([line])
+        elif line.startswith("  ") and items:
+            items[-1].append(line)
+    return items
+
+
+def test_findings_are_short_and_open_with_the_verdict_and_the_ranking(tmp_path):
+    """Eight methods on two envs under both protocols and six more on one env only (so that the list of methods
+    left out of the comparison is long): every Findings bullet wraps to at most 3 lines, and the report's first 40
+    lines hold the verdict and a ranking table with every method."""
     methods = ["solo-irl", "logreg-irl", "bc", "red", "gail", "airl", "constant", "env-reward"]
+    only_cartpole = ["solo-irl-neg", "solo-irl-norm", "iq-learn", "iq-learn-transfer", "airl-transfer", "bc-imitation"]
     for protocol in ("paper", "fixed"):
         for env in ("CartPole-v1", "BipedalWalker-v3"):
-            _grid(tmp_path, {m: [10.0 * i + s for s in range(3)] for i, m in enumerate(methods)}, env=env,
-                  protocol=protocol, aucs={m: [0.1 * i + 0.01 * s for s in range(3)] for i, m in enumerate(methods)})
+            names = methods + (only_cartpole if env == "CartPole-v1" else [])
+            _grid(tmp_path, {m: [10.0 * i + s for s in range(3)] for i, m in enumerate(names)}, env=env,
+                  protocol=protocol, aucs={m: [0.05 * i + 0.01 * s for s in range(3)] for i, m in enumerate(names)})
     text = build(tmp_path, tmp_path / "figures")[0]
-    findings = text.split("## Findings")[1].split("## How to read")[0].strip().splitlines()
-    assert 4 <= len(findings) <= 30
+    findings = text.split("## Findings")[1].split("## How to read")[0]
+    bullets = _bullets(findings)
+    assert len(bullets) >= 6 and max(len(b) for b in bullets) <= 3, [b for b in bullets if len(b) > 3]
+    assert "not compared: solo-irl-neg, solo-irl-norm" in findings
+    opening = "\n".join(text.splitlines()[:40])
+    assert "Best under budget `quick`, protocol `fixed`, by IQM" in opening and "### Ranking" in opening
+    ranked = [line.split("|")[1].strip() for line in opening.split("### Ranking")[1].splitlines()[4:]
+              if line.startswith("| ")]
+    assert {m.split(" (")[0] for m in ranked} == set(methods + only_cartpole)
+    assert ranked.index("bc") < ranked.index("solo-irl-neg")  # over fewer envs: after the methods over both
 
 
 def _paragraphs(text: str) -> list[str]:
@@ -344,7 +388,7 @@ def test_findings_name_the_measure_that_predicts_the_score_on_its_own_side_of_ze
     'above 0 predicts' would not (tried: it names none there)."""
     _three_measures(tmp_path / "a")
     _three_measures(tmp_path / "b", tau_sign=-1.0)
-    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
+    a, b = _report(tmp_path / "a"), _report(tmp_path / "b")
     assert "within each env (ρ's seed-resampled interval wholly above 0, below 0 for the EPIC distance): CartPole-v1 " \
            "**ladder τ** 1.00 [" in a and ", beside AUC -" in a
     assert "CartPole-v1 **EPIC distance** -0.9" in b and "ladder τ -1.00" in b
@@ -357,7 +401,7 @@ def test_a_measure_whose_rho_prints_as_the_bests_is_named_tied_with_it_not_besid
     two runs here, so its ρ is −0.99… and only prints as −1.00 (its interval ends at −0.99): a rule that tied only
     exactly equal ρ would put it beside τ (tried: it fails this test)."""
     _three_measures(tmp_path, epic_by_seed=0.001, epic_tie="red")
-    text = _findings(tmp_path)
+    text = _report(tmp_path)
     assert "CartPole-v1 **ladder τ** 1.00 [1.00, 1.00] (9 runs, 3 seeds), tied with **EPIC distance** -1.00 " \
            "[-1.00, -0.99]" in text
     assert "beside AUC -0.80" in text and "beside AUC -0.80 [-1.00, -0.80] (9 runs, 3 seeds), EPIC" not in text
@@ -398,15 +442,15 @@ def test_a_failed_learned_reward_is_attributed_to_the_reward_or_to_rl_by_its_own
 
     grid(tmp_path / "a", red_policy=5.0, airl_policy=4.9)
     grid(tmp_path / "b", red_policy=4.9, airl_policy=5.0)
-    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
-    assert ("**by the reward** on 2 runs (red CartPole-v1 ×2): it ranks RL's policy at or above the expert's episodes"
-            in a)
-    assert "**by RL** on 2 runs (airl-transfer CartPole-v1 ×2): the reward ranks the expert's episodes above" in a
-    assert "unattributed on 1 run (solo-irl CartPole-v1)" in a
-    assert "**by the reward** on 2 runs (airl-transfer CartPole-v1 ×2)" in b and "**by RL** on 2 runs (red" in b
-    for text in (a, b):
-        sentence = text.split("Where the learned rewards")[1].split("\n")[0]
-        assert "logreg-irl" not in sentence and "constant" not in sentence and "bc " not in sentence
+    a, b = _failures(tmp_path / "a"), _failures(tmp_path / "b")
+    assert set(a) == {("red", "CartPole-v1"), ("airl-transfer", "CartPole-v1"), ("solo-irl", "CartPole-v1")}
+    assert (a[("red", "CartPole-v1")]["by the reward"], a[("red", "CartPole-v1")]["by RL"]) == ("2", "0")
+    assert (a[("airl-transfer", "CartPole-v1")]["by the reward"], a[("airl-transfer", "CartPole-v1")]["by RL"]) == \
+        ("0", "2")
+    assert a[("solo-irl", "CartPole-v1")]["unattributed"] == "1"
+    assert b[("red", "CartPole-v1")]["by RL"] == "2" and b[("airl-transfer", "CartPole-v1")]["by the reward"] == "2"
+    assert ("fail **by the reward** on 2 runs, **by RL** on 2 runs, unattributed on 1 run ([by method and env]"
+            "(#where-learned-rewards-fail-quick-paper))") in _findings(tmp_path / "a")
 
 
 def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_more_per_step_than_its_live_ones(
@@ -433,12 +477,14 @@ def test_a_failure_by_the_reward_pays_the_fall_where_rls_terminal_states_earn_mo
 
     grid(tmp_path / "a", red_value=0.99, airl_value=2.0)
     grid(tmp_path / "b", red_value=2.0, airl_value=0.99)
-    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
-    assert "**by the reward** on 2 runs (red Hopper-v5, airl-transfer Hopper-v5)" in a
-    assert ("of the 2 whose RL bootstrapped its falls, 1 pays the fall (airl-transfer Hopper-v5): the terminal states "
-            "RL fell into earn more per step" in a)
-    assert "1 pays the fall (red Hopper-v5)" in b
-    assert "**by RL** on 1 run (logreg-irl Hopper-v5)" in a
+    a, b = _failures(tmp_path / "a"), _failures(tmp_path / "b")
+    assert a[("red", "Hopper-v5")]["pays RL's fall"] == "0 of 1" and b[("red", "Hopper-v5")]["pays RL's fall"] == \
+        "1 of 1"
+    assert a[("airl-transfer", "Hopper-v5")]["pays RL's fall"] == "1 of 1"
+    assert a[("logreg-irl", "Hopper-v5")] == {**dict.fromkeys(FAILURE_COLUMNS, "0"), "runs below": "1", "by RL": "1",
+                                              "pays RL's fall": "–", "pays the ladder's falls too": "–"}
+    assert "**by the reward** on 2 runs (1 of the 2 whose falls RL bootstrapped pay the fall), **by RL** on 1 run" \
+        in _findings(tmp_path / "a")
     at_half = record("red", "Hopper-v5", protocol="fixed", config={"rl_hyperparams": {"gamma": 0.5}},
                      cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally(0.07)}})
     assert terminal_reward_per_step(at_half) == pytest.approx(0.07)
@@ -459,10 +505,11 @@ def test_a_constant_learned_reward_is_said_to_ask_for_neither_falling_nor_living
                diagnostics={"discounted_return_policy": 5.0, "discounted_return_expert": 5.0,
                             "reward_std_expert_and_random": spread},
                cost={"rl": {"env_steps": 100, "wall_s": 1.0, "tally": tally}})
-    text = _findings(tmp_path)
-    assert ("of the 2 whose RL bootstrapped its falls, 1 pays the fall (red Hopper-v5): the terminal states" in text)
-    assert ("; 1 learned a constant reward (logreg-irl Hopper-v5), which makes a fall worth exactly what living is: "
-            "it asks for neither" in text)
+    rows = _failures(tmp_path)
+    assert rows[("red", "Hopper-v5")]["pays RL's fall"] == "1 of 1" and rows[("red", "Hopper-v5")]["constant reward"] \
+        == "0"
+    assert rows[("logreg-irl", "Hopper-v5")]["pays RL's fall"] == "–"  # a constant reward asks for neither
+    assert rows[("logreg-irl", "Hopper-v5")]["constant reward"] == "1"
 
 
 def test_of_the_rewards_that_pay_rls_fall_those_that_pay_the_ladders_falls_too_are_told_apart(tmp_path):
@@ -485,11 +532,10 @@ def test_of_the_rewards_that_pay_rls_fall_those_that_pay_the_ladders_falls_too_a
 
     grid(tmp_path / "a", red_fall=3.0, airl_fall=-2.0)
     grid(tmp_path / "b", red_fall=-2.0, airl_fall=3.0)
-    a, b = _findings(tmp_path / "a"), _findings(tmp_path / "b")
-    assert ("of the 2 of these whose ladder falls are measured, 1 pays the ladder's falls too (r(s_T) above the "
-            "expert rung's live reward per step), and 1 pays them less (airl-transfer Hopper-v5): the falls RL found "
-            "lie where the ladder's noisy experts never fall") in a
-    assert "1 pays them less (red Hopper-v5)" in b
+    a, b = _failures(tmp_path / "a"), _failures(tmp_path / "b")
+    ladder = "pays the ladder's falls too"
+    assert (a[("red", "Hopper-v5")][ladder], a[("airl-transfer", "Hopper-v5")][ladder]) == ("1 of 1", "0 of 1")
+    assert (b[("red", "Hopper-v5")][ladder], b[("airl-transfer", "Hopper-v5")][ladder]) == ("0 of 1", "1 of 1")
     report = unwrapped(build(tmp_path / "a", tmp_path / "a" / "figures", ("quick",))[0])
     assert "| 3.00 / 1.00 (30 falls) |" in report and "| -2.00 / 1.00 (30 falls) |" in report
 
@@ -524,4 +570,4 @@ def test_methods_over_other_envs_of_the_same_number_are_not_compared(tmp_path):
     _grid(tmp_path, {"gail": gail}, env="BipedalWalker-v3")
     text = _findings(tmp_path)
     assert "over CartPole-v1, Hopper-v5 (3 seeds), of the 2 methods that ran on all of them: **bc**" in text
-    assert "gail (none on Hopper-v5)" in text
+    assert "gail (no runs on Hopper-v5)" in text

@@ -22,6 +22,7 @@ from bench.report.sections import (
     demo_count,
     deviations,
     experts,
+    failures,
     figures,
     findings,
     kept_rewards,
@@ -41,7 +42,7 @@ from bench.report.sections import (
 
 OPENING = (findings,)
 """Before "How to read this report": the answers, first."""
-PER_PART = (table1, normalised, cost, quality, figures)
+PER_PART = (table1, normalised, failures, cost, quality, figures)
 """Repeated for each budget × protocol with records (`Report.parts`), under its own heading."""
 CLOSING = (baselines, demo_count, protocols, reproduction, sweep, rl_length, reward_only, experts, data, kept_rewards,
            deviations, problems,
@@ -70,7 +71,7 @@ def build(results: Path, figures_dir: Path, budgets: tuple[str, ...] = REPORTED_
     if not report.parts:
         parts += ["No finished runs yet: `bench run …` writes them.", ""]
     for part in report.parts:
-        parts += [f"## Budget `{part.budget}`, protocol `{part.protocol}`", ""]
+        parts += [f"## {part.heading}", ""]
         for module in PER_PART:
             parts += module.render(report, part)
             if module is table1 and not report.has_methods(part):

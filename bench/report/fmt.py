@@ -76,3 +76,23 @@ def wrapped(text: str) -> str:
         out.append(textwrap.fill(line, PROSE_WIDTH, subsequent_indent=indent, break_long_words=False,
                                  break_on_hyphens=False))
     return "\n".join(out)
+
+
+def anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to hyphens."""
+    import re
+
+    return re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+
+
+FINDING_LINES = 3
+"""A Findings bullet fits in this many wrapped lines."""
+
+
+def fits(bullet: str, depth: int = 1) -> bool:
+    """Whether a Findings bullet (at list `depth`) wraps to at most `FINDING_LINES` lines of `PROSE_WIDTH`."""
+    import textwrap
+
+    lead = "  " * depth + "- "
+    return len(textwrap.wrap(lead + bullet, PROSE_WIDTH, subsequent_indent=" " * len(lead),
+                             break_long_words=False, break_on_hyphens=False)) <= FINDING_LINES

@@ -44,7 +44,7 @@ def runs_frame(records: list[RunRecord], results: Path | None = None) -> pd.Data
                 "protocol": r.protocol, "seed": r.seed, "true_return": r.score, "episodes": r.eval.n_episodes,
                 "normalised": None if expert is None else stats.normalise(r.score, (expert, random)),
                 "expert_return": expert, "random_return": random,
-                "run_dir": (r.dir.relative_to(results) if results is not None else r.dir).as_posix(),
+                "run_dir": None if r.dir is None else (r.dir.relative_to(results) if results else r.dir).as_posix(),
             })
     frame = pd.DataFrame(rows, columns=list(COLUMNS))
     return frame.sort_values(["budget", "protocol", "env", "method", "seed"], kind="stable", ignore_index=True)

@@ -13,7 +13,7 @@ from bench.core.config import config_dict
 from bench.core.envs import SPECS, get_spec
 from bench.core.errors import BenchError
 from bench.report import stats
-from bench.report.records import REFERENCE_ROWS, method_info
+from bench.report.records import REFERENCE_ROWS, env_order, method_info
 from bench.run.record import RunRecord
 
 UPRIGHT_SHARE = 0.5
@@ -266,3 +266,97 @@ def reward_rank_correlation(recs: list[RunRecord], measure: RewardMeasure = AUC)
     return stats.auc_score_rank_correlation([r for r in recs if r.method in REFERENCE_ROWS
                                              or ((i := method_info(r.method)) is not None and i.learns_reward)],
                                             measure=measure.field)
+
+
+FAILURES_TITLE = "Where learned rewards fail"
+"""The heading of each part's table of `failed_runs` (Findings links to it)."""
+
+
+def learned_reward_scores(recs: list[RunRecord]) -> list[tuple[RunRecord, float]]:
+    """The scored runs on a learned reward (controls and policy learners left out), on envs with reference rows,
+    each with its normalised score."""
+    ends, _ = stats.reference_scores(recs)
+    return [(r, stats.normalise(r.score, ends[r.env])) for r in recs if r.eval is not None and r.env in ends
+            and (i := method_info(r.method)) is not None and i.learns_reward and i.control is None]
+
+
+@dataclass(frozen=True)
+class FailedRun:
+    """A run on a learned reward scoring below `FAILED_BELOW`, and where its failure lies: `lies_with`
+    (`failure_lies_with`); for a failure by the reward, whether the reward came out constant, whether it pays RL's
+    falls (`pays_the_fall`, None where unmeasured) and, where it does, the policy ladder's too
+    (`pays_the_ladder_fall`, None where unmeasured)."""
+
+    record: RunRecord
+    lies_with: Literal["reward", "RL"] | None
+    constant: bool = False
+    pays_fall: bool | None = None
+    pays_ladder_fall: bool | None = None
+
+
+def failed_runs(recs: list[RunRecord]) -> list[FailedRun]:
+    out = []
+    for r, score in learned_reward_scores(recs):
+        if score >= FAILED_BELOW:
+            continue
+        lies_with = failure_lies_with(r)
+        if lies_with != "reward":
+            out.append(FailedRun(r, lies_with))
+            continue
+        pays = pays_the_fall(r)
+        out.append(FailedRun(r, lies_with, constant_reward(r), pays, pays_the_ladder_fall(r) if pays else None))
+    return out
+
+
+@dataclass(frozen=True)
+class MeasureVerdict:
+    """On one env: each measure's ρ with the score, the one that predicts it best (`RewardMeasure.predicts`, the
+    largest ρ on its own side; None where none does) and those tied with it (a ρ that prints the same)."""
+
+    env: str
+    measured: dict[RewardMeasure, stats.Correlation]
+    best: RewardMeasure | None
+    tied: list[RewardMeasure]
+
+    @property
+    def undecided(self) -> bool:
+        return all(c.ci95 is None for c in self.measured.values())
+
+
+def measure_verdicts(recs: list[RunRecord]) -> list[MeasureVerdict]:
+    """Per env, which measure of a reward computed without RL predicts the score; empty where no measure but the
+    AUC has a ρ on any env (the AUC alone is `reward_rank_correlation`'s)."""
+    by_measure = {m: c.by_env for m in REWARD_MEASURES if (c := reward_rank_correlation(recs, m)) is not None}
+    if not any(m is not AUC and by_env for m, by_env in by_measure.items()):
+        return []
+    present = {e for by_env in by_measure.values() for e in by_env}
+    out = []
+    for e in env_order(present):
+        measured = {m: by_env[e] for m, by_env in by_measure.items() if e in by_env}
+        found = [m for m, c in measured.items() if m.predicts(c)]
+        best = max(found, key=lambda m: m.sign * measured[m].rho) if found else None
+        # a ρ that prints as the best's is not beaten by it: such measures are tied, not beside it
+        printed = {m: round(m.sign * measured[m].rho, 2) for m in found}
+        tied = [m for m in found if m is not best and printed[m] == printed[best]]
+        out.append(MeasureVerdict(e, measured, best, tied))
+    return out
+
+
+def measure_sentence(verdicts: list[MeasureVerdict], brief: bool = False) -> str:
+    """The verdicts as one sentence: each env's predicting measure with its ρ (`brief`: the point only; else with
+    its interval and the other measures beside it)."""
+    def text(c: stats.Correlation) -> str:
+        return f"{c.rho:.2f}" if brief else correlation_text(c)
+
+    parts = []
+    for v in verdicts:
+        each = ", ".join(f"{m.label} {text(c)}" for m, c in v.measured.items() if m is not v.best and m not in v.tied)
+        if v.best:
+            parts.append(f"{v.env} **{v.best.label}** {text(v.measured[v.best])}"
+                         + "".join(f", tied with **{m.label}** {text(v.measured[m])}" for m in v.tied)
+                         + (f", beside {each}" if each and not brief else ""))
+        elif v.undecided:
+            parts.append(f"{v.env} undecided (no seed-resampled interval yet)" + (f": {each}" if not brief else ""))
+        else:
+            parts.append(f"{v.env} none" + (f": {each}" if not brief else ""))
+    return "; ".join(parts)

@@ -189,6 +189,15 @@ class Part:
     def title(self) -> str:
         return f"budget `{self.budget}`, protocol `{self.protocol}`"
 
+    @property
+    def heading(self) -> str:
+        """The heading of the part's own section of the report."""
+        return f"Budget `{self.budget}`, protocol `{self.protocol}`"
+
+    def subheading(self, name: str) -> str:
+        """A heading within the part's section, unique in the report (a link can name it)."""
+        return f"{name} (`{self.budget}`, `{self.protocol}`)"
+
 
 @dataclass(frozen=True)
 class Report:

@@ -16,23 +16,21 @@ import numpy as np
 
 from bench.core.envs import SPECS
 from bench.report import stats
-from bench.report.fmt import mean_of
+from bench.report.fmt import anchor, fits, mean_of, with_ci
 from bench.report.measures import (
-    AUC,
     CONTROL_CEILING,
     FAILED_BELOW,
-    REWARD_MEASURES,
+    FAILURES_TITLE,
     RL_FLOOR,
-    constant_reward,
     control_check,
-    correlation_text,
-    failure_lies_with,
-    pays_the_fall,
-    pays_the_ladder_fall,
+    failed_runs,
+    learned_reward_scores,
+    measure_sentence,
+    measure_verdicts,
     reward_rank_correlation,
-    terminal_reward_per_step,
 )
 from bench.report.records import (
+    ORACLE_MARK,
     Part,
     Report,
     envs_in,
@@ -47,6 +45,13 @@ from bench.report.records import (
 )
 from bench.run.record import RunRecord
 
+HOW_TO_READ = ("Findings", "Every sentence is made from the records by a rule in bench/report/sections/findings.py. "
+               "The first budget's `fixed` part is the headline: its best method first, then whether the paper's "
+               "method reproduces (its faithful reward r̃'s mean AUC above 0.5 on every env and, on every env with "
+               "a `paper`-budget run, a score of at least 90% of the paper's above its Random row), then on how "
+               "many envs each part's protocol ranks rewards. The ranking table orders that budget's methods by IQM "
+               "under `fixed`; a method over fewer envs follows those over all, its IQM over its own envs")
+
 REPRODUCES_SHARE = 0.9
 """The paper's method reproduces a Table 1 cell where its `paper`-budget score reaches this share of the paper's
 (above the paper's Random row, so that the share is of what the method earned)."""
@@ -54,12 +59,93 @@ CHANCE = 0.5
 
 
 def render(report: Report) -> list[str]:
+    if not report.parts:
+        return []
+    headline = report.parts[0]  # the first budget's `fixed` part where it has one: what the report ranks by
     lines = ["## Findings", ""]
-    for part in report.parts:
-        lines += [f"- **{part.title}**:", *[f"  - {sentence}" for sentence in part_findings(report.runs(part), part)]]
+    scores, covered = stats.normalised(report.runs(headline))
+    methods = ranked_methods(report.runs(headline))
+    if methods:
+        lines.append(f"- {_best_sentence({m: scores[m] for m in methods}, covered, f' under {headline.title},')}")
     if verdict := reproduction_verdict(report):
-        lines += [f"- **Does {proposed_method()} reproduce?** {verdict}"]
-    return [*lines, ""] if len(lines) > 2 else []
+        lines.append(f"- **Does {proposed_method()} reproduce?** {verdict}")
+    if ranks := _ranks_by_part(report):
+        lines.append(f"- **Does the protocol rank rewards?** By ρ(reward AUC, score) within each env: {ranks}.")
+    lines += ["", *ranking_table(report, headline.budget)]
+    for part in report.parts:
+        sentences = part_findings(report.runs(part), part, best=part != headline)
+        if sentences:
+            lines += [f"- **{part.title}**:", *[f"  - {sentence}" for sentence in sentences]]
+    return [*lines, ""]
+
+
+def ranked_methods(recs: list[RunRecord]) -> list[str]:
+    """The methods a part ranks: controls and the methods that query the expert left out."""
+    scores, _ = stats.normalised(recs)
+    oracles = {r.method for r in recs if queries_expert(r.method)}
+    return [m for m in scores if m not in _controls(recs) | oracles]
+
+
+def _ranks_by_part(report: Report) -> str:
+    """Per part, on how many of its envs (with an interval) the AUC ranks rewards (`stats.RANKS_RULE`)."""
+    out = []
+    for part in report.parts:
+        rank = reward_rank_correlation(report.runs(part))
+        if rank is None or not rank.by_env:
+            continue
+        decided = [e for e, c in rank.by_env.items() if c.ci95 is not None]
+        ranked = [e for e in decided if rank.by_env[e].ranks]
+        out.append(f"[`{part.budget}`, `{part.protocol}`](#{anchor(part.heading)}) on {len(ranked)} of {len(decided)} envs"
+                   + (f" ({', '.join(ranked)})" if ranked else "")
+                   + (f", {len(rank.by_env) - len(decided)} undecided" if len(decided) < len(rank.by_env) else ""))
+    return "; ".join(out)
+
+
+def ranking_table(report: Report, budget: str) -> list[str]:
+    """One row per method of `budget`, ranked by IQM of normalised scores under `fixed` (methods over fewer envs
+    after those over all, each IQM over its own envs), with its IQM under `paper` and its mean normalised score per
+    env under `fixed`; controls and methods that query the expert marked, as they are not ranked."""
+    parts = {p.protocol: p for p in report.parts if p.budget == budget}
+    first = parts.get("fixed") or next(iter(parts.values()))
+    per: dict[str, dict] = {}
+    for protocol, part in parts.items():
+        scores, covered = stats.normalised(report.runs(part))
+        if not scores:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            agg = stats.aggregates(scores)
+        per[protocol] = {"scores": scores, "covered": covered, "agg": agg, "envs": envs_in(report.runs(part))}
+    if first.protocol not in per:
+        return []
+    head = per[first.protocol]
+    widest = max(len(c) for c in head["covered"].values())
+    envs = [e for e in head["envs"] if any(e in c for c in head["covered"].values())]
+
+    def iqm(protocol: str, m: str) -> str:
+        got = per.get(protocol)
+        if got is None or m not in got["scores"]:
+            return "–"
+        n = len(got["covered"][m])
+        total = max(len(c) for c in got["covered"].values())
+        return with_ci(got["agg"][m]["iqm"], got["scores"][m].shape[0]) + (f" ({n} of {total} envs)" if n < total
+                                                                         else "")
+
+    recs = report.runs(first)
+    controls, oracles = _controls(recs), {m for m in head["scores"] if queries_expert(m)}
+    order = sorted(head["scores"], key=lambda m: (m in oracles, m in controls, len(head["covered"][m]) < widest,
+                                                  -head["agg"][m]["iqm"][0], m))
+    protocols = [p for p in ("fixed", "paper") if p in per]
+    lines = [f"### Ranking (budget `{budget}`; IQM [95% CI]; per env, the mean normalised score under "
+             f"`{first.protocol}`)", "",
+             "| method | " + " | ".join(f"IQM `{p}`" for p in protocols) + " | " + " | ".join(envs) + " |",
+             "|---|" + "---|" * (len(protocols) + len(envs))]
+    for m in order:
+        mark = " (control)" if m in controls else ORACLE_MARK if m in oracles else ""
+        cols = dict(zip(head["covered"][m], head["scores"][m].mean(axis=0), strict=True))
+        cells = [iqm(p, m) for p in protocols] + [f"{cols[e]:.2f}" if e in cols else "–" for e in envs]
+        lines.append(f"| {m}{mark} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def _controls(recs: list[RunRecord]) -> set[str]:
@@ -71,31 +157,34 @@ def _interval(agg: tuple) -> str:
     return f"{point:.2f} [{low:.2f}, {high:.2f}]"
 
 
-def part_findings(recs: list[RunRecord], part: Part) -> list[str]:
-    """The sentences of one budget × protocol."""
+def part_findings(recs: list[RunRecord], part: Part, best: bool = True) -> list[str]:
+    """The sentences of one budget × protocol (`best`: with its best method; the headline part's is said first)."""
     scores, covered = stats.normalised(recs)
     controls = _controls(recs)
     oracles = {r.method for r in recs if queries_expert(r.method)}
     out = []
-    methods = {m: s for m, s in scores.items() if m not in controls | oracles}
-    if methods:
+    methods = {m: scores[m] for m in ranked_methods(recs)}
+    if methods and best:
         out.append(_best_sentence(methods, covered))
     if controls:
         out.append(f"Controls, not ranked: {', '.join(ordered(controls))}.")
     if oracles:
         out.append(f"Not ranked, as they query the expert on their own states: {', '.join(ordered(oracles))}.")
-    out += _ranking_sentence(recs)
-    out += _measure_sentence(recs)
-    out += _failure_sentence(recs)
+    out += _ranking_sentence(recs, part)
+    if verdicts := measure_verdicts(recs):
+        out.append(f"Which measure of a reward, computed without RL, predicts its RL score within each env "
+                   f"([ρ of each](#{anchor(part.heading)})): {measure_sentence(verdicts, brief=True)}.")
+    out += _failure_sentence(recs, part)
     if part.protocol == "fixed":
         out += _control_status(recs)
     return out
 
 
-def _best_sentence(methods: dict[str, np.ndarray], covered: dict[str, list[str]]) -> str:
+def _best_sentence(methods: dict[str, np.ndarray], covered: dict[str, list[str]], where: str = "") -> str:
     """The best method by IQM among those that ran on the most envs (rows over other envs are not comparable), the
     ones whose interval overlaps its interval, the ones of one seed (no interval: not separated from it either),
-    and the methods left out of the comparison with the envs they lack."""
+    and the methods left out of the comparison with the envs they lack; `where` follows "Best" (the part, where the
+    sentence stands outside its part's list)."""
     # the set of envs that the most methods cover among the widest sets: methods over other envs are not comparable
     sets = Counter(tuple(covered[m]) for m in methods)
     widest = max(sets, key=lambda envs: (len(envs), sets[envs], envs))
@@ -114,27 +203,34 @@ def _best_sentence(methods: dict[str, np.ndarray], covered: dict[str, list[str]]
         with_interval = [m for m in others if m not in one_seed]
         overlap = [m for m in with_interval if agg[m]["iqm"][2] >= agg[best]["iqm"][1]]
         overlapping = ", ".join(f"{m} {_interval(agg[m]['iqm'])}" for m in overlap)
-        text = (f"Best by IQM of normalised scores over {envs} ({seeds} seeds), {of}: **{best}** "
+        text = (f"Best{where} by IQM of normalised scores over {envs} ({seeds} seeds), {of}: **{best}** "
                 f"{_interval(agg[best]['iqm'])}")
         if with_interval:
             text += (f"; its interval overlaps {overlapping}, so these are not separated from it" if overlap
                      else "; no other method's interval overlaps it")
         if one_seed:
             points = ", ".join(f"{m} {agg[m]['iqm'][0]:.2f}" for m in one_seed)
-            text += f"; {points} ran one seed: no interval, so not separated from it either"
+            text += f"; {points} ran one seed: not separated (no interval)"
     else:
-        text = (f"Highest IQM of normalised scores over {envs}, {of}: **{best}** {agg[best]['iqm'][0]:.2f}, from "
+        text = (f"Highest IQM{where} of normalised scores over {envs}, {of}: **{best}** {agg[best]['iqm'][0]:.2f}, from "
                 "one seed: no interval, so no method is separated from another")
     lacking: dict[tuple[str, ...], list[str]] = {}  # the envs of `widest` each method has no run on
     for m in ordered(set(methods) - set(compared)):
         lacking.setdefault(tuple(e for e in widest if e not in covered[m]), []).append(m)
-    if lacking:
-        text += "; not compared, for want of runs on every one of these envs: " + "; ".join(
-            f"{', '.join(ms)} (none on {', '.join(missing)})" for missing, ms in lacking.items())
-    return text + "."
+    if not lacking:
+        return text + "."
+    # the methods left out with the envs each lacks; where that runs past a bullet's length, their names, then
+    # their number (the ranking table shows every method's envs)
+    head = "; not compared: "
+    for tail in ("; ".join(f"{', '.join(ms)} (no runs on {', '.join(missing)})" for missing, ms in lacking.items()),
+                 ", ".join(ordered(m for ms in lacking.values() for m in ms))):
+        if fits(text + head + tail + "."):
+            return text + head + tail + "."
+    n = sum(map(len, lacking.values()))
+    return text + f"; {n} method{'s' if n > 1 else ''} not compared (no runs on some of these envs)."
 
 
-def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
+def _ranking_sentence(recs: list[RunRecord], part: Part) -> list[str]:
     rank = reward_rank_correlation(recs)
     if rank is None or not rank.by_env:
         return []
@@ -144,8 +240,6 @@ def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
     decided = {e: c for e, c in rank.by_env.items() if c.ci95 is not None}
     ranked = [e for e, c in decided.items() if c.ranks]
     unranked = [e for e in decided if e not in ranked]
-    cis = "; ".join(f"{e} {c.rho:.2f}" + (f" [{c.ci95[0]:.2f}, {c.ci95[1]:.2f}]" if c.ci95 else " [–]")
-                    for e, c in rank.by_env.items())
     if decided:
         verdict = (f"it ranks rewards on {', '.join(ranked)}" if ranked else "it ranks rewards on no env")
         verdict += f", not on {', '.join(unranked)}" if unranked and ranked else ""
@@ -153,50 +247,12 @@ def _ranking_sentence(recs: list[RunRecord]) -> list[str]:
             verdict += f"; {_undecided(undecided)}"
     else:
         verdict = _undecided(undecided)
-    return [f"By ρ(reward AUC, score) within each env ({cis}), {verdict}{_failures_only(recs, list(rank.by_env))}."]
+    return [f"By ρ(reward AUC, score) within each env ([ρ per env](#{anchor(part.heading)})), {verdict}"
+            f"{_failures_only(recs, list(rank.by_env))}."]
 
 
 def _undecided(envs: list[str]) -> str:
     return f"undecided on {', '.join(envs)} (no seed-resampled interval yet)"
-
-
-def _measure_sentence(recs: list[RunRecord]) -> list[str]:
-    """Per env, which measure of a reward computed without RL predicts the score (`RewardMeasure.predicts`: its
-    seed-resampled interval wholly on its own side of 0); where several do, the one with the largest ρ on its side,
-    and as tied with it those whose ρ prints the same (two decimals). Said only where a measure other than the AUC
-    has a ρ on some env (the AUC alone is the sentence before)."""
-    by_measure = {m: c.by_env for m in REWARD_MEASURES if (c := reward_rank_correlation(recs, m)) is not None}
-    if not any(m is not AUC and by_env for m, by_env in by_measure.items()):
-        return []
-    envs = [e for e in envs_in(recs) if any(e in by_env for by_env in by_measure.values())]
-    parts = []
-    for e in envs:
-        measured = {m: by_env[e] for m, by_env in by_measure.items() if e in by_env}
-        found = [m for m, c in measured.items() if m.predicts(c)]
-        best = max(found, key=lambda m: m.sign * measured[m].rho) if found else None
-        # a ρ that prints as the best's is not beaten by it: such measures are named as tied, not as beside it
-        printed = {m: round(m.sign * measured[m].rho, 2) for m in found}
-        tied = [m for m in found if m is not best and printed[m] == printed[best]]
-        each = ", ".join(f"{m.label} {correlation_text(c)}" for m, c in measured.items()
-                         if m is not best and m not in tied)
-        if best:
-            parts.append(f"{e} **{best.label}** {correlation_text(measured[best])}"
-                         + "".join(f", tied with **{m.label}** {correlation_text(measured[m])}" for m in tied)
-                         + (f", beside {each}" if each else ""))
-        elif all(c.ci95 is None for c in measured.values()):
-            parts.append(f"{e} undecided (no seed-resampled interval yet): {each}")
-        else:
-            parts.append(f"{e} none: {each}")
-    return ["Which measure of a reward, computed without RL, predicts its RL score within each env (ρ's "
-            "seed-resampled interval wholly above 0, below 0 for the EPIC distance): " + "; ".join(parts) + "."]
-
-
-def _learned_reward_scores(recs: list[RunRecord]) -> list[tuple[RunRecord, float]]:
-    """The scored runs on a learned reward (controls and policy learners left out), on envs with reference rows,
-    each with its normalised score."""
-    ends, _ = stats.reference_scores(recs)
-    return [(r, stats.normalise(r.score, ends[r.env])) for r in recs if r.eval is not None and r.env in ends
-            and (i := method_info(r.method)) is not None and i.learns_reward and i.control is None]
 
 
 def _failures_only(recs: list[RunRecord], envs: list[str]) -> str:
@@ -204,7 +260,7 @@ def _failures_only(recs: list[RunRecord], envs: list[str]) -> str:
     between a measure and the score there orders failed runs by how little they earned, not good rewards from bad
     ones."""
     best: dict[str, float] = {}
-    for r, score in _learned_reward_scores(recs):
+    for r, score in learned_reward_scores(recs):
         if r.env in envs:
             best[r.env] = max(best.get(r.env, score), score)
     failed = [f"{e} (best {best[e]:.2f})" for e in envs if e in best and best[e] < FAILED_BELOW]
@@ -212,70 +268,28 @@ def _failures_only(recs: list[RunRecord], envs: list[str]) -> str:
             "only" if failed else "")
 
 
-def _failure_sentence(recs: list[RunRecord]) -> list[str]:
-    """Where the runs on a learned reward (controls left out) that score below `FAILED_BELOW` fail: by their reward
-    or by their RL (`measures.failure_lies_with`), per method × env with its number of seeds."""
-    failed = [r for r, score in _learned_reward_scores(recs) if score < FAILED_BELOW]
+def _failure_sentence(recs: list[RunRecord], part: Part) -> list[str]:
+    """How many runs on a learned reward that score below `FAILED_BELOW` fail by their reward and how many by
+    their RL (`measures.failed_runs`); the table per method × env is the part's own section."""
+    failed = failed_runs(recs)
     if not failed:
         return []
-    rank = {m: i for i, m in enumerate(ordered(r.method for r in failed))}
-    envs = envs_in(failed)
-    by_kind: dict[str | None, list[RunRecord]] = {}
-    for r in sorted(failed, key=lambda r: (rank[r.method], envs.index(r.env))):
-        by_kind.setdefault(failure_lies_with(r), []).append(r)
-
-    def runs(kind: str | None) -> str:
-        n = len(by_kind[kind])
-        return f"{n} run{'s' if n != 1 else ''} ({_cells(by_kind[kind])})"
-
+    by = Counter(f.lies_with for f in failed)
+    pays = [f.pays_fall for f in failed if f.lies_with == "reward" and f.pays_fall is not None]
     parts = []
-    if "reward" in by_kind:
-        parts.append(f"**by the reward** on {runs('reward')}: it ranks RL's policy at or above the expert's episodes, "
-                     "so it is the reward that orders them wrongly" + _fall_clause(by_kind["reward"]))
-    if "RL" in by_kind:
-        parts.append(f"**by RL** on {runs('RL')}: the reward ranks the expert's episodes above RL's policy, and RL "
-                     "did not get there")
-    if None in by_kind:
-        parts.append(f"unattributed on {runs(None)}: the record has no γ-return of the policy")
-    return [f"Where the learned rewards that score below {FAILED_BELOW} normalised fail (the learned reward's own "
-            "γ-return of RL's policy against the expert's): " + "; ".join(parts) + "."]
+    if by["reward"]:
+        parts.append(f"**by the reward** on {_runs(by['reward'])}"
+                     + (f" ({sum(pays)} of the {len(pays)} whose falls RL bootstrapped pay the fall)" if pays else ""))
+    if by["RL"]:
+        parts.append(f"**by RL** on {_runs(by['RL'])}")
+    if by[None]:
+        parts.append(f"unattributed on {_runs(by[None])}")
+    return [f"Learned rewards below {FAILED_BELOW} normalised fail " + ", ".join(parts)
+            + f" ([by method and env](#{anchor(part.subheading(FAILURES_TITLE))}))."]
 
 
-def _fall_clause(by_the_reward: list[RunRecord]) -> str:
-    """Of the failures by the reward whose RL bootstrapped its falls, how many rewards pay the fall
-    (`measures.pays_the_fall`), per method × env."""
-    pays = [(r, p) for r in by_the_reward if (p := pays_the_fall(r)) is not None]
-    level = [r for r in by_the_reward if constant_reward(r) and terminal_reward_per_step(r) is not None]
-    if not pays and not level:
-        return ""
-    paying = [r for r, p in pays if p]
-    return (f"; of the {len(pays) + len(level)} whose RL bootstrapped its falls, {len(paying)} "
-            f"pay{'s' if len(paying) == 1 else ''} the fall" + (f" ({_cells(paying)})" if paying else "")
-            + ": the terminal states RL fell into earn more per step, r(s_T), than its live steps, so falling is what "
-            "the reward asks for" + _ladder_fall_clause(paying)
-            + (f"; {len(level)} learned a constant reward ({_cells(level)}), which makes a fall worth exactly what "
-               "living is: it asks for neither" if level else ""))
-
-
-def _ladder_fall_clause(paying: list[RunRecord]) -> str:
-    """Of the rewards that pay RL's falls, how many pay the policy ladder's falls too (`pays_the_ladder_fall`):
-    those a measure over the ladder can see; the others pay falls that the ladder's episodes never reach."""
-    seen = [(r, p) for r in paying if (p := pays_the_ladder_fall(r)) is not None]
-    if not seen:
-        return ""
-    unseen = [r for r, p in seen if not p]
-    both = len(seen) - len(unseen)
-    return (f"; of the {len(seen)} of these whose ladder falls are measured, {both} pay{'s' if both == 1 else ''} "
-            "the ladder's falls too (r(s_T) above the expert rung's live reward per step)"
-            + (f", and {len(unseen)} pay{'s' if len(unseen) == 1 else ''} them less ({_cells(unseen)}): the falls "
-               "RL found lie where the ladder's noisy experts never fall, so no measure over the ladder sees them"
-               if unseen else ""))
-
-
-def _cells(recs: list[RunRecord]) -> str:
-    """"method env ×seeds" per method × env of `recs`, in their order."""
-    counts = Counter((r.method, r.env) for r in recs)
-    return ", ".join(f"{m} {e}" + (f" ×{n}" if n > 1 else "") for (m, e), n in counts.items())
+def _runs(n: int) -> str:
+    return f"{n} run{'s' if n != 1 else ''}"
 
 
 def _control_status(recs: list[RunRecord]) -> list[str]:
@@ -338,10 +352,10 @@ def reproduction_verdict(report: Report) -> str | None:
     score_text = "; ".join(f"{e} {m:.2f} against the paper's {p:.2f} (n={n})" for e, m, p, _, n in cells)
     reproduces = not inverted and not short and bool(cells)
     verdict = ("**Yes**" if reproduces else "**No**" if inverted or short else "**Not yet decided**")
+    everywhere = len(inverted) == len(aucs) > 1
     because = [f"mean AUC of its faithful reward r̃ (held-out expert vs random states): {auc_text}"
-               + (f" — at or below chance on {', '.join(inverted)}" if inverted else "")]
+               + (f" — at or below chance on {'every env' if everywhere else ', '.join(inverted)}" if inverted
+                  else "")]
     because.append(f"`paper`-budget Table 1 score: {score_text}" if cells
                    else "no `paper`-budget run scored at today's settings")
-    rule = (f"(the rule: r̃'s AUC above {CHANCE} on every env and, on every env with a `paper`-budget run, a score "
-            f"of at least {REPRODUCES_SHARE:.0%} of the paper's above its Random row)")
-    return f"{verdict}: " + "; ".join(because) + f" {rule}."
+    return f"{verdict}: " + "; ".join(because) + "."

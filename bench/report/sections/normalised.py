@@ -12,7 +12,13 @@ from bench.report.fmt import (
     img,
     with_ci,
 )
-from bench.report.measures import REWARD_MEASURES, correlation_text, reward_rank_correlation
+from bench.report.measures import (
+    REWARD_MEASURES,
+    correlation_text,
+    measure_sentence,
+    measure_verdicts,
+    reward_rank_correlation,
+)
 from bench.report.palette import style
 from bench.report.records import (
     ORACLE_MARK,
@@ -79,6 +85,10 @@ def normalised_section(recs: list[RunRecord], part: Part, figures: Path) -> list
             within = "; ".join(f"{env} {correlation_text(c)}" for env, c in other.by_env.items())
             lines += ["", f"Which measure predicts the score: ρ({measure.label}, normalised score), pooled: "
                           f"{correlation_text(other.pooled)}" + (f"; within each env: {within}" if within else "") + "."]
+    if verdicts := measure_verdicts(recs):
+        lines += ["", "Which measure of a reward, computed without RL, predicts its RL score within each env (ρ's "
+                      "seed-resampled interval wholly above 0, below 0 for the EPIC distance): "
+                      f"{measure_sentence(verdicts)}."]
     taus = np.linspace(-0.25, 1.25, 61)
     profiles, bands = stats.performance_profiles(scores, taus)
     path = plots.performance_profile(taus, profiles, bands, {m: style(m) for m in profiles},
