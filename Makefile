@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -e ".[dev]"
 	# imitation 1.0.1 pins gymnasium~=0.29 (no Hopper-v5/Walker2d-v5): install it without its pins; its runtime
-	# needs are listed in pyproject.toml. See README, "Why imitation is installed with --no-deps".
+	# needs are listed in pyproject.toml. See docs/setup.md, "Why imitation is installed with --no-deps".
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps imitation==1.0.1
 	rm -f $(VENV)/.installed-*
 	touch $@
