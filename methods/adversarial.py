@@ -4,33 +4,21 @@
 - `airl`: Fu et al. (2017); imitation's `AIRL` with a `BasicShapedRewardNet` g(s, a) + γh(s') − h(s).
   Both evaluate the generator policy, trained while the discriminator learns (env interaction counted).
 - `airl-transfer`: AIRL, then a fresh agent (the env's PPO/TD3, Tables 2–3) trained on AIRL's learned reward
-  g alone (imitation's `reward_test`) — the reward-transfer use the AIRL paper argues for.
+  g alone (imitation's `reward_test`): the reward-transfer use the AIRL paper argues for.
 
-Variable horizons: CartPole, Hopper, Walker2d and BipedalWalker end episodes early. imitation refuses that unless
-`allow_variable_horizon=True`, because episode length then leaks information: a discriminator reward that is
-positive on average pays the generator to survive (Kostrikov et al. 2019) — compare with the `constant` control.
-Under the `fixed` protocol every episode lasts the full horizon, so imitation runs with its check on
-(`allow_variable_horizon=False`) whatever the config says: a variable-length episode there is a bug.
-On Hopper and Walker2d under `fixed` that env absorbs after a fall, and a generator that falls early spends most of
-its samples absorbing. `generator_absorbing = "bootstrapped"` gives the generator DAC's treatment (Kostrikov et al.
-2019) instead, exactly: it trains with termination on and is paid, at each fall, the absorbing state's value under
-the discriminator's reward, γ·r(s_T, a, s_T)/(1 − γ) with a the policy's own action at s_T (as RL on a learned
-reward is: `bench.stages.reward_env`); the discriminator still sees the absorbing transitions as samples, each
-fallen episode padded to the horizon with (s_T, a ~ π(·|s_T), s_T) — what the absorbing env would have given it —
-and a round's worth of them drawn uniformly for its buffer, so its data (in distribution) and imitation's
-fixed-horizon check are the absorbing env's.
-Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs,
-demo batch 1024, 8 discriminator updates a round); its tuned MuJoCo runs use 10⁷ steps.
+Under `paper` episodes end early, so imitation runs with `allow_variable_horizon=True`: a discriminator reward
+positive on average then pays the generator to survive (Kostrikov et al. 2019; compare the `constant` control).
+Under `fixed` every episode lasts the horizon and imitation's check stays on. There Hopper and Walker2d absorb
+after a fall; `generator_absorbing = "bootstrapped"` gives the generator DAC's treatment instead: termination on,
+and at each fall the absorbing state's value under the discriminator's reward, γ·r(s_T, a, s_T)/(1 − γ) (as RL on
+a learned reward is paid: `bench.stages.reward_env`), while the discriminator still sees each fallen episode padded
+to the horizon with (s_T, a ~ π(·|s_T), s_T), the absorbing env's data.
 
-`generator` names an RL setup (`bench.core.envs.RL_SETUPS`) for the generator instead: its PPO settings, env
-count and normalisation, i.e. the RL that the harness runs on a learned reward, so that an adversarial method
-and a reward method spend the same kind of RL on a continuous env (the budget gives both the same steps).
-Normalisation is the RL stage's own VecNormalize, placed above imitation's reward wrapper: the discriminator,
-its replay buffer and the demonstrations stay in raw observations, the generator sees normalised ones and a
-discriminator reward scaled by its discounted return's spread. AIRL's discriminator scores log π(a|s) on raw
-buffer observations, so they are normalised there with the generator's statistics (imitation's own tuned MuJoCo
-configs normalise inside the policy instead, a RunningNorm feature extractor that AIRL's disc batches, expert
-states included, then update).
+Defaults are imitation's documented CartPole example (PPO batch 64, lr 4e-4, γ 0.95, 5 epochs, 8 envs, demo batch
+1024, 8 discriminator updates a round). `generator` names an RL setup (`bench.core.envs.RL_SETUPS`) instead: the
+RL the harness runs on a learned reward, so that both kinds of method spend the same RL on a continuous env. Its
+VecNormalize sits above imitation's reward wrapper: discriminator, buffer and demonstrations stay in raw
+observations; AIRL's log π(a|s) term normalises its buffer's observations with the generator's statistics.
 """
 
 from __future__ import annotations

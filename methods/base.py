@@ -187,9 +187,6 @@ class ReportInfo:
     """What the paper leaves open and how the method resolves it, for the report's deviations section."""
     proposed: bool = False
     """The paper's own method: REPORT.md's reproduction section ("Does it reproduce?") is about it."""
-    reproduction: str = ""
-    """The method's account of whether and why its reward comes out as the paper says (prose; the section's
-    numbers come from the records)."""
     queries_expert: bool = False
     """It queries the expert policy while learning (DAgger): not comparable with the methods that see only the
     demonstrations, and the report marks its rows so, as it marks a control's."""

@@ -24,8 +24,8 @@ term is rewritten by telescoping over the expert's own transitions, (1 − γ) E
 `iq-learn` returns that policy; `iq-learn-transfer` returns the recovered reward r(s, a, s′) = Q(s, a) − γ V^π(s′) (the
 one-sample form of the recovery formula), which the harness's RL then trains on like `airl-transfer`'s.
 
-Every setting the paper leaves to its experiments is a named field of `IQLearnConfig`; the defaults are ours where
-the paper's appendix was not at hand to check (see the report's deviations section).
+Every setting the paper leaves to its experiments is a named field of `IQLearnConfig`; defaults not checked against
+its appendix are ours (the report's deviations).
 """
 
 from __future__ import annotations

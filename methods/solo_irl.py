@@ -140,32 +140,23 @@ def reconstruction(target: torch.Tensor, fake: torch.Tensor, norm: str) -> torch
 _Standardise = Standardise  # the name the rewards saved before it moved to methods.nets unpickle by
 
 
-WHY_INVERTED = (
-    "Why an inverted reward is what the method itself predicts. With D on probabilities the optimal D1 is "
-    "p*/(p* + p̄₁), so f → log p*/p̄₁, where p̄₁ is the generator's distribution; at the paper's own equilibrium "
-    "(fakes ≈ data, D ≈ 0.5, its Fig. 6) f ≈ 0 on the data, and stage 2 then fits r̃(s) + γṼ(s′) − Ṽ(s) ≈ 0 there. "
-    "For a deterministic expert (s′ = F(s)), Ṽ(s) = Σ_k γ^k r̃(F^k s) satisfies this for any r̃: r̃ is not "
-    "identified, even on the data, and nothing constrains it off the data. LogReg-IRL escapes this only through a "
-    "broad baseline p̄. What signal there is comes from the generators' imperfections, and a denoiser's output "
-    "is less dispersed than its target: for a contracted p̄₁, log p*/p̄₁ grows outward, so even the Bayes-optimal "
-    "f ranks states far from the data higher, and leaky-ReLU networks carry that trend out to random-policy "
-    "states. Two predictions follow, which the records test: the fakes' std ÷ the expert's is below 1 in the "
-    "dimensions where f's score moves most, and fakes that are as dispersed as the noise itself (`fakes = "
-    "noisy_input`, s* + ν, no generator) un-invert f — where ν is broad enough to be told from the data: at a σ far "
-    "below the spread of the expert's states, s* + ν is the data again, D cannot separate the two, and f is left "
-    "near constant, ranking nothing (the `noise_std` rows of that variant test this)."
+RESOLVED = (
+    "`d_is_probability` (D in Eqs. 22–23 is σ(logit))",
+    "`rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample)",
+    "`rec_weight` (1)",
+    "dropout as drop probability after each layer",
+    "`gen_hidden`/`gen_latent` (encoder and decoder are three-layer MLPs of unstated width)",
+    "one noise draw shared by R2 and R3",
+    "D step before G step",
+    "f in eval mode once frozen (`f_dropout_in_stage2`)",
+    "`normalize_obs` (off: raw observations)",
+    "the leaky-ReLU slope (`leaky_slope`: PyTorch's default 0.01 here; the paper names none; Chainer, which the "
+    "paper's RL library was built on, defaults to 0.2)",
+    "the initialisation (`init`: PyTorch's default; Chainer's is LeCun-normal with zero biases)",
 )
-
-AMBIGUITIES = (
-    "Ambiguities the paper leaves open, each resolved by a named config field (listed in the report): "
-    "`d_is_probability` (D in Eqs. 22–23 is σ(logit)), `rec_norm` (Eq. 24's ‖·‖₂ unsquared, per sample), "
-    "`rec_weight` (1), dropout as drop probability after each layer, `gen_hidden`/`gen_latent` (encoder and decoder "
-    "are three-layer MLPs of unstated width), one noise draw shared by R2 and R3, D step before G step, f in eval "
-    "mode once frozen (`f_dropout_in_stage2`), `normalize_obs` (off: raw observations), the leaky-ReLU slope "
-    "(`leaky_slope`: PyTorch's default 0.01 here; the paper names none; Chainer, which the paper's RL library was "
-    "built on, defaults to 0.2) and the initialisation (`init`: PyTorch's default; Chainer's is LeCun-normal with "
-    "zero biases)."
-)
+"""The ambiguities the paper leaves open, each with the config field that resolves it."""
+AMBIGUITIES = ("Ambiguities the paper leaves open, each resolved by a named config field (listed in the report): "
+               + ", ".join(RESOLVED[:-1]) + " and " + RESOLVED[-1] + ".")
 
 
 @register
@@ -176,7 +167,7 @@ class SoloIRL:
     config_cls = SoloIRLConfig
     description = "SOLO-IRL (Algorithm 1): LMDP IRL with adversarial one-class classification, expert states only"
     report = ReportInfo("lmdp", order=10, paper_row="SOLO-IRL", generators=True, ambiguities=AMBIGUITIES,
-                        proposed=True, reproduction=WHY_INVERTED,
+                        proposed=True,
                         dispersion_metric="fake_std_over_expert_std_stage1")
 
     def fit(self, task: Task, cfg: SoloIRLConfig, seed: int, log: RunLog) -> Learned:

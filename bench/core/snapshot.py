@@ -2,7 +2,7 @@
 bit: every env of a VecEnv stack mid-episode, the per-step state of its wrappers, and the random number streams.
 
 SB3 saves the model (weights, optimiser, `_last_obs`, step counts) but neither the envs nor the RNGs, and its
-`load` reseeds the RNGs and resets the envs, so a resumed run used to restart every episode from a reset. Here:
+`load` reseeds the RNGs and resets the envs, so on its own a resumed run restarts every episode from a reset. Here:
 
 - each sub-env is pickled whole (wrappers: TimeLimit's step count, Monitor's episode so far, the protocol's
   absorbing wrappers). A MuJoCo env pickles as its constructor arguments (gymnasium's EzPickle) and so comes back

@@ -96,3 +96,13 @@ def fits(bullet: str, depth: int = 1) -> bool:
     lead = "  " * depth + "- "
     return len(textwrap.wrap(lead + bullet, PROSE_WIDTH, subsequent_indent=" " * len(lead),
                              break_long_words=False, break_on_hyphens=False)) <= FINDING_LINES
+
+
+TEMPLATES = Path(__file__).parent / "templates"
+"""The report's fixed texts, one markdown file each, wrapped for reading (a file is one paragraph)."""
+
+
+def template(name: str, **values) -> str:
+    """The fixed text `TEMPLATES/<name>.md` as one line, its placeholders filled with `values` (str.format)."""
+    text = " ".join((TEMPLATES / f"{name}.md").read_text().split("\n")).strip()
+    return text.format(**values)

@@ -14,7 +14,7 @@ from gymnasium import spec as gym_spec
 
 from bench.core.envs import SPECS
 from bench.report import stats
-from bench.report.fmt import with_ci
+from bench.report.fmt import template, with_ci
 from bench.report.measures import UPRIGHT_SHARE, beyond_survival, healthy_reward, upright_steps
 from bench.report.records import Part, Report, env_order, ordered, paper_row, run_curves
 from bench.run.record import RunRecord
@@ -32,13 +32,8 @@ WITHIN = 0.1
 PART = Part("quick", "fixed")
 """The part the section reads: the one with every method on three seeds."""
 
-HOW_TO_READ = ("Baselines against published results", f"Ours: the mean over seeds of the normalised score at "
-               f"budget `{PART.budget}`, protocol `{PART.protocol}`, with its seed-resampled 95% interval. Anchor: "
-               "the published normalised score (the source's own expert and random), preferring a source whose "
-               f"episodes match the protocol (seals' fixed horizon), else the paper's Table 1; a cell is at its "
-               f"anchor within {WITHIN}. Where it is not, its seeds below the anchor are described from their "
-               "evaluation episodes: upright for fewer than half the horizon (falls), upright but earning under a "
-               "tenth of the expert's return beyond the healthy bonus (stands still), or only their score")
+HOW_TO_READ = ("Baselines against published results", template("baselines", budget=PART.budget,
+                                                                        protocol=PART.protocol, WITHIN=WITHIN))
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from bench.report.fmt import template
 from bench.report.records import (
     Part,
     Report,
@@ -16,10 +17,7 @@ from bench.report.records import (
 )
 from bench.run.record import RunRecord
 
-HOW_TO_READ = ("Cost", "Each cell is the mean over its seeds of the records' env steps and wall times, one torch "
-               "thread per job; the total under it sums every record of the section (reference rows included), "
-               "the figure a rerun is planned by. Expert training and demonstrations, shared by every seed, are "
-               "not in it (Experts)")
+HOW_TO_READ = ("Cost", template("cost"))
 
 
 def render(report: Report, part: Part) -> list[str]:

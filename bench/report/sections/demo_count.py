@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from bench.report import stats
-from bench.report.fmt import img, with_ci
+from bench.report.fmt import img, template, with_ci
 from bench.report.palette import style
 from bench.report.records import Part, Report, env_order, ordered
 from bench.report.settings import settings_changes
@@ -20,11 +20,7 @@ from bench.run.record import RunRecord
 REACHES = 0.9
 """The normalised score the sentence asks each method to reach (mean over seeds)."""
 
-HOW_TO_READ = ("Score against demonstrations", "Each run was given only the first N episodes of the grid's "
-               "demonstrations (the same files and seeds, so N = 4 is a prefix of N = 20; the baseline states and "
-               "every other input as in the grid); the largest N is the grid's own runs. Scores are normalised by the "
-               "env's Expert and Random rows; each point is the mean over seeds with its seed-resampled 95% interval "
-               "(the band)")
+HOW_TO_READ = ("Score against demonstrations", template("demo_count"))
 
 
 def render(report: Report) -> list[str]:

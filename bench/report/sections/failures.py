@@ -5,20 +5,11 @@ from __future__ import annotations
 
 from collections import Counter
 
+from bench.report.fmt import template
 from bench.report.measures import FAILED_BELOW, FAILURES_TITLE, FailedRun, failed_runs
 from bench.report.records import Part, Report, envs_in, ordered
 
-HOW_TO_READ = ("Where learned rewards fail", f"Each run on a learned reward (controls and policy learners left out) "
-               f"that scores below {FAILED_BELOW} normalised, attributed by the learned reward's own γ-returns (RL's "
-               "γ): **by the reward** where it ranks RL's policy at or above the held-out expert episodes (it orders "
-               "them wrongly; a reward that came out constant ranks nothing and counts here too), **by RL** where "
-               "it ranks the expert above RL's policy and RL did not get there, unattributed where the record has no "
-               "γ-return of the policy. Of the failures by the reward whose RL bootstrapped its falls, a reward "
-               "*pays RL's fall* where the terminal states RL fell into earn more per step, r(s_T), than its live "
-               "steps: falling is what it asks for. Of those, it *pays the ladder's falls too* where the policy "
-               "ladder's terminal states earn more than the expert rung's live steps, so a measure over the ladder "
-               "can see it; where not, the falls RL found lie where the ladder's noisy experts never fall. Cells "
-               "read k of m: k of the m runs where it is measured")
+HOW_TO_READ = ("Where learned rewards fail", template("failures", FAILED_BELOW=FAILED_BELOW))
 
 
 def render(report: Report, part: Part) -> list[str]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from bench.core.envs import SPECS
 from bench.report import stats
-from bench.report.fmt import anchor, fits, mean_of, with_ci
+from bench.report.fmt import anchor, fits, mean_of, template, with_ci
 from bench.report.measures import (
     CONTROL_CEILING,
     FAILED_BELOW,
@@ -45,12 +45,7 @@ from bench.report.records import (
 )
 from bench.run.record import RunRecord
 
-HOW_TO_READ = ("Findings", "Every sentence is made from the records by a rule in bench/report/sections/findings.py. "
-               "The first budget's `fixed` part is the headline: its best method first, then whether the paper's "
-               "method reproduces (its faithful reward r̃'s mean AUC above 0.5 on every env and, on every env with "
-               "a `paper`-budget run, a score of at least 90% of the paper's above its Random row), then on how "
-               "many envs each part's protocol ranks rewards. The ranking table orders that budget's methods by IQM "
-               "under `fixed`; a method over fewer envs follows those over all, its IQM over its own envs")
+HOW_TO_READ = ("Findings", template("findings"))
 
 REPRODUCES_SHARE = 0.9
 """The paper's method reproduces a Table 1 cell where its `paper`-budget score reaches this share of the paper's

@@ -10,6 +10,7 @@ import numpy as np
 from bench.report import stats
 from bench.report.fmt import (
     img,
+    template,
     with_ci,
 )
 from bench.report.measures import (
@@ -31,21 +32,7 @@ from bench.report.records import (
 from bench.report.stats import RANKS_RULE
 from bench.run.record import RunRecord
 
-HOW_TO_READ = ("Normalised scores", "Each run's (mean return − random) / (expert − random), expert and random being "
-               "the env's means over their seeds of the Expert and Random rows; aggregated over the envs each method "
-               "ran on, with the seeds it ran on all of them (compare rows only where they cover the same envs). "
-               "Intervals are 95% stratified-bootstrap confidence intervals (rliable, 2000 resamples, seeded): they "
-               "resample seeds, so they reflect seed-to-seed variation of reward learning and RL only (one expert, "
-               "one demonstration set per env); with one seed there is nothing to resample and they print –. "
-               "\"Does this protocol rank rewards?\": Spearman's ρ between a learned reward's ROC-AUC (held-out "
-               "expert vs random states) and its run's normalised score, over the runs of the reward-learning "
-               f"methods (controls left out), pooled and within each env, each with a seed-resampled interval (all "
-               "runs of a resampled seed together: they share its RNG stream, so runs are not independent, seeds "
-               "are). Three seeds allow only 10 distinct resamples up to order (of 27 ordered draws, 6 are the full "
-               "sample itself), so these intervals are coarse: a point estimate can sit at an interval's edge, and "
-               "a resample of one seed alone reaches ±1.00 where that seed's few runs happen to rank perfectly; "
-               f"{RANKS_RULE}. The performance profile: the fraction of runs above each normalised score τ, with "
-               "rliable's 95% bands")
+HOW_TO_READ = ("Normalised scores", template("normalised", RANKS_RULE=RANKS_RULE))
 
 
 def render(report: Report, part: Part) -> list[str]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.report.fmt import template
 from bench.report.records import REFERENCE_ROWS, Report, env_order, main_runs, ordered
 from bench.report.stats import normalise, reference_scores, seed_means
 from bench.run.record import RunRecord
@@ -51,12 +52,7 @@ def _ranks(scores: dict[str, float]) -> dict[str, int]:
     return {m: 1 + sum(other > s for other in scores.values()) for m, s in scores.items()}
 
 
-HOW_TO_READ = ("Ranks under `paper` and `fixed`", "Per env, each method's normalised score (against that "
-               "protocol's own expert and random rows; the mean over the seeds it ran under both protocols, so a seed "
-               "run under one alone does not pass for a protocol's effect) and its rank among the methods that ran "
-               "under both protocols at today's settings (the same RL); ranks and ρ are of the scores as printed (two "
-               "decimals), so methods that print the same score tie; a method that falls under `fixed` owed its "
-               "`paper` rank to what termination pays")
+HOW_TO_READ = ("Ranks under `paper` and `fixed`", template("protocols"))
 
 
 def render(report: Report) -> list[str]:

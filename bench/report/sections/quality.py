@@ -3,7 +3,7 @@ diagnostics in a collapsed table."""
 
 from __future__ import annotations
 
-from bench.report.fmt import fmt, fmt_significant, mean_of
+from bench.report.fmt import fmt, fmt_significant, mean_of, template
 from bench.report.measures import (
     constant_reward,
     policy_ended,
@@ -19,41 +19,7 @@ from bench.report.records import (
 )
 from bench.run.record import RunRecord
 
-HOW_TO_READ = ("Reward quality without RL", "ROC-AUC of the learned reward (and of SOLO/LogReg-IRL's f) between "
-               "held-out expert and random-policy transitions (0.5 = chance, < 0.5 = inverted); Pearson/Spearman "
-               "with the env's reward over expert, random and noisy-expert transitions (– where the true reward is "
-               "constant); ρ distance: Spearman of the reward with a state's standardised distance from the training "
-               "demos, over held-out expert and random states (+1: the reward grows with novelty, i.e. inverted). "
-               "γ-return: the mean discounted learned-reward return (RL's γ) of a held-out expert episode, of a "
-               "random-policy episode, and of the trained policy's evaluation episodes — where a random-policy "
-               "episode earns more than the expert's, RL on this reward is not pushed toward the expert's behaviour, "
-               "whatever the AUC says; where the policy's is above the expert's, the reward's optimum is not the "
-               "expert's behaviour. Policy terminated: the share of its evaluation episodes the env ended before the "
-               "time limit, their mean length, and under `fixed` the share of their steps spent absorbing. RL steps "
-               "absorbing: the share of RL's training steps in an absorbing state and the mean reward RL was given on "
-               "live and absorbing steps (before VecNormalize's scaling; the bootstrapped values left out of the live "
-               "mean); where the absorbing state is bootstrapped, how many falls were, the mean absorbing value paid "
-               "at each and the terminal state's reward per step r(s_T) it stands for (value·(1 − γ)/γ), to set "
-               "beside the live reward per step. – for runs made before a column was "
-               "logged. The \"dimension lifts\" figures say which state dimensions a reward rewards: per dimension, "
-               "how much the score of held-out expert states changes when that dimension alone takes random-policy "
-               "values, in units of the score's std. Ladder τ: Kendall's τ between the true returns of a ladder of "
-               "policies (the expert with noise growing to the random policy: ε-greedy for discrete actions, "
-               "Gaussian noise for continuous ones; a few episodes each, seeds of their own) and their returns "
-               "under the learned reward, undiscounted and at RL's γ: 1 when the reward orders behaviours as the "
-               "true reward does, −1 reversed; the summary gives the undiscounted one, mean over seeds. EPIC: the "
-               "distance of Gleave et al. (2021) between the learned and the true reward over the ladder's "
-               "transitions, 0 for the true reward up to potential shaping and scale, 1 for its negation "
-               "(`bench/stages/epic.py`); the true reward is written as a function of (s, a, s′) "
-               "(`bench/core/true_rewards.py`): exactly on CartPole, with the step's forward progress read from the "
-               "next state's velocity on Hopper, Walker2d and BipedalWalker (their x position is not observed) and "
-               "without BipedalWalker's −100 for a fall; the column's bracket is that function's Pearson "
-               "correlation with the env's recorded rewards on the same transitions (exact: \"=\"). CartPole's true "
-               "reward under `paper` is +1 on every step, which EPIC equates with every constant: no distance. Ladder "
-               "falls (under `fixed`, where a fall is absorbing): the learned reward of the ladder episodes' "
-               "terminal states, r(s_T), beside the expert rung's reward per live step, and how many of its "
-               "episodes fell: the view without RL of whether the reward pays a fall, to set beside RL's own "
-               "r(s_T)")
+HOW_TO_READ = ("Reward quality without RL", template("quality"))
 
 
 def render(report: Report, part: Part) -> list[str]:

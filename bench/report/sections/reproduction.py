@@ -1,7 +1,7 @@
 """REPORT.md's "Does <method> reproduce?" section, about the paper's own method (`ReportInfo.proposed`).
 
 It leads with the learned reward's quality (AUC between held-out expert and random-policy states), not with the
-score; gives the method's own account of the result (`ReportInfo.reproduction`) beside the numbers that test it
+score; gives the account of the result (templates/reproduction-<method>.md) beside the numbers that test it
 (the fakes' dispersion where f decides); shows the reward-only ablations beside the faithful runs and reads out on
 how many envs each variant ranks states (`what_holds`); says which of the paper's Table 1 cells survival alone can
 explain; and lists every deviation of the runs it reports."""
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
+from bench.report.fmt import TEMPLATES, template
 from bench.report.fmt import fmt as _f
 from bench.report.fmt import mean_of as _mean
 from bench.report.measures import CONSTANT_REWARD_STD, config_changes, constant_reward, terminated_fraction
@@ -412,8 +413,8 @@ def reproduction_section(records: list[RunRecord], reward_only: list[RunRecord],
         out += ["What RL made of the faithful reward, run by run: RL maximises the γ-return under r̃, so where the "
                 "policy's exceeds a held-out expert episode's, the reward's optimum is not the expert's behaviour "
                 "— a low score is then RL doing its job on a wrong reward, not RL failing.", "", *verdicts, ""]
-    if info.reproduction:
-        out += [info.reproduction, ""]
+    if (TEMPLATES / f"reproduction-{method}.md").exists():  # the report's account of the method's result
+        out += [template(f"reproduction-{method}"), ""]
     if info.dispersion_metric:
         mech = mechanism_table(ours + [r for r in ablations if r.method == method and variant(r) == "faithful"],
                                info.dispersion_metric)

@@ -8,7 +8,7 @@ from collections import defaultdict
 import numpy as np
 
 from bench.core.envs import SPECS, get_spec
-from bench.report.fmt import cell, cell_of
+from bench.report.fmt import cell, cell_of, template
 from bench.report.frame import runs_frame
 from bench.report.measures import (
     CONTROL_CEILING,
@@ -34,36 +34,10 @@ from bench.report.records import (
 )
 from bench.run.record import RunRecord
 
-PROTOCOL_TEXT = {
-    "fixed": "every episode that is scored, demonstrated or diagnosed lasts the env's full horizon and none "
-             "terminates: CartPole is seals' (+1 only while in bounds); after a fall Hopper, Walker2d and BipedalWalker "
-             "absorb, the terminal observation repeated with true reward 0, so a true return is the `paper` return "
-             "of the same actions. RL on a learned reward sees the same objective: on Hopper and Walker2d (and on "
-             "BipedalWalker at the `smoke` and `quick` budgets, their `absorbing_in_rl`) it trains with termination "
-             "on and is paid, at each fall, the absorbing state's value under the learned reward, γ·r(s_T)/(1 − γ) "
-             "(DAC's absorbing state, bootstrapped), and so are GAIL's and AIRL's generators under the "
-             "discriminator's reward; otherwise it steps through the absorbing tail. A reward cannot score by keeping the agent alive or by ending the episode: a constant +1 makes a "
-             "fall at any step worth exactly 1/(1 − γ)",
-    "paper": "the envs as the paper ran them: episodes end when the agent fails, so any positive reward pays for "
-             "survival and any negative one for dying",
-}
+PROTOCOL_TEXT = {"fixed": template("protocol-fixed"), "paper": template("protocol-paper")}
 
-HOW_TO_READ = ("Table 1", "Cells: mean ± std over seeds of each seed's mean true return (n = seeds × evaluation "
-               "episodes per seed; a std is the population std, ddof = 0); \"paper\" is the paper's Table 1 "
-               "(1000 episodes). No checkpoint is selected by true reward: every policy is the last one its training "
-               "produced. A seed varies reward learning, RL and evaluation; the expert and its demonstrations are "
-               "the same for every seed (one expert per env), so the spread is over training runs, not over "
-               "demonstration sets. Protocol `fixed`: " + PROTOCOL_TEXT["fixed"] + ". Protocol `paper`: "
-               + PROTOCOL_TEXT["paper"] + ". Two controls run the same RL as every learned reward and are the "
-               f"protocol's acceptance tests. The survival control (`constant`, +1 everywhere) ranks no state above "
-               f"another: under `fixed` it must stay near Random (normalised ≤ {CONTROL_CEILING}), and under "
-               "`paper` it measures what termination alone pays. The RL-budget ceiling (`env-reward`, the env's true "
-               f"reward) is about the most any learned reward can earn at the budget's RL; under `fixed` it must "
-               f"reach normalised ≥ {RL_FLOOR}, or the RL cannot tell a good reward from a mediocre one. The bound is "
-               "on the mean over seeds; a seed past it is named. Return beyond survival, on envs whose true reward "
-               "pays a bonus for every healthy step: the score less the bonus the evaluation paid (what the policy "
-               "earned by moving forward, less its control cost); a score near the episode length with ~0 beyond "
-               "is a policy that stands still")
+HOW_TO_READ = ("Table 1", template("table1", protocol_fixed=PROTOCOL_TEXT["fixed"], protocol_paper=PROTOCOL_TEXT["paper"],
+                                   CONTROL_CEILING=CONTROL_CEILING, RL_FLOOR=RL_FLOOR))
 
 
 def render(report: Report, part: Part) -> list[str]:
