@@ -16,6 +16,7 @@ BUILTIN_MODULES = (
     "methods.red",
     "methods.constant",
     "methods.env_reward",
+    "methods.reward_regression",
     "methods.adversarial",
     "methods.iq_learn",
     "methods.dagger",

@@ -180,9 +180,10 @@ class ReportInfo:
     """The paper's Table 1 row this method reproduces (`EnvSpec.paper_scores` key), if any."""
     generators: bool = False
     """It trains generators against its discriminators: the report draws its training dynamics (Figs. 6–7)."""
-    control: Literal["survival", "ceiling"] | None = None
+    control: Literal["survival", "ceiling", "data-bound"] | None = None
     """For controls: "survival" (a constant +1, what termination alone pays), "ceiling" (the env's true reward:
-    the most any learned reward can earn at the budget's RL)."""
+    the most any learned reward can earn at the budget's RL), "data-bound" (the true reward regressed on the
+    learners' own states: the most a reward learned from that data can earn)."""
     ambiguities: str = ""
     """What the paper leaves open and how the method resolves it, for the report's deviations section."""
     proposed: bool = False
@@ -200,8 +201,9 @@ class ReportInfo:
 
     @property
     def diagnosed(self) -> bool:
-        """Its reward is diagnosed (AUC, γ-returns, lifts, RL curves): a learned one, or the survival control's."""
-        return self.learns_reward or self.control == "survival"
+        """Its reward is diagnosed (AUC, γ-returns, lifts, RL curves): a learned one, or the survival and data-bound
+        controls'."""
+        return self.learns_reward or self.control in ("survival", "data-bound")
 
 
 def report_info(method: type) -> ReportInfo:
