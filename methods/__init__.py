@@ -16,7 +16,6 @@ BUILTIN_MODULES = (
     "methods.red",
     "methods.constant",
     "methods.env_reward",
-    "methods.reward_regression",
     "methods.adversarial",
     "methods.iq_learn",
     "methods.dagger",

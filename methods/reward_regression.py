@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from bench.core.demos import Demonstrations
-from methods import register
 from methods.base import Learned, ReportInfo, RunLog, SavedReward, Task
 from methods.nets import LEAKY_SLOPE, Standardise, descend, table4_mlp
 
@@ -83,8 +82,10 @@ def r_squared(pred: np.ndarray, target: np.ndarray) -> float:
     return float(1 - np.sum((pred - target) ** 2) / np.sum((target - target.mean()) ** 2))
 
 
-@register
 class RewardRegression:
+    """Not registered yet: `@register` and its `BUILTIN_MODULES` entry land with its committed quick records, so
+    that `bench run --methods all` over the committed results finds every job finished."""
+
     name = "reward-regression"
     needs = frozenset({"expert_states", "baseline"})
     returns = "reward"

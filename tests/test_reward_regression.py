@@ -10,9 +10,8 @@ import torch
 
 from bench.core.demos import Demonstrations
 from bench.core.envs import get_spec
-from methods import get_method
 from methods.base import RunLog, Task
-from methods.reward_regression import RewardRegressionConfig, r_squared
+from methods.reward_regression import RewardRegression, RewardRegressionConfig, r_squared
 
 W = np.array([1.5, -2.0, 0.5, 0.0])
 TOLERANCE = 0.05
@@ -35,7 +34,7 @@ def _fit(shuffle: bool, seed: int = 0):
     log = RunLog()
     cfg = RewardRegressionConfig(hidden=64, steps=1500, batch_size=256)
     task = Task(get_spec("CartPole-v1"), expert, baseline, torch.device("cpu"), None)
-    return get_method("reward-regression").fit(task, cfg, seed, log).reward, log
+    return RewardRegression().fit(task, cfg, seed, log).reward, log
 
 
 @pytest.mark.parametrize("shuffle", [False, True])
