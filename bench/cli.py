@@ -343,7 +343,8 @@ def sweep(
     set_: SetOpt = None,
 ) -> None:
     """Run one method on one env over values of one config field (Fig. 8: noise.std), through the runner."""
-    from bench.run.pipeline import Job, prepare, run_job
+    from bench.run.inputs import Job, prepare
+    from bench.run.pipeline import run_job
     from methods import get_method, resolve_methods
 
     resolve_methods(method)
@@ -461,7 +462,7 @@ def demos_cmd(
     expert episodes that the reward diagnostics (and `bench status --diagnose`) score on."""
     from bench.core import demos as demos_mod
     from bench.core.envs import get_spec
-    from bench.run.pipeline import baseline, held_out_expert, prepare
+    from bench.run.inputs import baseline, held_out_expert, prepare
 
     b = _budget(budget, None, None, protocol)
     spec = get_spec(env).under(b.protocol)

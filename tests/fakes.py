@@ -52,7 +52,7 @@ def method_config_of(method: str, budget: str = "quick", env: str = "CartPole-v1
     `changes`: what an ablation's `--set` would make of it."""
     from bench.core.config import config_dict, load_budget
     from bench.core.store import as_written
-    from bench.run.pipeline import method_config
+    from bench.run.keys import method_config
 
     return as_written(config_dict(method_config(method, load_budget(budget).for_env(env)))) | changes
 

@@ -355,7 +355,7 @@ def test_a_dry_run_names_each_methods_own_learning_work():
     work = {r.job: r.work.split(" / ")[0] for r in rows}
     assert work["iq-learn CartPole-v1 seed 0"] == "30,000 gradient steps"  # its `steps`, not an absent `epochs`
     assert work["constant CartPole-v1 seed 0"] == "nothing to learn"
-    from bench.run.pipeline import method_config
+    from bench.run.keys import method_config
 
     bc_epochs = method_config("bc", load_budget("quick").for_env("CartPole-v1")).epochs
     assert bc_epochs > 0 and work["bc CartPole-v1 seed 0"] == f"{bc_epochs} epochs"

@@ -249,7 +249,8 @@ def test_a_user_file_overwritten_with_other_data_is_another_run(tmp_path, cartpo
     """The run key holds a hash of a user file's bytes, not only its path: the same path with other data is not
     the finished run it once was."""
     from bench.core.config import load_budget
-    from bench.run.pipeline import Job, job_dir, prepare
+    from bench.run.inputs import Job, prepare
+    from bench.run.keys import job_dir
 
     path = tmp_path / "mine.npz"
     cartpole_demos.save(path)

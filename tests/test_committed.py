@@ -11,7 +11,8 @@ import pytest
 
 from bench.core.config import load_budget
 from bench.report.records import collect
-from bench.run.pipeline import Inputs, Job, env_spec, job_dir, reference_dir
+from bench.run.inputs import Inputs, Job, env_spec
+from bench.run.keys import job_dir, reference_dir
 from bench.run.record import RunRecord
 from bench.run.saved_rewards import saved_reward_dir
 from bench.stages.experts import expert_key

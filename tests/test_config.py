@@ -67,7 +67,7 @@ def test_an_optional_field_keeps_the_placeholder_old_runs_were_keyed_with():
     run keys and records stay; -1.0 reads back as None; a negative σ is a clear error, not the env's spec."""
     from bench.core.config import config_dict, load_budget, run_key_config
     from bench.core.errors import BenchError
-    from bench.run.pipeline import method_config
+    from bench.run.keys import method_config
 
     quick = load_budget("quick")
     cfg = method_config("solo-irl", quick)

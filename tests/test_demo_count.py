@@ -62,7 +62,8 @@ def test_a_demo_count_out_of_range_or_not_a_whole_number_is_one_line_and_exit_2(
 def test_each_demo_count_has_its_own_run_key_and_the_files_own_count_keeps_todays(cartpole_demos):
     from bench.core.config import load_budget
     from bench.core.envs import get_spec
-    from bench.run.pipeline import Inputs, Job, _first_episodes, job_dir
+    from bench.run.inputs import Inputs, Job, _first_episodes
+    from bench.run.keys import job_dir
 
     def key(n: int | None) -> str:
         budget = load_budget("quick", {} if n is None else {"demos_n": n})

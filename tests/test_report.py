@@ -59,7 +59,8 @@ def test_corrupted_record_is_named_not_fatal(tmp_path):
 @pytest.mark.slow
 def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_path, monkeypatch):
     from bench.core.config import load_budget
-    from bench.run.pipeline import Job, prepare, run_job
+    from bench.run.inputs import Job, prepare
+    from bench.run.pipeline import run_job
     from bench.run.runner import run_grid
 
     budget = load_budget("smoke")
@@ -497,7 +498,7 @@ def test_a_record_with_a_field_nobody_reads_or_one_missing_is_named_not_read(tmp
 
 def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(tmp_path):
     from bench.core.config import config_dict, load_budget
-    from bench.run.pipeline import method_config
+    from bench.run.keys import method_config
 
     quick = config_dict(method_config("solo-irl", load_budget("quick").for_env("CartPole-v1")))  # as records hold it
     runs = tmp_path / "runs"
@@ -537,7 +538,7 @@ def test_the_reproduction_section_leads_with_auc_and_tells_survival_from_signal(
 
 def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_difference(tmp_path):
     from bench.core.config import load_budget
-    from bench.run.pipeline import shared_settings
+    from bench.run.keys import shared_settings
 
     now = shared_settings(load_budget("quick"), "Hopper-v5")  # what a quick Hopper run is keyed with today
     steps = {**now, "rl_timesteps": now["rl_timesteps"] + 1}
@@ -568,7 +569,7 @@ def test_runs_at_other_shared_settings_leave_the_tables_and_are_listed_with_the_
 def test_a_run_made_before_its_budget_named_an_rl_setup_is_at_other_settings_and_says_which(tmp_path, monkeypatch):
     from bench.core.config import load_budget
     from bench.report import settings
-    from bench.run.pipeline import shared_settings
+    from bench.run.keys import shared_settings
 
     def walker(**rl):
         return shared_settings(load_budget("quick", {"envs": {"Walker2d-v5": rl}}), "Walker2d-v5")
@@ -592,7 +593,7 @@ def test_a_run_made_before_its_budget_named_an_rl_setup_is_at_other_settings_and
 def test_a_reward_learned_at_other_rl_settings_keeps_its_auc_in_the_reproduction_section_but_not_its_score(
         tmp_path):
     from bench.core.config import config_dict, load_budget
-    from bench.run.pipeline import method_config, shared_settings
+    from bench.run.keys import method_config, shared_settings
 
     now = shared_settings(load_budget("quick"), "Hopper-v5")
     method = config_dict(method_config("solo-irl", load_budget("quick").for_env("Hopper-v5")))
@@ -614,7 +615,7 @@ def test_a_run_whose_method_settings_its_budget_has_since_changed_for_the_env_is
     set changed by `--set` (an ablation through RL), which would otherwise replace that seed's faithful run as the
     later record; a speed option (the paper run's bf16) leaves the run in Table 1."""
     from bench.core.config import config_dict, load_budget
-    from bench.run.pipeline import method_config, shared_settings
+    from bench.run.keys import method_config, shared_settings
 
     budget = load_budget("quick").for_env("Walker2d-v5")
     now, gail = shared_settings(budget, "Walker2d-v5"), config_dict(method_config("gail", budget))
@@ -714,7 +715,7 @@ def test_ranks_under_both_protocols_say_which_methods_moved(tmp_path):
 def test_the_data_table_gives_each_protocols_files_and_their_share_of_absorbing_transitions(tmp_path):
     from bench.core.config import load_budget
     from bench.core.demos import Demonstrations
-    from bench.run.pipeline import data_files
+    from bench.run.inputs import data_files
 
     def save(path, obs, next_obs, lengths, rewards, terminated=None):
         n = len(obs)
@@ -760,7 +761,7 @@ def test_a_run_that_stepped_through_bipedalwalkers_absorbing_tail_is_at_other_se
     before (keyed without the field: the env's own, stepping through the tail) is at other settings, RL-only (the
     reward learned is today's), and the reward-quality table counts the falls today's run bootstrapped."""
     from bench.core.config import load_budget
-    from bench.run.pipeline import shared_settings
+    from bench.run.keys import shared_settings
 
     now = shared_settings(load_budget("quick", {"protocol": "fixed"}), "BipedalWalker-v3")
     assert now["absorbing_in_rl"] == "bootstrapped"

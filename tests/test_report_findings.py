@@ -219,7 +219,7 @@ def test_a_sweep_point_never_enters_a_grid_cell_at_other_settings(tmp_path):
     """Grid runs at another expert and, at the same settings, `bench sweep` points: the grid cell is the grid's
     three seeds; each sweep point has its own row."""
     from bench.core.config import load_budget
-    from bench.run.pipeline import shared_settings
+    from bench.run.keys import shared_settings
 
     older = {**shared_settings(load_budget("quick"), "Walker2d-v5"), "expert": "an-older-expert"}
     for seed, score in enumerate((10.0, 20.0, 30.0)):

@@ -9,7 +9,8 @@ import pytest
 
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
-from bench.run.pipeline import Inputs, Job, job_dir
+from bench.run.inputs import Inputs, Job
+from bench.run.keys import job_dir
 
 
 class _Demos:
@@ -49,7 +50,7 @@ def test_a_method_that_returns_a_policy_is_not_keyed_by_rl_settings(protocol, me
 
 
 def _bipedal_dir(method: str, protocol: str = "fixed", **env) -> Path:
-    from bench.run.pipeline import env_spec
+    from bench.run.inputs import env_spec
 
     budget = load_budget("quick", {"protocol": protocol, "envs": {"BipedalWalker-v3": env}}).for_env("BipedalWalker-v3")
     inputs = Inputs(env_spec("BipedalWalker-v3", budget), budget, None, "td3-1000000-seed0", _Demos(),

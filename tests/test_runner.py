@@ -16,7 +16,7 @@ import pytest
 
 from bench.core.config import load_budget
 from bench.core.store import REWARD_FILE
-from bench.run.pipeline import held_out_expert, prepare
+from bench.run.inputs import held_out_expert, prepare
 from bench.run.runner import expand
 from methods.base import load_reward
 
@@ -121,7 +121,8 @@ def test_ray_executor_matches_process_executor(tmp_path):
 def test_a_run_records_every_attempt_its_commit_and_dirty_flag(tmp_path):
     """A killed run's attempts survive in its work/ beside the checkpoints; the record keeps them all."""
     from bench.core.store import git_commit, git_dirty
-    from bench.run.pipeline import ATTEMPTS, Job, run_job
+    from bench.run.inputs import Job
+    from bench.run.pipeline import ATTEMPTS, run_job
 
     budget = load_budget("smoke")
     inputs = prepare("CartPole-v1", budget, tmp_path)
@@ -145,7 +146,8 @@ def test_a_run_outside_a_git_checkout_finishes_and_says_its_commit_is_unknown(tm
     (it failed validation after all its compute before), the commit None and the dirty flag unknown, unless an
     earlier attempt was dirty."""
     from bench.core import store
-    from bench.run.pipeline import ATTEMPTS, Job, run_job
+    from bench.run.inputs import Job
+    from bench.run.pipeline import ATTEMPTS, run_job
     from bench.run.record import RunRecord
 
     monkeypatch.setattr(store, "_code_provenance", lambda: (None, None))
@@ -269,12 +271,12 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
 
     from bench.cli import app
     from bench.core.config import load_budget
-    from bench.run import pipeline, saved_rewards
+    from bench.run import inputs, pipeline, saved_rewards
     from bench.run.record import RunRecord
     from bench.run.runner import run_grid
     from bench.run.saved_rewards import backfill_ladder
 
-    ladder_of = pipeline.policy_ladder
+    ladder_of = inputs.policy_ladder
     for module in (pipeline, saved_rewards):  # the run's diagnosis, and the backfill's
         monkeypatch.setattr(module, "policy_ladder", lambda inputs, results: _falling(ladder_of(inputs, results)))
     run = next(r for r in run_grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path)
@@ -283,7 +285,7 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
     original = json.loads(path.read_text())
     ladder = {k: v for k, v in original["diagnostics"].items() if (k.startswith("ladder_") and k != "ladder_from") or k.startswith("epic_")}
     assert len(ladder["ladder_true_return"]) == 6
-    rungs = _falling(ladder_of(pipeline.peek("CartPole-v1", load_budget("smoke"), tmp_path), tmp_path))
+    rungs = _falling(ladder_of(inputs.peek("CartPole-v1", load_budget("smoke"), tmp_path), tmp_path))
     assert ladder["ladder_falls"] == sum(r.n_episodes for r in rungs[1:]) > 0
     assert ladder["ladder_fall_reward"] is not None and ladder["ladder_expert_live_reward"] is not None
     stripped = {**original, "diagnostics": {k: v for k, v in original["diagnostics"].items() if k not in ladder}}

@@ -17,7 +17,7 @@ from bench.cli import app
 from bench.core import demos as demos_mod
 from bench.core.config import load_budget
 from bench.core.envs import AlgoSpec, get_spec
-from bench.run.pipeline import diagnostic_files
+from bench.run.inputs import diagnostic_files
 from bench.run.status import diagnose, unfinished
 from bench.stages import resumable
 from bench.stages.diagnostics import auc

@@ -13,7 +13,7 @@ from bench.core.config import Budget, config_dict, fields_never_in_run_key, load
 from bench.core.envs import get_spec
 from bench.core.errors import BenchError
 from bench.core.store import as_written
-from bench.run.pipeline import SHARED_SETTINGS, method_config, shared_settings
+from bench.run.keys import SHARED_SETTINGS, method_config, shared_settings
 from bench.run.record import RunRecord
 from methods import available
 

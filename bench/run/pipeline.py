@@ -17,39 +17,39 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
 from bench.core import demos as demos_mod
-from bench.core.config import Budget, build_config, config_dict, run_key_config
-from bench.core.demos import Demonstrations
-from bench.core.envs import EnvSpec, get_spec
+from bench.core.config import config_dict
 from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
 from bench.core.seeding import (
-    EPISODES_PER_SEED,
-    HELD_OUT_SEED_BASE,
-    LADDER_SEED_BASE,
-    episode_seeds,
     seed_everything,
 )
 from bench.core.store import (
     KEPT_REWARD_FILE,
     RECORD,
     REWARD_FILE,
-    as_written,
     attempt,
-    config_hash,
     locked,
     read_json,
-    run_dir,
     utc_now,
     versions,
     write_json,
     write_npz,
 )
 from bench.core.true_rewards import observed_true_reward
+from bench.run.inputs import (
+    Inputs,
+    Job,
+    baseline,
+    baseline_path,
+    held_out_expert,
+    noisy_expert,
+    policy_ladder,
+)
+from bench.run.keys import Stages, job_dir, learns_reward, reference_dir
 from bench.run.record import (
     Attempt,
     Cost,
@@ -64,188 +64,19 @@ from bench.run.record import (
     Sweep,
 )
 from bench.stages.diagnostics import (
-    LADDER,
-    NoisyPolicy,
     epic_diagnostics,
     ladder_diagnostics,
-    ladder_policy,
     reward_diagnostics,
     reward_map,
 )
 from bench.stages.evaluate import EvalResult, evaluate
-from bench.stages.experts import ExpertKey, ensure_expert, expert_key, load_expert
 from bench.stages.reward_env import AsTrained
 from bench.stages.rl import train_on_reward
 from methods import get_method
-from methods.base import Learned, RunLog, SavableReward, Task, report_info
+from methods.base import Learned, RunLog, SavableReward, Task
 from methods.nets import pick_device
 
 log = logging.getLogger(__name__)
-
-REFERENCE_ROWS = ("expert", "random")
-
-
-@dataclass(frozen=True)
-class Job:
-    method: str
-    env_id: str
-    seed: int
-
-
-@dataclass(frozen=True)
-class Inputs:
-    """What the shared stages produced for one env under one budget."""
-
-    spec: EnvSpec
-    budget: Budget
-    expert: Policy
-    expert_name: str
-    demos: Demonstrations
-    demos_source: str
-    demos_digest: str | None = None
-    """SHA-256 of a user-supplied demonstrations file's bytes (None for the harness's own, which are named by how
-    they were collected): in the run key, so a file overwritten with other data is another run, not a finished one."""
-    demos_n: int | None = None
-    """How many of the file's episodes `demos` holds where the budget's `demos_n` left some out; None: all."""
-
-
-def prepare(env_id: str, budget: Budget, results: Path, demos_file: Path | None = None) -> Inputs:
-    """Expert (trained if missing) and demonstrations (collected if missing, or the user's file, validated)."""
-    budget = budget.for_env(env_id)
-    spec = env_spec(env_id, budget)
-    user_demos = demos_mod.load(demos_file, spec) if demos_file is not None else None  # fail before training
-    key = expert_key(spec, budget)
-    expert = ensure_expert(key, results, episodes_to_evaluate(spec, budget))  # trains under the expert's lock
-    digest = None
-    if user_demos is not None:
-        demos, source, digest = user_demos, str(demos_file), demos_mod.file_digest(demos_file)
-    else:
-        path = _demonstrations_path(results, env_id, budget, key)
-        demos = demos_mod.ensure(
-            path, spec, lambda: demos_mod.collect_expert(expert, spec, budget.demo_episodes, key.seed)
-        )
-        source = str(path.relative_to(results))
-    demos, kept = _first_episodes(demos, budget.demos_n, source)
-    return Inputs(spec, budget, expert, key.name, demos, source, digest, kept)
-
-
-def _first_episodes(demos: Demonstrations, n: int | None, source: str) -> tuple[Demonstrations, int | None]:
-    """The first `n` episodes of `demos` and `n`, or all of them and None (`n` None or every episode)."""
-    if n is None or n == demos.n_episodes:
-        return demos, None
-    if n > demos.n_episodes:
-        raise BenchError(f"--demos-n {n}: {source} holds {demos.n_episodes} episodes")
-    return demos.head(n), n
-
-
-def env_spec(env_id: str, budget: Budget) -> EnvSpec:
-    """The env as a run of `budget` (already `for_env`) uses it: under the budget's protocol, and with RL meeting the
-    absorbing state as the budget chose (`Budget.absorbing_in_rl`)."""
-    return get_spec(env_id).under(budget.protocol).with_absorbing_in_rl(budget.absorbing_in_rl)
-
-
-def _collected_as(source: str, budget: Budget, env_id: str) -> str:
-    """A demonstration file's source name: under a protocol other than `paper` the episodes come from that
-    protocol's env (full horizon), so they are other files, and so are those of an env whose `fixed` semantics
-    were revised (`EnvSpec.revised_fixed_env`); `paper` keeps the names the committed files have."""
-    if budget.protocol == "paper":
-        return source
-    revised = get_spec(env_id).under(budget.protocol).revised_fixed_env
-    return f"{source}-{budget.protocol}" + (f"-{revised.file_tag}" if revised is not None else "")
-
-
-def _demonstrations_path(results: Path, env_id: str, budget: Budget, key: ExpertKey) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as(f"expert-{key.name}", budget, env_id), budget.demo_episodes,
-                               key.seed)
-
-
-def _baseline_path(results: Path, env_id: str, budget: Budget) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as("random", budget, env_id), budget.baseline_episodes,
-                               budget.expert_seed)
-
-
-def baseline_path(inputs: Inputs, results: Path) -> Path:
-    return _baseline_path(results, inputs.spec.env_id, inputs.budget)
-
-
-def baseline(inputs: Inputs, results: Path) -> Demonstrations:
-    """Uniform-random-policy trajectories, shared by every method and seed."""
-    spec, n, seed = inputs.spec, inputs.budget.baseline_episodes, inputs.budget.expert_seed
-    return demos_mod.ensure(baseline_path(inputs, results), spec, lambda: demos_mod.collect_baseline(spec, n, seed))
-
-
-def _diagnostic_episodes(budget: Budget) -> int:
-    return max(2, min(budget.demo_episodes, 10))
-
-
-def _diagnostic_path(results: Path, env_id: str, budget: Budget, expert_name: str, source: str) -> Path:
-    return demos_mod.demo_path(results, env_id, _collected_as(f"{source}-{expert_name}", budget, env_id),
-                               _diagnostic_episodes(budget), budget.expert_seed)
-
-
-def _diagnostic_demos(inputs: Inputs, results: Path, source: str, policy: Policy, seed_base: int) -> Demonstrations:
-    """A few episodes (cached) with seeds of their own range, which no method saw: for the reward diagnostics."""
-    spec, budget = inputs.spec, inputs.budget
-    path = _diagnostic_path(results, spec.env_id, budget, inputs.expert_name, source)
-    n = _diagnostic_episodes(budget)
-    seeds = episode_seeds(seed_base, budget.expert_seed, n)
-    return demos_mod.ensure(path, spec, lambda: demos_mod.collect(policy, spec, n, seeds))
-
-
-@dataclass(frozen=True)
-class DataFiles:
-    """Where an env's shared data under a budget (and its protocol) is cached, whether or not it exists yet."""
-
-    demonstrations: Path
-    """The expert episodes every method learns from."""
-    held_out_expert: Path
-    """Expert episodes no method saw: the reward diagnostics' expert states."""
-    random_policy: Path
-    """Uniform-random-policy episodes: the diagnostics' random states and LogReg-IRL's baseline."""
-
-
-def data_files(env_id: str, budget: Budget, results: Path) -> DataFiles:
-    budget = budget.for_env(env_id)
-    key = expert_key(get_spec(env_id), budget)
-    return DataFiles(_demonstrations_path(results, env_id, budget, key),
-                     _diagnostic_path(results, env_id, budget, key.name, "heldout"),
-                     _baseline_path(results, env_id, budget))
-
-
-def diagnostic_files(env_id: str, budget: Budget, results: Path) -> tuple[Path, Path]:
-    """The held-out expert and the random-policy states' files: what `bench status --diagnose` scores a running
-    fit's networks on (it never collects)."""
-    files = data_files(env_id, budget, results)
-    return files.held_out_expert, files.random_policy
-
-
-def held_out_expert(inputs: Inputs, results: Path) -> Demonstrations:
-    """Expert episodes no method saw."""
-    return _diagnostic_demos(inputs, results, "heldout", inputs.expert, HELD_OUT_SEED_BASE)
-
-
-def noisy_expert(inputs: Inputs, results: Path) -> Demonstrations:
-    """The expert taking a random action 30% of the time: states between expert and random, true rewards."""
-    seed = inputs.budget.expert_seed
-    policy = NoisyPolicy(inputs.expert, RandomPolicy(inputs.spec.spaces[1], seed), 0.3, seed)
-    return _diagnostic_demos(inputs, results, "noisy", policy, HELD_OUT_SEED_BASE + EPISODES_PER_SEED // 2)
-
-
-def policy_ladder(inputs: Inputs, results: Path) -> list[Demonstrations]:
-    """The policy ladder (`diagnostics.LADDER`): per rung a few cached episodes, seeds of their own range."""
-    seed, space = inputs.budget.expert_seed, inputs.spec.spaces[1]
-    rungs = []
-    for k, noise in enumerate(LADDER):
-        policy = ladder_policy(inputs.expert, RandomPolicy(space, LADDER_SEED_BASE + seed + k), space, noise,
-                               LADDER_SEED_BASE + seed + k)
-        rungs.append(_diagnostic_demos(inputs, results, f"ladder{noise:g}", policy,
-                                       LADDER_SEED_BASE + k * (EPISODES_PER_SEED // len(LADDER))))
-    return rungs
-
-
-def episodes_to_evaluate(spec: EnvSpec, budget: Budget) -> int:
-    return budget.eval_episodes or spec.eval_episodes
-
 
 ATTEMPTS = "attempts.json"
 """In a run's work/: every attempt at the run (commit, dirty tree, start time), kept across kills."""
@@ -324,42 +155,6 @@ def run_reference(row: str, job_env: str, seed: int, inputs: Inputs, results: Pa
     return once(out, lambda: _reference(row, job_env, seed, inputs, cfg, out))
 
 
-def reference_dir(row: str, env_id: str, seed: int, inputs: Inputs, results: Path) -> tuple[dict, Path]:
-    """An Expert or Random row's key data and run directory."""
-    cfg = {"eval_episodes": episodes_to_evaluate(inputs.spec, inputs.budget),
-           "expert": inputs.expert_name if row == "expert" else None, **_protocol_key(inputs.budget, inputs.spec)}
-    return cfg, run_dir(results, row, env_id, inputs.budget.name, seed, config_hash(cfg))
-
-
-def peek(env_id: str, budget: Budget, results: Path) -> Inputs | None:
-    """The shared inputs of an env where they already exist (expert trained, demonstrations collected), else
-    None: what `--dry-run` needs to name each job's run directory, without training or collecting anything."""
-    budget = budget.for_env(env_id)
-    spec = env_spec(env_id, budget)
-    key = expert_key(spec, budget)
-    path = _demonstrations_path(results, env_id, budget, key)
-    if not (key.dir(results) / "model.zip").exists() or not path.exists():
-        return None
-    source = str(path.relative_to(results))
-    demos, kept = _first_episodes(demos_mod.load(path, spec, user_supplied=False), budget.demos_n, source)
-    return Inputs(spec, budget, load_expert(key, results), key.name, demos, source, demos_n=kept)
-
-
-def job_out_dir(job: Job, inputs: Inputs, results: Path, stages: Stages = "all") -> Path:
-    """Where a job's record is, or will be: a reference row's or a method's run directory."""
-    if job.method in REFERENCE_ROWS:
-        return reference_dir(job.method, job.env_id, job.seed, inputs, results)[1]
-    return job_dir(job, inputs, results, stages=stages)[2]
-
-
-def run_status(out: Path) -> str:
-    """A job's run directory (`job_out_dir`): "finished", "partial" (a killed attempt left checkpoints: a rerun
-    continues them) or "to run"."""
-    if (out / RECORD).exists():
-        return "finished"
-    return "partial" if (out / "work").exists() else "to run"
-
-
 def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out: Path) -> RunRecord:
     spec, n_eval = inputs.spec, cfg["eval_episodes"]
     policy = inputs.expert if row == "expert" else RandomPolicy(spec.spaces[1], seed)
@@ -372,85 +167,12 @@ def _reference(row: str, job_env: str, seed: int, inputs: Inputs, cfg: dict, out
     return record
 
 
-def method_config(name: str, budget: Budget, extra: dict | None = None):
-    """The method's config under a budget: paper defaults, then the budget's table for the method it derives
-    from (`config_from`, for variants), then its own table, then `extra` (a sweep point)."""
-    overrides = {**budget_method_overrides(name, budget), **(extra or {})}
-    return build_config(get_method(name).config_cls, overrides, where=f"method '{name}'")
-
-
-def budget_method_overrides(name: str, budget: Budget) -> dict:
-    """The fields a budget sets for a method: its table for the method the method derives from (`config_from`, for
-    variants), then the method's own table, which wins."""
-    method = get_method(name)
-    return {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name)}
-
-
-def _protocol_key(budget: Budget, spec: EnvSpec) -> dict:
-    """The protocol enters a run key only when it is not `paper`, so that the records made before the protocol
-    became an axis keep their keys (the rule `option_added_later` gives method configs); an env whose `fixed`
-    semantics were revised adds them (`fixed_env`), so that nothing made at the earlier ones is skipped as finished."""
-    if budget.protocol == "paper":
-        return {}
-    return {"protocol": budget.protocol, **_fixed_env_key(spec.under(budget.protocol))}
-
-
-def _fixed_env_key(spec: EnvSpec) -> dict:
-    revised = spec.revised_fixed_env
-    return {} if revised is None else {"fixed_env": revised.tag}
-
-
-def rl_key(method, inputs: Inputs) -> dict:
-    """The RL settings, part of the key of a method whose reward RL trains on. A method that returns a policy runs
-    no RL, so its key leaves them out and a change of RL settings reruns nothing of it (its `paper`-protocol records
-    were keyed with them until quick's RL changed; they moved to the keys this rule gives)."""
-    if method.returns == "policy":
-        return {}
-    return _rl_settings(inputs.spec, inputs.budget)
-
-
-def _rl_settings(spec: EnvSpec, budget: Budget) -> dict:
-    # 0 stands for "the env spec's value" in keys: the records made when budgets said so with 0 keep their keys;
-    # a named RL setup enters the key only where a budget names one (the records before `rl_algo` keep theirs).
-    # `absorbing_in_rl` only where a budget sets it away from the env's own: every other key stays as it was.
-    return {"rl_timesteps": budget.rl_timesteps or 0,
-            "rl_hyperparams": dict(budget.rl_for(spec).hyperparams),
-            **({"rl_algo": budget.rl_algo} if budget.rl_algo else {}),
-            **({"absorbing_in_rl": spec.rl_absorbing_override}
-               if spec.is_fixed_horizon and spec.rl_absorbing_override else {})}
-
-
-SHARED_SETTINGS = ("expert", "rl_algo", "rl_timesteps", "rl_hyperparams", "fixed_env", "absorbing_in_rl")
-"""Run-key fields every method of one env under one budget and protocol shares: the expert (hence the
-demonstrations), the RL on learned rewards, and the env's `fixed` semantics where they were revised (`fixed_env`).
-Scores made with different values are not comparable."""
-
-
-def shared_settings(budget: Budget, env_id: str) -> dict:
-    """What `SHARED_SETTINGS` a run of `env_id` under `budget` (its protocol included) is keyed with today, as its
-    record's config holds them. A finished record with other values was made before the budget changed."""
-    budget = budget.for_env(env_id)
-    spec = env_spec(env_id, budget)
-    return as_written({"expert": expert_key(spec, budget).name, **_rl_settings(spec, budget), **_fixed_env_key(spec)})
-
-
 StageHook = Callable[[str, int | None, int], None]
 """(stage name, total steps or None, steps done): how a job reports its progress to an inline progress bar."""
 
 
 def no_stage(name: str, total: int | None, done: int) -> None:
     return None
-
-
-def learns_reward(name: str) -> bool:
-    """Whether a method returns a reward it learned (not a policy, not a control's given reward), as it declares
-    (`ReportInfo`)."""
-    return report_info(type(get_method(name))).learns_reward
-
-
-Stages = Literal["all", "reward"]
-"""Which stages a job runs: "all" (the grid), or "reward" — reward learning and the reward diagnostics without
-RL or evaluation (ablations of a learned reward; such records stay out of Table 1)."""
 
 
 def run_job(
@@ -468,28 +190,6 @@ def run_job(
     config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
     return once(out, lambda: run_stages(job, inputs, results, method, config, out, sweep, on_stage, stages,
                                         learn=lambda: learn_stage(job, inputs, results, method, cfg, out, on_stage)))
-
-
-def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):
-    """A method job's config, run key data and run directory (where its record is, or will be)."""
-    method = get_method(job.method)
-    budget = inputs.budget
-    cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
-    key_data = {
-        "method": run_key_config(cfg),
-        "eval_episodes": episodes_to_evaluate(inputs.spec, budget),
-        "expert": inputs.expert_name,
-        "demos": inputs.demos_source,
-        **({"demos_sha256": inputs.demos_digest} if inputs.demos_digest else {}),  # user files only: old keys stay
-        "demo_transitions": len(inputs.demos),
-        **({"demos_n": inputs.demos_n} if inputs.demos_n is not None else {}),  # N = all keeps today's keys
-        "baseline_episodes": budget.baseline_episodes if "baseline" in method.needs else None,
-        **(rl_key(method, inputs) if stages == "all" else {}),  # a reward-only run runs no RL
-        **({"sweep": sweep} if sweep is not None else {}),
-        **_protocol_key(budget, inputs.spec),
-        **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
-    }
-    return cfg, key_data, run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
 
 
 @dataclass(frozen=True)

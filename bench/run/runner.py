@@ -22,17 +22,9 @@ from bench.core.config import Budget
 from bench.core.cpu import configure
 from bench.core.errors import BenchError
 from bench.core.store import RunPath
-from bench.run.pipeline import (
-    REFERENCE_ROWS,
-    Job,
-    StageHook,
-    Stages,
-    learns_reward,
-    method_config,
-    prepare,
-    run_job,
-    run_reference,
-)
+from bench.run.inputs import Job, prepare
+from bench.run.keys import REFERENCE_ROWS, Stages, learns_reward, method_config
+from bench.run.pipeline import StageHook, run_job, run_reference
 from bench.run.record import RunRecord
 
 log = logging.getLogger(__name__)
@@ -230,7 +222,8 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
     (`same_key_wall`, on this machine's kind of CPU where there are such runs)."""
     from bench.core.envs import get_spec
     from bench.core.store import cpu_name
-    from bench.run.pipeline import job_out_dir, peek, run_status
+    from bench.run.inputs import peek
+    from bench.run.keys import job_out_dir, run_status
     from bench.stages.experts import expert_key
     from methods import get_method
 

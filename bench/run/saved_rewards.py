@@ -15,19 +15,14 @@ from bench.core.config import build_config, load_budget
 from bench.core.errors import BenchError
 from bench.core.seeding import seed_everything
 from bench.core.store import KEPT_REWARD_FILE, RECORD, REWARD_FILE, config_hash, cpu_name, run_dir
+from bench.run.inputs import Inputs, Job, episodes_to_evaluate, peek, policy_ladder, prepare
+from bench.run.keys import rl_key
 from bench.run.pipeline import (
-    Inputs,
-    Job,
     StageHook,
     diagnose_stage,
-    episodes_to_evaluate,
     learn_stage,
     no_stage,
     once,
-    peek,
-    policy_ladder,
-    prepare,
-    rl_key,
     run_stages,
     without_rl_measures,
 )

@@ -20,7 +20,8 @@ from bench.core import demos, snapshot
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.core.store import RunPath, read_json
-from bench.run.pipeline import ATTEMPTS, diagnostic_files
+from bench.run.inputs import diagnostic_files
+from bench.run.pipeline import ATTEMPTS
 from bench.stages import resumable
 from bench.stages.diagnostics import auc
 from methods.adversarial import CHECKPOINT, RoundCheckpoint

@@ -16,7 +16,7 @@ from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.core.errors import BenchError
 from bench.report.records import Report
-from bench.run.pipeline import DataFiles, data_files
+from bench.run.inputs import DataFiles, data_files
 
 ROLES = {"demonstrations": "demonstrations", "held_out_expert": "held-out expert",
          "random_policy": "random policy"}
