@@ -250,7 +250,7 @@ def run(
     )
 
     from bench.core.envs import resolve_envs
-    from bench.run.runner import estimate, run_grid
+    from bench.run.runner import Execution, Grid, Hooks, estimate, run_grid
     from methods import resolve_methods
 
     b = _budget(budget, config, [*(set_ or []), *([f"demos_n={_demos_n(demos_n)}"] if demos_n is not None else [])],
@@ -278,10 +278,11 @@ def run(
 
     if demos is None:  # what is left, before any of it starts (user demonstrations have no committed inputs)
         console.print(_plan_line(estimate(method_names, env_ids, seed_list, b, results, stages)))
-    grid_args = dict(executor=executor, workers=workers, ray_address=ray_address)
+    grid = Grid(method_names, env_ids, seed_list, b, results, demos, stages)
+    execution = Execution(executor, workers, ray_address)
     if quiet():
-        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=lambda r: console.print(summary_line(r)),
-                 on_phase=lambda name, n: console.print(f"-- {name}: {n}"), stages=stages, **grid_args)
+        run_grid(grid, execution, Hooks(on_record=lambda r: console.print(summary_line(r)),
+                                        on_phase=lambda name, n: console.print(f"-- {name}: {n}")))
         return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
@@ -303,8 +304,7 @@ def run(
             # A stage without a step count (learning, evaluation) shows as 0/1 until the next stage starts.
             progress.update(stage, description=f"  {name}", total=total or 1, completed=done, visible=True)
 
-        run_grid(method_names, env_ids, seed_list, b, results, demos, on_record=record, on_phase=phase,
-                 on_stage=on_stage, stages=stages, **grid_args)
+        run_grid(grid, execution, Hooks(on_record=record, on_phase=phase, on_stage=on_stage))
 
 
 def summary_line(rec: RunRecord) -> str:
@@ -605,7 +605,7 @@ def table(
 ) -> None:
     """The runs the report counts (today's settings, one record per run) as tidy rows on stdout: CSV, or JSON lines."""
     from bench.core.config import budget_names
-    from bench.core.envs import PROTOCOLS
+    from bench.core.protocols import PROTOCOLS
     from bench.report.frame import runs_frame
     from bench.report.records import collect
 

@@ -16,7 +16,7 @@ from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.report.build import write_report
 from bench.report.records import collect
-from bench.run.runner import run_grid
+from bench.run.runner import Grid, run_grid
 from methods import get_method
 from methods.base import RunLog, Task, load_reward
 from methods.lmdp import LMDPConfig, lmdp_net
@@ -108,7 +108,7 @@ def test_logreg_adamw_and_weight_norm_curves():
 
 def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     budget = load_budget("smoke")
-    records = run_grid(["solo-irl", "constant", "bc"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")
+    records = run_grid(Grid(["solo-irl", "constant", "bc"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward"))
     assert [r.method for r in records] == ["solo-irl"]  # the controls and a policy method learn no reward
     rec = records[0]
     assert rec.stages == "reward" and rec.eval is None and rec.cost.rl is None
@@ -121,7 +121,7 @@ def test_reward_only_grid_stays_out_of_table_1(tmp_path):
     assert "## Reward-only runs" in text and "| solo-irl | CartPole-v1 | smoke | paper | 0 |" in text
     assert "### Table 1" not in text
     # a reward-only run is its own run: the full run of the same config has another key
-    full = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path)
+    full = run_grid(Grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path))
     assert {r.method for r in full} == {"expert", "random", "solo-irl"} and full[-1].eval is not None
     # ...and learns the same reward: the report counts the faithful grid runs as the reward-only row of their config
     assert full[-1].dir != rec.dir
@@ -145,7 +145,7 @@ def test_rl_on_a_saved_reward_reuses_it_for_another_rl_length_and_stays_out_of_t
     from bench.run.saved_rewards import run_on_saved_reward
 
     budget = load_budget("smoke")
-    learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward")[0]
+    learned = run_grid(Grid(["solo-irl"], ["CartPole-v1"], [0], budget, tmp_path, stages="reward"))[0]
     first = run_on_saved_reward(learned.dir, 1024, tmp_path)
     assert first.stages == "rl" and first.reward_from == str(learned.dir.relative_to(tmp_path))
     assert first.cost.rl.env_steps >= 1024 and first.cost.reward_or_policy_learning.env_steps == 0
@@ -180,7 +180,7 @@ def test_a_lost_reward_is_learned_again_only_if_it_matches_its_record(tmp_path):
     from bench.core.store import REWARD_FILE
     from bench.run.saved_rewards import run_on_saved_reward
 
-    learned = run_grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward")[0]
+    learned = run_grid(Grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward"))[0]
     saved = _weights(learned.dir / REWARD_FILE)
     (learned.dir / REWARD_FILE).unlink()
     record_before = (learned.dir / "record.json").read_text()

@@ -128,10 +128,10 @@ def test_a_policy_method_and_a_reward_method_run_the_smoke_pipeline_on_a_discret
 
 
 def _smoke_pipeline(names: list[str], tmp_path) -> None:
-    from bench.run.runner import run_grid
+    from bench.run.runner import Grid, run_grid
     from methods import available
 
-    records = run_grid(names, ["CartPole-v1", "Pendulum-v1"], [0], load_budget("smoke"), tmp_path)
+    records = run_grid(Grid(names, ["CartPole-v1", "Pendulum-v1"], [0], load_budget("smoke"), tmp_path))
     done = {(r.method, r.env) for r in records}
     assert done == {(m, e) for m in [*names, "expert", "random"] for e in ("CartPole-v1", "Pendulum-v1")}
     for r in records:

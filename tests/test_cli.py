@@ -250,18 +250,18 @@ def test_a_user_file_overwritten_with_other_data_is_another_run(tmp_path, cartpo
     the finished run it once was."""
     from bench.core.config import load_budget
     from bench.run.inputs import Job, prepare
-    from bench.run.keys import job_dir
+    from bench.run.keys import plan_job
 
     path = tmp_path / "mine.npz"
     cartpole_demos.save(path)
     budget = load_budget("smoke")
-    first = job_dir(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
-                    tmp_path / "r")[2]
+    first = plan_job(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
+                    tmp_path / "r").out
     np.savez(path, **{k: getattr(cartpole_demos, k) for k in ("obs", "next_obs", "acts", "terminated",
                                                                "truncated", "episode_lengths")},
              rewards=cartpole_demos.rewards * 2)
-    second = job_dir(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
-                     tmp_path / "r")[2]
+    second = plan_job(Job("bc", "CartPole-v1", 0), prepare("CartPole-v1", budget, tmp_path / "r", path),
+                     tmp_path / "r").out
     assert first != second
 
 

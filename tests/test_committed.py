@@ -12,7 +12,7 @@ import pytest
 from bench.core.config import load_budget
 from bench.report.records import collect
 from bench.run.inputs import Inputs, Job, env_spec
-from bench.run.keys import job_dir, reference_dir
+from bench.run.keys import plan_job, reference_dir
 from bench.run.record import RunRecord
 from bench.run.saved_rewards import saved_reward_dir
 from bench.stages.experts import expert_key
@@ -77,7 +77,7 @@ def test_every_committed_record_recomputes_to_its_own_run_key():
             out = saved_reward_dir(source, r.config["rl_timesteps"], inputs, RESULTS)[1]
         else:
             sweep = r.sweep.model_dump() if r.sweep else None
-            out = job_dir(Job(r.method, r.env, r.seed), inputs, RESULTS, sweep, r.stages)[2]
+            out = plan_job(Job(r.method, r.env, r.seed), inputs, RESULTS, sweep, r.stages).out
         if out != r.dir:
             drifted.append(f"{r.dir.relative_to(RESULTS)} now keys to {out.name}")
     assert not drifted, "\n".join(drifted)

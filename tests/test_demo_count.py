@@ -63,13 +63,13 @@ def test_each_demo_count_has_its_own_run_key_and_the_files_own_count_keeps_today
     from bench.core.config import load_budget
     from bench.core.envs import get_spec
     from bench.run.inputs import Inputs, Job, _first_episodes
-    from bench.run.keys import job_dir
+    from bench.run.keys import plan_job
 
     def key(n: int | None) -> str:
         budget = load_budget("quick", {} if n is None else {"demos_n": n})
         demos, kept = _first_episodes(cartpole_demos, budget.demos_n, "demos/x.npz")
         inputs = Inputs(get_spec("CartPole-v1"), budget, None, "ppo-100000-seed0", demos, "demos/x.npz", demos_n=kept)
-        return job_dir(Job("bc", "CartPole-v1", 0), inputs, Path("results"))[2].name
+        return plan_job(Job("bc", "CartPole-v1", 0), inputs, Path("results")).out.name
 
     assert cartpole_demos.n_episodes == 4
     assert key(4) == key(None)  # every episode: the grid's own run

@@ -15,7 +15,7 @@ import methods
 from bench.core.config import load_budget
 from bench.report import plots
 from bench.report.build import write_report
-from bench.run.runner import run_grid
+from bench.run.runner import Grid, run_grid
 
 PLUGIN = textwrap.dedent('''
     from methods.base import ReportInfo
@@ -64,7 +64,7 @@ def test_an_entry_point_method_gets_every_section_a_builtin_of_its_kind_gets(plu
 
         monkeypatch.setattr(plots, name, spy)
     results = tmp_path / "results"
-    run_grid(["solo-irl", "plug-solo"], ["CartPole-v1"], [0], load_budget("smoke"), results)
+    run_grid(Grid(["solo-irl", "plug-solo"], ["CartPole-v1"], [0], load_budget("smoke"), results))
     write_report(results, results / "REPORT.md", budgets=("smoke",))
     text = unwrapped((results / "REPORT.md").read_text())
     for method in ("solo-irl", "plug-solo"):
@@ -116,8 +116,8 @@ def test_rl_length_reruns_a_third_party_reward_that_saves_and_refuses_one_that_d
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: plugunsaved\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text("[bench.methods]\nplug-unsaved = plugunsaved:PlugUnsaved\n")
     results = tmp_path / "results"
-    records = {r.method: r for r in run_grid(["plug-solo", "plug-unsaved"], ["CartPole-v1"], [0],
-                                             load_budget("smoke"), results)}
+    records = {r.method: r for r in run_grid(Grid(["plug-solo", "plug-unsaved"], ["CartPole-v1"], [0],
+                                             load_budget("smoke"), results))}
     again = run_on_saved_reward(records["plug-solo"].dir, 300, results)
     assert again.stages == "rl" and again.reward_from and again.cost.rl.env_steps >= 300
     with pytest.raises(BenchError, match="is not on this machine"):

@@ -61,10 +61,10 @@ def test_report_from_a_real_smoke_run_writes_figures_and_the_right_numbers(tmp_p
     from bench.core.config import load_budget
     from bench.run.inputs import Job, prepare
     from bench.run.pipeline import run_job
-    from bench.run.runner import run_grid
+    from bench.run.runner import Grid, run_grid
 
     budget = load_budget("smoke")
-    records = run_grid(["solo-irl", "logreg-irl", "constant"], ["CartPole-v1"], [0], budget, tmp_path)
+    records = run_grid(Grid(["solo-irl", "logreg-irl", "constant"], ["CartPole-v1"], [0], budget, tmp_path))
     inputs = prepare("CartPole-v1", budget, tmp_path)
     for v in (0.01, 0.1):
         run_job(Job("solo-irl", "CartPole-v1", 0), inputs, tmp_path, sweep={"param": "noise_std", "value": v})
@@ -201,9 +201,9 @@ def test_a_ceiling_that_earns_its_score_unhealthy_is_named_with_its_upright_step
 
 def test_a_reward_only_run_maps_the_data_range_alone(tmp_path):
     from bench.core.config import load_budget
-    from bench.run.runner import run_grid
+    from bench.run.runner import Grid, run_grid
 
-    rec = run_grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward")[0]
+    rec = run_grid(Grid(["solo-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path, stages="reward"))[0]
     with np.load(rec.dir / "reward_map.npz") as z:
         assert "reward" in z.files and not any(k.startswith("policy_") for k in z.files)  # no policy: no RL
 

@@ -10,7 +10,7 @@ import pytest
 from bench.core.config import load_budget
 from bench.core.envs import get_spec
 from bench.run.inputs import Inputs, Job
-from bench.run.keys import job_dir
+from bench.run.keys import plan_job
 
 
 class _Demos:
@@ -22,7 +22,7 @@ def _dir(method: str, protocol: str, stages: str = "all", **rl) -> Path:
     budget = load_budget("quick", {"protocol": protocol, "envs": {"Walker2d-v5": rl}}).for_env("Walker2d-v5")
     inputs = Inputs(get_spec("Walker2d-v5").under(protocol), budget, None, "td3-1000000-seed0", _Demos(),
                     "demos/Walker2d-v5/expert.npz")
-    return job_dir(Job(method, "Walker2d-v5", 0), inputs, Path("results"), stages=stages)[2]
+    return plan_job(Job(method, "Walker2d-v5", 0), inputs, Path("results"), stages=stages).out
 
 
 TD3 = {"rl_algo": None, "rl_timesteps": 100_000}
@@ -55,7 +55,7 @@ def _bipedal_dir(method: str, protocol: str = "fixed", **env) -> Path:
     budget = load_budget("quick", {"protocol": protocol, "envs": {"BipedalWalker-v3": env}}).for_env("BipedalWalker-v3")
     inputs = Inputs(env_spec("BipedalWalker-v3", budget), budget, None, "td3-1000000-seed0", _Demos(),
                     "demos/BipedalWalker-v3/expert.npz")
-    return job_dir(Job(method, "BipedalWalker-v3", 0), inputs, Path("results"))[2]
+    return plan_job(Job(method, "BipedalWalker-v3", 0), inputs, Path("results")).out
 
 
 def test_bootstrapping_bipedalwalkers_absorbing_state_rekeys_exactly_the_runs_whose_rl_it_changes():

@@ -273,13 +273,13 @@ def test_a_backfilled_ladder_equals_the_one_the_run_computed(tmp_path, monkeypat
     from bench.core.config import load_budget
     from bench.run import inputs, pipeline, saved_rewards
     from bench.run.record import RunRecord
-    from bench.run.runner import run_grid
+    from bench.run.runner import Grid, run_grid
     from bench.run.saved_rewards import backfill_ladder
 
     ladder_of = inputs.policy_ladder
     for module in (pipeline, saved_rewards):  # the run's diagnosis, and the backfill's
         monkeypatch.setattr(module, "policy_ladder", lambda inputs, results: _falling(ladder_of(inputs, results)))
-    run = next(r for r in run_grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path)
+    run = next(r for r in run_grid(Grid(["logreg-irl"], ["CartPole-v1"], [0], load_budget("smoke"), tmp_path))
                if r.method == "logreg-irl")
     path = run.dir / "record.json"
     original = json.loads(path.read_text())

@@ -16,10 +16,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, TypeVar
 
-from bench.core.envs import PROTOCOLS, AbsorbingInRL, AlgoSpec, EnvSpec, rl_setup
+from bench.core.envs import AbsorbingInRL, AlgoSpec, EnvSpec, rl_setup
 from bench.core.errors import BenchError
+from bench.core.protocols import PROTOCOLS, ProtocolName
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -39,8 +40,8 @@ class Budget:
     expert_timesteps: int | None = None
     """Expert training steps; None: the env spec's (expert level)."""
     expert_seed: int = 0
-    protocol: Literal["paper", "fixed"] = "paper"
-    """How episodes end (`bench.core.envs.PROTOCOLS`): `paper` as the paper ran the envs, `fixed` at the full horizon
+    protocol: ProtocolName = "paper"
+    """How episodes end (`bench.core.protocols`): `paper` as the paper ran the envs, `fixed` at the full horizon
     with no termination. `bench run --protocol` sets it."""
     demo_episodes: int = 50
     """Expert demonstration episodes given to every method."""

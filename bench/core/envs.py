@@ -16,14 +16,11 @@ import gymnasium as gym
 import numpy as np
 
 from bench.core.errors import BenchError, comma_list
+from bench.core.protocols import ProtocolName, protocol_of
 
 BENCHMARK_ENVS = ("CartPole-v1", "BipedalWalker-v3", "Hopper-v5", "Walker2d-v5")
 
-Protocol = Literal["paper", "fixed"]
-PROTOCOLS: tuple[Protocol, ...] = ("paper", "fixed")
-"""How episodes end. `paper`: as the paper ran the envs, an episode ends when the agent fails, so any positive
-reward pays for survival. `fixed`: every episode lasts the env's full horizon and no termination reaches the
-agent (seals' semantics), so a reward is judged by the states it leads to, not by how long the agent lives."""
+Protocol = ProtocolName  # how episodes end: `bench.core.protocols`
 
 
 def _frozen(d: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -280,13 +277,11 @@ class EnvSpec:
 
     def under(self, protocol: Protocol) -> EnvSpec:
         """This env under another protocol: every env it makes (RL, demonstrations, evaluation) follows it."""
-        if protocol not in PROTOCOLS:
-            raise BenchError(f"unknown protocol '{protocol}' (choose from {', '.join(PROTOCOLS)})")
-        return replace(self, protocol=protocol)
+        return replace(self, protocol=protocol_of(protocol).name)
 
     @property
     def is_fixed_horizon(self) -> bool:
-        return self.protocol == "fixed"
+        return protocol_of(self.protocol).fixed_horizon
 
     @property
     def ends_early(self) -> bool:
@@ -355,7 +350,7 @@ class EnvSpec:
 
 
 def _make(env_id: str, protocol: Protocol, fixed: FixedHorizon | None, **kwargs: Any) -> gym.Env:
-    if protocol == "paper":
+    if not protocol_of(protocol).fixed_horizon:
         return gym.make(env_id, **kwargs)
     return (fixed or AbsorbAfterDone()).make(env_id, **kwargs)
 

@@ -12,6 +12,7 @@ from gymnasium import spec as gym_spec
 from bench.core.config import config_dict
 from bench.core.envs import SPECS, get_spec
 from bench.core.errors import BenchError
+from bench.core.protocols import protocol_of
 from bench.report import stats
 from bench.report.records import REFERENCE_ROWS, env_order, method_info
 from bench.run.record import RunRecord
@@ -67,7 +68,7 @@ def beyond_survival(record: RunRecord) -> float | None:
     the one that ended the episode); None where the env has no such bonus, or under `fixed` without the sum (the
     bonus is then paid only on healthy steps, which the length does not count)."""
     bonus = healthy_reward(record.env)
-    if bonus is None or (record.eval.survival_paid is None and record.protocol != "paper"):
+    if bonus is None or (record.eval.survival_paid is None and protocol_of(record.protocol).fixed_horizon):
         return None
     return float(np.mean(record.eval.returns)) - bonus * upright_steps(record)
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.core.envs import BENCHMARK_ENVS
+from bench.core.protocols import protocol_of
 from bench.core.store import RECORD
 from bench.report.settings import OtherSettings, method_changes, settings_changes
 from bench.run.record import RunRecord
@@ -77,7 +78,7 @@ class Collected:
 def section_of(budget: str, protocol: str) -> str:
     """A report section: one budget under one protocol (`quick`, `quick-fixed`); `paper`-protocol sections keep the
     budget's name, which the figures of records made before the protocol was an axis are named after."""
-    return budget if protocol == "paper" else f"{budget}-{protocol}"
+    return protocol_of(protocol).section(budget)
 
 
 def section_key(record: RunRecord) -> str:

@@ -12,6 +12,7 @@ from functools import cache
 from bench.core.config import Budget, config_dict, fields_never_in_run_key, load_budget
 from bench.core.envs import get_spec
 from bench.core.errors import BenchError
+from bench.core.protocols import protocol_of
 from bench.core.store import as_written
 from bench.run.keys import SHARED_SETTINGS, method_config, shared_settings
 from bench.run.record import RunRecord
@@ -48,9 +49,9 @@ def settings_changes(record: RunRecord) -> OtherSettings | None:
         ran, today = record.config.get(name), now.get(name)
         if name == "rl_algo" and "rl_hyperparams" in record.config:
             ran, today = ran or "–", today or "–"  # keyed only when named; absent: the env spec's own RL
-        if name == "fixed_env" and record.protocol == "fixed":
+        if name == "fixed_env" and protocol_of(record.protocol).fixed_horizon:
             ran, today = ran or FIRST_FIXED_ENV, today or FIRST_FIXED_ENV  # keyed only where revised
-        if name == "absorbing_in_rl" and record.protocol == "fixed" and "rl_hyperparams" in record.config:
+        if name == "absorbing_in_rl" and protocol_of(record.protocol).fixed_horizon and "rl_hyperparams" in record.config:
             ran, today = ran or ENVS_OWN, today or ENVS_OWN  # keyed only where a budget overrides the env's own
         if ran is not None and (ran := as_written(ran)) != today:
             diffs[name] = _differences(name, ran, today)

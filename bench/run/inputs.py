@@ -12,6 +12,7 @@ from bench.core.demos import Demonstrations
 from bench.core.envs import EnvSpec, get_spec
 from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
+from bench.core.protocols import protocol_of
 from bench.core.seeding import (
     EPISODES_PER_SEED,
     HELD_OUT_SEED_BASE,
@@ -86,13 +87,12 @@ def env_spec(env_id: str, budget: Budget) -> EnvSpec:
 
 
 def _collected_as(source: str, budget: Budget, env_id: str) -> str:
-    """A demonstration file's source name: under a protocol other than `paper` the episodes come from that
+    """A demonstration file's source name: under a protocol that names its runs the episodes come from that
     protocol's env (full horizon), so they are other files, and so are those of an env whose `fixed` semantics
     were revised (`EnvSpec.revised_fixed_env`); `paper` keeps the names the committed files have."""
-    if budget.protocol == "paper":
-        return source
-    revised = get_spec(env_id).under(budget.protocol).revised_fixed_env
-    return f"{source}-{budget.protocol}" + (f"-{revised.file_tag}" if revised is not None else "")
+    protocol = protocol_of(budget.protocol)
+    revised = get_spec(env_id).under(budget.protocol).revised_fixed_env if protocol.names_runs else None
+    return protocol.collected_as(source, revised.file_tag if revised is not None else None)
 
 
 def _demonstrations_path(results: Path, env_id: str, budget: Budget, key: ExpertKey) -> Path:

@@ -4,11 +4,13 @@ orchestration."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
-from bench.core.config import Budget, build_config, run_key_config
+from bench.core.config import Budget, build_config, config_dict, run_key_config
 from bench.core.envs import EnvSpec
+from bench.core.protocols import protocol_of
 from bench.core.store import (
     RECORD,
     as_written,
@@ -34,7 +36,7 @@ def job_out_dir(job: Job, inputs: Inputs, results: Path, stages: Stages = "all")
     """Where a job's record is, or will be: a reference row's or a method's run directory."""
     if job.method in REFERENCE_ROWS:
         return reference_dir(job.method, job.env_id, job.seed, inputs, results)[1]
-    return job_dir(job, inputs, results, stages=stages)[2]
+    return plan_job(job, inputs, results, stages=stages).out
 
 
 def run_status(out: Path) -> str:
@@ -45,25 +47,27 @@ def run_status(out: Path) -> str:
     return "partial" if (out / "work").exists() else "to run"
 
 
-def method_config(name: str, budget: Budget, extra: dict | None = None):
+def method_config(name: str, budget: Budget, extra: dict | None = None, method: Any = None):
     """The method's config under a budget: paper defaults, then the budget's table for the method it derives
-    from (`config_from`, for variants), then its own table, then `extra` (a sweep point)."""
-    overrides = {**budget_method_overrides(name, budget), **(extra or {})}
-    return build_config(get_method(name).config_cls, overrides, where=f"method '{name}'")
+    from (`config_from`, for variants), then its own table, then `extra` (a sweep point). `method`: the method
+    where the caller has looked it up already."""
+    method = method or get_method(name)
+    overrides = {**budget_method_overrides(name, budget, method), **(extra or {})}
+    return build_config(method.config_cls, overrides, where=f"method '{name}'")
 
 
-def budget_method_overrides(name: str, budget: Budget) -> dict:
+def budget_method_overrides(name: str, budget: Budget, method: Any = None) -> dict:
     """The fields a budget sets for a method: its table for the method the method derives from (`config_from`, for
     variants), then the method's own table, which wins."""
-    method = get_method(name)
+    method = method or get_method(name)
     return {**budget.method_overrides(getattr(method, "config_from", name)), **budget.method_overrides(name)}
 
 
 def _protocol_key(budget: Budget, spec: EnvSpec) -> dict:
-    """The protocol enters a run key only when it is not `paper`, so that the records made before the protocol
+    """The protocol enters a run key only where it names its runs (not `paper`), so that the records made before the protocol
     became an axis keep their keys (the rule `option_added_later` gives method configs); an env whose `fixed`
     semantics were revised adds them (`fixed_env`), so that nothing made at the earlier ones is skipped as finished."""
-    if budget.protocol == "paper":
+    if not protocol_of(budget.protocol).names_runs:
         return {}
     return {"protocol": budget.protocol, **_fixed_env_key(spec.under(budget.protocol))}
 
@@ -118,11 +122,29 @@ Stages = Literal["all", "reward"]
 RL or evaluation (ablations of a learned reward; such records stay out of Table 1)."""
 
 
-def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all"):
-    """A method job's config, run key data and run directory (where its record is, or will be)."""
+@dataclass(frozen=True)
+class JobPlan:
+    """One method job resolved once, from which every stage reads: the method (looked up once) and its config, the
+    record's `config` (the run key's data with the full method config), the run directory, and what it runs on."""
+
+    job: Job
+    inputs: Inputs
+    results: Path
+    method: Any
+    cfg: Any
+    config: dict
+    out: Path
+    stages: Stages = "all"
+    sweep: dict | None = None
+    reward_from: str | None = None
+    """RL on another run's saved reward (`saved_rewards.run_on_saved_reward`): that run's directory."""
+
+
+def plan_job(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, stages: Stages = "all") -> JobPlan:
+    """A method job's plan: its config, run key and run directory (where its record is, or will be)."""
     method = get_method(job.method)
     budget = inputs.budget
-    cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None)
+    cfg = method_config(job.method, budget, {sweep["param"]: sweep["value"]} if sweep is not None else None, method)
     key_data = {
         "method": run_key_config(cfg),
         "eval_episodes": episodes_to_evaluate(inputs.spec, budget),
@@ -137,4 +159,5 @@ def job_dir(job: Job, inputs: Inputs, results: Path, sweep: dict | None = None, 
         **_protocol_key(budget, inputs.spec),
         **({"stages": stages} if stages != "all" else {}),  # "all" was the only kind before: old keys stay
     }
-    return cfg, key_data, run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
+    out = run_dir(results, job.method, job.env_id, budget.name, job.seed, config_hash(key_data))
+    return JobPlan(job, inputs, results, method, cfg, {**key_data, "method": config_dict(cfg)}, out, stages, sweep)

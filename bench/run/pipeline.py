@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from bench.core import demos as demos_mod
-from bench.core.config import config_dict
 from bench.core.errors import BenchError
 from bench.core.policies import Policy, RandomPolicy
 from bench.core.seeding import (
@@ -49,7 +48,7 @@ from bench.run.inputs import (
     noisy_expert,
     policy_ladder,
 )
-from bench.run.keys import Stages, job_dir, learns_reward, reference_dir
+from bench.run.keys import JobPlan, Stages, learns_reward, plan_job, reference_dir
 from bench.run.record import (
     Attempt,
     Cost,
@@ -72,7 +71,6 @@ from bench.stages.diagnostics import (
 from bench.stages.evaluate import EvalResult, evaluate
 from bench.stages.reward_env import AsTrained
 from bench.stages.rl import train_on_reward
-from methods import get_method
 from methods.base import Learned, RunLog, SavableReward, Task
 from methods.nets import pick_device
 
@@ -183,13 +181,10 @@ def run_job(
 
     `sweep` ({"param": field, "value": v}) sets one method-config field and marks the run as a sweep point.
     """
-    method = get_method(job.method)
     if stages == "reward" and not learns_reward(job.method):
         raise BenchError(f"--stages reward diagnoses a learned reward; '{job.method}' learns none")
-    cfg, key_data, out = job_dir(job, inputs, results, sweep, stages)
-    config = {**key_data, "method": config_dict(cfg)}  # the key's data with the full method config
-    return once(out, lambda: run_stages(job, inputs, results, method, config, out, sweep, on_stage, stages,
-                                        learn=lambda: learn_stage(job, inputs, results, method, cfg, out, on_stage)))
+    plan = plan_job(job, inputs, results, sweep, stages)
+    return once(plan.out, lambda: run_stages(plan, lambda: learn_stage(plan, on_stage), on_stage))
 
 
 @dataclass(frozen=True)
@@ -216,10 +211,10 @@ class Trained:
     curve: list | None = None
 
 
-def learn_stage(job: Job, inputs: Inputs, results: Path, method, cfg, out: Path, on_stage: StageHook
-           ) -> tuple[Learned, RunLog]:
+def learn_stage(plan: JobPlan, on_stage: StageHook = no_stage) -> tuple[Learned, RunLog]:
     """Stage 1: the method's `fit`; a learned reward is kept beside the record (and where the budget keeps learned
     rewards, quick and paper, a half-precision copy that is committed)."""
+    job, inputs, results, method, cfg, out = plan.job, plan.inputs, plan.results, plan.method, plan.cfg, plan.out
     seed_everything(job.seed)
     task = Task(
         spec=inputs.spec,
@@ -284,10 +279,11 @@ def _map_policy_range(diagnosis: Diagnosis, inputs: Inputs, visited: np.ndarray,
                                        "policy_states": visited[keep][:, list(inputs.spec.map_dims)]})
 
 
-def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_stage: StageHook) -> Trained:
+def _reinforce(plan: JobPlan, learned: Learned, algo, on_stage: StageHook) -> Trained:
     """Stage 3: RL on the learned reward (or on the env's own, for the ceiling control); a policy passes through."""
     if learned.reward is None:
         return Trained(learned.policy, RLCost(env_steps=0, wall_s=0.0))
+    job, inputs, out = plan.job, plan.inputs, plan.out
     rl = train_on_reward(inputs.spec, AsTrained(learned.reward, learned.reward_source), inputs.budget.rl_timesteps,
                          job.seed, tensorboard=str(out / "tb"), algo=algo,
                          on_progress=lambda done, total: on_stage(f"{job.method}: RL", total, done),
@@ -299,13 +295,21 @@ def _reinforce(job: Job, inputs: Inputs, learned: Learned, out: Path, algo, on_s
     return Trained(rl.policy, cost, rl.curve)
 
 
-def run_stages(
-    job: Job, inputs: Inputs, results: Path, method, config: dict, out: Path, sweep, on_stage: StageHook,
-    stages: Stages, learn: Callable[[], tuple[Learned, RunLog]], reward_from: str | None = None,
-) -> RunRecord:
+@dataclass(frozen=True)
+class Scored:
+    """What RL and the evaluation produced (a reward-only run has neither)."""
+
+    trained: Trained
+    evaluation: EvalResult
+    eval_wall_s: float
+
+
+def run_stages(plan: JobPlan, learn: Callable[[], tuple[Learned, RunLog]], on_stage: StageHook = no_stage
+               ) -> RunRecord:
     """One job as its stages: learn → diagnose → (reward-only: stop) → RL → evaluate → record. `learn` is the
     first stage: the method's `fit` (`learn_stage`), or loading a reward another run learned
     (`saved_rewards.run_on_saved_reward`)."""
+    job, inputs, results, out = plan.job, plan.inputs, plan.results, plan.out
     # TensorBoard logs of a killed attempt would mix with this one's (so TensorBoard shows the last attempt only;
     # curves.json has the whole run); work/ keeps the methods' and RL's checkpoints.
     shutil.rmtree(out / "tb", ignore_errors=True)
@@ -314,25 +318,24 @@ def run_stages(
     gamma = algo.hyperparams.get("gamma", 0.99)  # 0.99: SB3's default for PPO and TD3
     learned, run_log = learn()
     diagnosis = diagnose_stage(learned, inputs, results, out, gamma)
-    if stages == "reward" and learned.reward is not None:
-        return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep)
-    trained = _reinforce(job, inputs, learned, out, algo, on_stage)
+    if plan.stages == "reward" and learned.reward is not None:
+        return _finish(plan, attempts, run_log, diagnosis)
+    trained = _reinforce(plan, learned, algo, on_stage)
     t0 = time.monotonic()
     on_stage(f"{job.method}: evaluation", None, 0)
-    result = evaluate(trained.policy, inputs.spec, config["eval_episodes"], job.seed, reward=diagnosis.reward,
+    result = evaluate(trained.policy, inputs.spec, plan.config["eval_episodes"], job.seed, reward=diagnosis.reward,
                       gamma=gamma)
     if result.visited is not None and diagnosis.reward_map is not None:
         _map_policy_range(diagnosis, inputs, result.visited, out)
-    return _finish(out, job, inputs, config, attempts, method, run_log, diagnosis, sweep, trained, result,
-                   eval_wall_s=time.monotonic() - t0, reward_from=reward_from)
+    return _finish(plan, attempts, run_log, diagnosis, Scored(trained, result, time.monotonic() - t0))
 
 
-def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[dict], method, run_log: RunLog,
-            diagnosis: Diagnosis, sweep: dict | None, trained: Trained | None = None,
-            evaluation: EvalResult | None = None, eval_wall_s: float = 0.0, reward_from: str | None = None
+def _finish(plan: JobPlan, attempts: list[dict], run_log: RunLog, diagnosis: Diagnosis, scored: Scored | None = None
             ) -> RunRecord:
     """Write a run's curves and its record (last: the run counts as finished only now), then drop its
-    checkpoints. A reward-only run (no `trained`, no `evaluation`) has no RL and no score."""
+    checkpoints. A reward-only run (no `scored`) has no RL and no score."""
+    out, reward_from, sweep = plan.out, plan.reward_from, plan.sweep
+    trained, evaluation = (scored.trained, scored.evaluation) if scored else (None, None)
     curves = dict(run_log.curves)
     if trained is not None and trained.curve is not None:
         curves["rl_true_return"] = trained.curve
@@ -344,17 +347,17 @@ def _finish(out: Path, job: Job, inputs: Inputs, config: dict, attempts: list[di
         values["discounted_return_policy"] = float(np.mean(evaluation.learned_returns))
     whole = evaluation is not None
     record = _record(
-        job, inputs, config, attempts,
+        plan.job, plan.inputs, plan.config, attempts,
         stages="rl" if reward_from else "all" if whole else "reward",
         reward_from=reward_from,
         dir=out,
-        needs=sorted(method.needs),
+        needs=sorted(plan.method.needs),
         eval=Evaluation.of(evaluation) if whole else None,
         diagnostics=Diagnostics(**values),
         baseline_source=diagnosis.baseline_source,
         sweep=Sweep(**sweep) if sweep is not None else None,
         cost=Cost(reward_or_policy_learning=StageCost(env_steps=run_log.env_steps, wall_s=run_log.wall_s),
-                  rl=trained.cost if whole else None, eval=EvalCost(wall_s=eval_wall_s) if whole else None),
+                  rl=trained.cost if whole else None, eval=EvalCost(wall_s=scored.eval_wall_s) if whole else None),
     )
     record.write(out)
     shutil.rmtree(out / "work", ignore_errors=True)  # checkpoints: a finished run never resumes

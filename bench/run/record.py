@@ -214,7 +214,7 @@ class RunRecord(_Part):
     """A "rl" run: the run directory (under the results dir) whose saved reward it trained on."""
     config: dict[str, Any]
     """The run key's data with the method's full config: the directory's hash is computed from it as written,
-    so it stays as the run wrote it (`keys.job_dir` builds it)."""
+    so it stays as the run wrote it (`keys.plan_job` builds it)."""
     expert: str | None = None
     demos: DemoSummary
     needs: list[str] | None = None

@@ -121,49 +121,70 @@ def _ray(fn: Callable, items: Iterable, grid: GridSpec, workers: int, address: s
 EXECUTORS = {"inline": _inline, "process": _processes, "ray": _ray}
 
 
-def run_grid(
-    methods: list[str],
-    envs: list[str],
-    seeds: list[int],
-    budget: Budget,
-    results: Path,
-    demos_file: Path | None = None,
-    executor: Executor = "inline",
-    workers: int = 1,
-    ray_address: str | None = None,
-    threads: int = 0,
-    on_record: Callable[[RunRecord], Any] | None = None,
-    on_phase: Callable[[str, int], Any] | None = None,
-    on_stage: StageHook | None = None,
-    stages: Stages = "all",
-) -> list[RunRecord]:
+@dataclass(frozen=True)
+class Grid:
+    """What to run: methods × envs × seeds at one budget, into one results directory (with the user's
+    demonstrations for a one-env grid), all stages or reward learning only."""
+
+    methods: list[str]
+    envs: list[str]
+    seeds: list[int]
+    budget: Budget
+    results: Path
+    demos_file: Path | None = None
+    stages: Stages = "all"
+
+
+@dataclass(frozen=True)
+class Execution:
+    """How to run it: the executor, its workers (and Ray cluster), torch threads per worker (0: the cores over the
+    workers, or torch's own choice inline)."""
+
+    executor: Executor = "inline"
+    workers: int = 1
+    ray_address: str | None = None
+    threads: int = 0
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """Who hears of it: each finished record, each phase (name, number of tasks), the inline job's stage."""
+
+    on_record: Callable[[RunRecord], Any] | None = None
+    on_phase: Callable[[str, int], Any] | None = None
+    on_stage: StageHook | None = None
+
+
+def run_grid(grid: Grid, execution: Execution = Execution(), hooks: Hooks = Hooks()) -> list[RunRecord]:
     """Run every job; records come back in completion order (sorted into grid order at the end). With
     `stages="reward"` only reward learning and its diagnostics run, and the Expert and Random rows are left out."""
+    executor, workers, threads = execution.executor, execution.workers, execution.threads
     if executor not in EXECUTORS:
         raise BenchError(f"unknown executor '{executor}' (choose from {', '.join(EXECUTORS)})")
     if workers < 1:
         raise BenchError(f"--workers must be at least 1, got {workers}")
     if threads <= 0:
         threads = max(1, (os.cpu_count() or 1) // workers) if executor != "inline" else 0
-    methods = methods_for(methods, stages)
-    for env_id in envs:  # every method config builds (a bad --set value fails here, before anything is written)
+    methods = methods_for(grid.methods, grid.stages)
+    for env_id in grid.envs:  # every method config builds (a bad --set value fails here, before anything is written)
         for m in methods:
-            method_config(m, budget.for_env(env_id))
-    grid = GridSpec(budget, results, demos_file, threads, stages)
-    run = EXECUTORS[executor]
-    if on_phase:
-        on_phase("experts and demonstrations", len(envs))
-    for env_id in run(prepare_env, envs, grid, workers, ray_address):
+            method_config(m, grid.budget.for_env(env_id))
+    spec = GridSpec(grid.budget, grid.results, grid.demos_file, threads, grid.stages)
+    run = functools.partial(EXECUTORS[executor], workers=workers, address=execution.ray_address)
+    if hooks.on_phase:
+        hooks.on_phase("experts and demonstrations", len(grid.envs))
+    for env_id in run(prepare_env, grid.envs, spec):
         log.info("prepared %s", env_id)
-    jobs = expand(methods, envs, seeds, references=stages == "all")
-    if on_phase:
-        on_phase("runs", len(jobs))
+    jobs = expand(methods, grid.envs, grid.seeds, references=grid.stages == "all")
+    if hooks.on_phase:
+        hooks.on_phase("runs", len(jobs))
     records = []
+    on_stage = hooks.on_stage
     job_fn = functools.partial(execute, on_stage=on_stage) if executor == "inline" and on_stage else execute
-    for record in run(job_fn, jobs, grid, workers, ray_address):
+    for record in run(job_fn, jobs, spec):
         records.append(record)
-        if on_record:
-            on_record(record)
+        if hooks.on_record:
+            hooks.on_record(record)
     order = {(j.method, j.env_id, j.seed): i for i, j in enumerate(jobs)}
     return sorted(records, key=lambda r: order.get((r.method, r.env, r.seed), len(order)))
 
@@ -258,7 +279,8 @@ def estimate(methods: list[str], envs: list[str], seeds: list[int], budget: Budg
                                            f"{b.eval_episodes or spec.eval_episodes} episodes",
                                            *progress(Job(row, env_id, seed), inputs)))
             for m in methods:
-                method, cfg = get_method(m), method_config(m, b)
+                method = get_method(m)
+                cfg = method_config(m, b, method=method)
                 steps = [getattr(cfg, a) * getattr(cfg, f"steps_per_epoch_{a[7:]}") for a in
                          ("epochs_stage1", "epochs_stage2") if hasattr(cfg, a)]
                 learn = (f"{sum(steps):,} gradient steps" if steps else

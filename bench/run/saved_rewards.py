@@ -16,7 +16,7 @@ from bench.core.errors import BenchError
 from bench.core.seeding import seed_everything
 from bench.core.store import KEPT_REWARD_FILE, RECORD, REWARD_FILE, config_hash, cpu_name, run_dir
 from bench.run.inputs import Inputs, Job, episodes_to_evaluate, peek, policy_ladder, prepare
-from bench.run.keys import rl_key
+from bench.run.keys import JobPlan, rl_key
 from bench.run.pipeline import (
     StageHook,
     diagnose_stage,
@@ -60,8 +60,8 @@ def relearn_reward(source: RunRecord, inputs: Inputs, results: Path, on_stage: S
     method = get_method(source.method)
     cfg = build_config(method.config_cls, source.config.get("method", {}), where=f"method '{source.method}'")
     scratch = source.dir / "work" / "relearn"
-    job = Job(source.method, source.env, source.seed)
-    learned, _ = learn_stage(job, inputs, results, method, cfg, scratch, on_stage)
+    plan = JobPlan(Job(source.method, source.env, source.seed), inputs, results, method, cfg, source.config, scratch)
+    learned, _ = learn_stage(plan, on_stage)
     found = diagnose_stage(learned, inputs, results, scratch, gamma=0.99).values  # the AUCs do not depend on γ
     for name in REPRODUCED_DIAGNOSTICS:
         was, now = getattr(source.diagnostics, name), found.get(name)
@@ -230,7 +230,6 @@ def run_on_saved_reward(source_dir: Path, rl_timesteps: int, results: Path, on_s
         run_log.stop()
         return Learned(reward=load_reward(reward_file), reward_source=trained_on), run_log
 
-    job = Job(source.method, source.env, source.seed)
-    config = {**key_data, "method": source.config.get("method", {})}
-    return once(out, lambda: run_stages(job, inputs, results, get_method(source.method), config, out, None, on_stage,
-                                        "all", learn=load, reward_from=key_data["reward_from"]))
+    plan = JobPlan(Job(source.method, source.env, source.seed), inputs, results, get_method(source.method), None,
+                   {**key_data, "method": source.config.get("method", {})}, out, reward_from=key_data["reward_from"])
+    return once(out, lambda: run_stages(plan, load, on_stage))

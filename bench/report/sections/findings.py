@@ -15,6 +15,7 @@ from collections import Counter
 import numpy as np
 
 from bench.core.envs import SPECS
+from bench.core.protocols import protocol_of
 from bench.report import stats
 from bench.report.fmt import anchor, fits, mean_of, template, with_ci
 from bench.report.measures import (
@@ -170,7 +171,7 @@ def part_findings(recs: list[RunRecord], part: Part, best: bool = True) -> list[
         out.append(f"Which measure of a reward, computed without RL, predicts its RL score within each env "
                    f"([ρ of each](#{anchor(part.heading)})): {measure_sentence(verdicts, brief=True)}.")
     out += _failure_sentence(recs, part)
-    if part.protocol == "fixed":
+    if protocol_of(part.protocol).bounds_controls:
         out += _control_status(recs)
     return out
 
@@ -336,7 +337,7 @@ def reproduction_verdict(report: Report) -> str | None:
     row = paper_row(method)
     cells = []
     for e in envs_in(scored):
-        runs = [r for r in scored if r.env == e and r.budget == "paper" and r.protocol == "paper"]
+        runs = [r for r in scored if r.env == e and r.budget == "paper" and protocol_of(r.protocol).as_published]
         paper = SPECS[e].paper_scores if e in SPECS else {}
         if runs and row in paper:
             mean, random = float(np.mean([r.score for r in runs])), paper.get("Random", 0.0)

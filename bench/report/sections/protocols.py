@@ -13,7 +13,6 @@ from bench.report.records import REFERENCE_ROWS, Report, env_order, main_runs, o
 from bench.report.stats import normalise, reference_scores, seed_means
 from bench.run.record import RunRecord
 
-PROTOCOLS = ("paper", "fixed")
 PRINTED_DECIMALS = 2
 
 
@@ -70,7 +69,7 @@ def protocol_comparison(records: list[RunRecord], budget: str) -> list[str]:
     recs = main_runs([r for r in records if r.budget == budget])
     lines = []
     for env in env_order({r.env for r in recs}):
-        paper, fixed, seeds = _paired(*(_seed_scores(recs, p, env) for p in PROTOCOLS))
+        paper, fixed, seeds = _paired(*(_seed_scores(recs, p, env) for p in ("paper", "fixed")))
         paper, fixed = _as_printed(paper), _as_printed(fixed)
         both = ordered(seeds)
         if len(both) < 3:

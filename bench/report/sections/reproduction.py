@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.core.envs import BENCHMARK_ENVS, SPECS, LabelNoise, NormalNoise
+from bench.core.protocols import protocol_of
 from bench.report.fmt import TEMPLATES, template
 from bench.report.fmt import fmt as _f
 from bench.report.fmt import mean_of as _mean
@@ -300,7 +301,7 @@ def survival_table(records: list[RunRecord], method: str, survival_control: str 
     paper_row = method_info(method).paper_row
     control = defaultdict(list)
     for r in records:
-        if r.method == survival_control and r.protocol == "paper" and r.sweep is None:
+        if r.method == survival_control and protocol_of(r.protocol).as_published and r.sweep is None:
             control[(r.env, r.budget)].append(r.eval.mean)
     lines = [f"| env | paper {paper_row} | survival alone earns at most | {survival_control or 'survival'} "
              "control, protocol `paper` (mean over seeds) | the paper's number |", "|---|---|---|---|---|"]
@@ -375,7 +376,7 @@ def deviation_lines(runs: list[RunRecord]) -> list[str]:
         kind = "reward only" if recs[0].reward_only else "grid"
         lines.append(f"- {m}, `{b}`, protocol `{p}` ({kind}; {where}): method config {changes}"
                      + (f"; {pipeline.removeprefix('- ')}" if pipeline else "; pipeline as the paper")
-                     + ("; protocol `fixed` (not the paper's envs)" if p == "fixed" else ""))
+                     + (f"; protocol `{p}` (not the paper's envs)" if not protocol_of(p).as_published else ""))
     return lines
 
 

@@ -8,6 +8,7 @@ from collections import defaultdict
 import numpy as np
 
 from bench.core.envs import SPECS, get_spec
+from bench.core.protocols import protocol_of
 from bench.report.fmt import cell, cell_of, template
 from bench.report.frame import runs_frame
 from bench.report.measures import (
@@ -60,7 +61,7 @@ def table1(records: list[RunRecord], budget: str) -> str:
             cells += [cell_of(runs.true_return, runs.episodes) if runs is not None else "–",
                       f"{paper:.2f}" if paper is not None else "–"]
         lines.append(f"| {m}{ORACLE_MARK if queries_expert(m) else ''} | " + " | ".join(cells) + " |")
-    fixed = any(r.protocol == "fixed" for r in recs)
+    fixed = any(protocol_of(r.protocol).bounds_controls for r in recs)  # the controls' verdicts apply
     survival_control, ceiling_control = control_method("survival"), control_method("ceiling")
     from bench.report.stats import reference_scores
 
