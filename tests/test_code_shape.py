@@ -74,3 +74,36 @@ def test_every_template_is_used_and_fills_from_its_section():
         assert f'"{path.stem}"' in code or path.stem.startswith("reproduction-"), path.name
     explained = [m for m in (*build.OPENING, *build.PER_PART, *build.CLOSING) if hasattr(m, "HOW_TO_READ")]
     assert sum(line.startswith("**") for line in build.how_to_read()) == len(explained) > 0
+
+
+def test_no_run_layer_function_takes_more_than_six_parameters():
+    """The run layer passes typed values (JobPlan, Grid, Execution, Hooks), not long parameter lists."""
+    wide = []
+    for path in sorted((ROOT / "bench" / "run").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                a = node.args
+                n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + bool(a.vararg) + bool(a.kwarg)
+                if n > 6:
+                    wide.append(f"{path.name}:{node.name} ({n})")
+    assert not wide
+
+
+def test_no_branch_on_a_protocol_name_outside_the_protocol_objects():
+    """Code asks `bench.core.protocols` what a protocol means; a comparison of a protocol with a literal name (the
+    attribute or variable called protocol, on either side) anywhere else is a branch the objects should answer."""
+    found = []
+    for folder in ("bench", "methods"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            if path.name == "protocols.py" and path.parent.name == "core":
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not isinstance(node, ast.Compare):
+                    continue
+                sides = [node.left, *node.comparators]
+                names = {s.attr if isinstance(s, ast.Attribute) else s.id if isinstance(s, ast.Name) else None
+                         for s in sides}
+                literals = {s.value for s in sides if isinstance(s, ast.Constant)}
+                if "protocol" in names and literals & {"paper", "fixed"}:
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not found
