@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from copy import deepcopy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, get_args, runtime_checkable
@@ -54,7 +53,7 @@ class SavedReward:
     implement `save`/`restore` itself): the harness then keeps it beside the run's record, and `bench rl-length`
     can train RL on it again. A reward that is not one is never saved, and `rl-length` says so.
 
-    The file is a pickle of the harness's classes (and the method's): load only files this harness wrote."""
+    The file is data (`methods.saving`): loading it rebuilds the reward from its description and runs no code."""
 
     device: torch.device
 
@@ -62,16 +61,11 @@ class SavedReward:
         return [v for v in vars(self).values() if isinstance(v, torch.nn.Module)]
 
     def save(self, path: Path, half: bool = False) -> None:
-        """`half`: every floating-point module in float16, half the size (the copy a repository keeps); it is
+        """`half`: every floating-point tensor in float16, half the size (the copy a repository keeps); it is
         read back in float32, equal to the full reward to float16's precision."""
-        from bench.core.store import atomic_write
+        from methods import saving
 
-        reward = self
-        if half:
-            reward = deepcopy(self)
-            for net in reward._modules():
-                net.half()
-        atomic_write(path, lambda tmp: torch.save(reward, tmp))
+        saving.save(self, path, half)
 
     def restore(self, device: torch.device) -> None:
         """After loading: computes in float32 on `device`, as the reward that was saved did."""
@@ -91,8 +85,10 @@ class SavableReward(RewardModel, Protocol):
 
 
 def load_reward(path: Path, device: torch.device | None = None) -> SavableReward:
-    """A reward a `SavableReward.save` wrote."""
-    reward = torch.load(path, weights_only=False, map_location=device or "cpu")
+    """A reward a `SavableReward.save` wrote (`methods.saving`: read as data, never unpickled)."""
+    from methods import saving
+
+    reward = saving.load(path)
     if not isinstance(reward, SavableReward):
         raise TypeError(f"{path} holds a {type(reward).__name__}, not a saved reward")
     reward.restore(device or torch.device("cpu"))

@@ -107,3 +107,26 @@ def test_no_branch_on_a_protocol_name_outside_the_protocol_objects():
                 if "protocol" in names and literals & {"paper", "fixed"}:
                     found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert not found
+
+
+LOCAL_CHECKPOINT_MODULES = ("bench/stages/resumable.py", "bench/core/snapshot.py")
+"""Checkpoints of unfinished local work, never committed: they may pickle whole envs."""
+
+
+def test_nothing_unpickles_outside_the_local_checkpoint_modules():
+    """A saved reward, a record or a results file somebody shares is read as data; only a run's own checkpoints,
+    which never leave the machine, are pickles."""
+    found = []
+    for folder in ("bench", "methods"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel in LOCAL_CHECKPOINT_MODULES:
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.keyword) and node.arg == "weights_only" and \
+                        isinstance(node.value, ast.Constant) and node.value.value is False:
+                    found.append(f"{rel}:{node.value.lineno} weights_only=False")
+                if isinstance(node, ast.Attribute) and node.attr in ("load", "loads") and \
+                        isinstance(node.value, ast.Name) and node.value.id == "pickle":
+                    found.append(f"{rel}:{node.lineno} pickle.{node.attr}")
+    assert not found

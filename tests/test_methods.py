@@ -209,8 +209,9 @@ def test_every_built_in_learned_reward_is_kept_in_half_precision_and_read_back(m
 
 
 def test_load_reward_refuses_a_file_that_holds_no_reward(tmp_path):
+    from bench.core.errors import BenchError
     from methods.base import load_reward
 
     torch.save({"not": "a reward"}, tmp_path / "x.pt")
-    with pytest.raises(TypeError, match="not a saved reward"):
+    with pytest.raises(BenchError, match="not a saved reward"):
         load_reward(tmp_path / "x.pt")
