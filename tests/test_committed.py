@@ -154,3 +154,21 @@ def test_the_committed_report_opens_with_the_verdict_and_a_ranking_of_every_meth
     assert ranked == methods
     findings = text.split("## Findings")[1].split("## How to read")[0]
     assert not [b for b in _bullets(findings) if len(b) > 3]
+
+
+def test_every_committed_reward_loads_as_data():
+    """Every reward committed with its record is in the data format (`methods.saving`): it loads without
+    unpickling and scores states."""
+    import numpy as np
+
+    from bench.core.envs import get_spec
+    from methods.base import load_reward
+
+    paths = sorted(RESULTS.glob("runs/*/*/*/*/reward-fp16.pt"))
+    assert paths
+    for path in paths:
+        reward = load_reward(path)
+        spec = get_spec(RunRecord.load(path.parent).env)
+        obs = np.zeros((2, spec.obs_dim), dtype=np.float32)
+        acts = np.stack([spec.spaces[1].sample() for _ in range(2)])
+        assert np.isfinite(reward.reward(obs, acts, obs)).all(), path
