@@ -571,3 +571,17 @@ def test_methods_over_other_envs_of_the_same_number_are_not_compared(tmp_path):
     text = _findings(tmp_path)
     assert "over CartPole-v1, Hopper-v5 (3 seeds), of the 2 methods that ran on all of them: **bc**" in text
     assert "gail (no runs on Hopper-v5)" in text
+
+
+def test_the_spread_between_learned_rewards_is_set_against_one_methods_spread_over_seeds(tmp_path):
+    """Three learned rewards whose means are 0.11, 0.51 and 0.91 (std 0.40 between them): with seeds 1 point
+    apart each method's spread is 0.01; with seeds 40 points apart it is 0.40, as large as the spread between
+    methods. Controls and policy learners are left out of both."""
+    def grid(root, step):
+        _grid(root, {"solo-irl": [11 - step, 11, 11 + step], "logreg-irl": [51 - step, 51, 51 + step],
+                     "red": [91 - step, 91, 91 + step], "constant": [0, 50, 100], "bc": [0, 50, 100]})
+
+    grid(tmp_path / "a", 1)
+    grid(tmp_path / "b", 40)
+    assert "(std): CartPole-v1 0.40 against 0.01: where the two are close" in _findings(tmp_path / "a")
+    assert "(std): CartPole-v1 0.40 against 0.40: where the two are close" in _findings(tmp_path / "b")

@@ -167,6 +167,7 @@ def part_findings(recs: list[RunRecord], part: Part, best: bool = True) -> list[
     if oracles:
         out.append(f"Not ranked, as they query the expert on their own states: {', '.join(ordered(oracles))}.")
     out += _ranking_sentence(recs, part)
+    out += _noise_sentence(recs)
     if verdicts := measure_verdicts(recs):
         out.append(f"Which measure of a reward, computed without RL, predicts its RL score within each env "
                    f"([ρ of each](#{anchor(part.heading)})): {measure_sentence(verdicts, brief=True)}.")
@@ -245,6 +246,33 @@ def _ranking_sentence(recs: list[RunRecord], part: Part) -> list[str]:
         verdict = _undecided(undecided)
     return [f"By ρ(reward AUC, score) within each env ([ρ per env](#{anchor(part.heading)})), {verdict}"
             f"{_failures_only(recs, list(rank.by_env))}."]
+
+
+def score_spreads(recs: list[RunRecord]) -> dict[str, tuple[float, float]]:
+    """Per env, the learned rewards' normalised scores (controls and policy learners left out): the spread between
+    methods (std over methods of each one's mean over seeds) and within one (the mean over methods of their std
+    over seeds, each seed rerunning reward learning and RL); envs with at least two methods of two seeds each."""
+    by: dict[str, dict[str, list[float]]] = {}
+    for r, score in learned_reward_scores(recs):
+        by.setdefault(r.env, {}).setdefault(r.method, []).append(score)
+    out = {}
+    for env in envs_in(recs):
+        cells = [v for v in by.get(env, {}).values() if len(v) > 1]
+        if len(cells) > 1:
+            out[env] = (float(np.std([np.mean(v) for v in cells], ddof=1)),
+                        float(np.mean([np.std(v, ddof=1) for v in cells])))
+    return out
+
+
+def _noise_sentence(recs: list[RunRecord]) -> list[str]:
+    """Whether the score can tell learned rewards apart on each env: where one method's seed-to-seed spread is
+    near the spread between methods, RL's (and reward learning's) noise leaves a rank correlation little to order."""
+    spreads = score_spreads(recs)
+    if not spreads:
+        return []
+    each = "; ".join(f"{e} {between:.2f} against {within:.2f}" for e, (between, within) in spreads.items())
+    return [f"Learned rewards' scores, spread between methods against one method's spread over seeds (std): "
+            f"{each}: where the two are close, seed-to-seed noise leaves ρ little to order."]
 
 
 def _undecided(envs: list[str]) -> str:
