@@ -330,8 +330,12 @@ def test_dry_run_says_which_jobs_are_finished_partial_or_to_run(tmp_path):
     args = ["run", "--methods", "bc,constant", "--envs", "CartPole-v1", "--budget", "smoke", "--results", str(results)]
     fresh = runner.invoke(app, [*args, "--dry-run"])
     assert fresh.exit_code == 0 and "5 to run" in fresh.stdout and not results.exists()  # nothing written
-    assert runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
-                               "--results", str(results)]).exit_code == 0
+    first = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                                "--results", str(results)])
+    assert first.exit_code == 0 and "4 of 4 jobs to run; expected wall of the 4 jobs" in first.stdout  # said first
+    again = runner.invoke(app, ["run", "--methods", "bc", "--envs", "CartPole-v1", "--budget", "smoke",
+                                "--results", str(results)])
+    assert "all 4 jobs finished: nothing to run" in again.stdout
     before = _snapshot(results)
     res = runner.invoke(app, [*args, "--dry-run"])
     assert res.exit_code == 0 and _snapshot(results) == before
