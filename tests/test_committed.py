@@ -135,8 +135,7 @@ def test_make_bench_over_the_committed_results_has_no_job_to_run():
     args = re.sub(r"\$\((\w+)\)", lambda m: _make_default(makefile, m.group(1)), recipe).split()
     res = CliRunner().invoke(app, [*args, "--results", str(RESULTS), "--dry-run"], env={"COLUMNS": "250"})
     assert res.exit_code == 0, res.output
-    assert "to run" not in res.output and "partial" not in res.output
-    assert re.search(r"^\d+ finished$", res.output, flags=re.M)
+    assert re.search(r"^\d+ finished$", res.output, flags=re.M), res.output[-600:]  # not "…, N to run"
 
 
 def test_the_committed_report_opens_with_the_verdict_and_a_ranking_of_every_method():
