@@ -79,8 +79,7 @@ def _fixed_env_key(spec: EnvSpec) -> dict:
 
 def rl_key(method, inputs: Inputs) -> dict:
     """The RL settings, part of the key of a method whose reward RL trains on. A method that returns a policy runs
-    no RL, so its key leaves them out and a change of RL settings reruns nothing of it (its `paper`-protocol records
-    were keyed with them until quick's RL changed; they moved to the keys this rule gives)."""
+    no RL, so its key leaves them out and a change of RL settings reruns nothing of it."""
     if method.returns == "policy":
         return {}
     return _rl_settings(inputs.spec, inputs.budget)
