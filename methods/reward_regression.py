@@ -100,9 +100,8 @@ class RewardRegression:
         splits = [_split(d, cfg.held_out_share) for d in sets]
         train, held = (np.concatenate([s[i] for s in splits]) for i in (0, 1))
         if held.any() and train.any():
-            probe = regress(obs[train], target[train], cfg, seed, task.device)
-            with torch.no_grad():
-                pred = probe(torch.as_tensor(obs[held], device=task.device)).squeeze(-1).double().cpu().numpy()
+            probe = RegressedReward(regress(obs[train], target[train], cfg, seed, task.device), task.device)
+            pred = probe.reward(obs[held], None, obs[held])
             log.metrics["r2_held_out"] = r_squared(pred, target[held].astype(np.float64))
         net = regress(obs, target, cfg, seed, task.device, log)
         return Learned(reward=RegressedReward(net, task.device))

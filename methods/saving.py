@@ -163,12 +163,12 @@ def save(obj: Any, path: Path, half: bool = False) -> None:
     """`obj` (a reward object) as data in one file; `half`: floating-point tensors in float16."""
     from bench.core.store import atomic_write
 
+    if isinstance(obj, nn.Module):
+        raise BenchError("a saved reward is an object holding networks, not a network itself")
+    _class(_qualname(type(obj)))  # refuse a class outside the allowed packages now, not when it is read
     enc = _Encoder(half)
     spec = {"format": FORMAT, "class": _qualname(type(obj)),
             "attrs": {k: enc.value(v, k) for k, v in vars(obj).items()}}
-    if isinstance(obj, nn.Module):
-        raise BenchError("a saved reward is an object holding networks, not a network itself")
-    _class(spec["class"])  # refuse a class outside the allowed packages now, not when it is read
     atomic_write(path, lambda tmp: torch.save({"spec": json.dumps(spec), "tensors": enc.tensors}, tmp))
 
 

@@ -90,12 +90,8 @@ FINDING_LINES = 3
 
 
 def fits(bullet: str, depth: int = 1) -> bool:
-    """Whether a Findings bullet (at list `depth`) wraps to at most `FINDING_LINES` lines of `PROSE_WIDTH`."""
-    import textwrap
-
-    lead = "  " * depth + "- "
-    return len(textwrap.wrap(lead + bullet, PROSE_WIDTH, subsequent_indent=" " * len(lead),
-                             break_long_words=False, break_on_hyphens=False)) <= FINDING_LINES
+    """Whether a Findings bullet (at list `depth`) wraps, as `wrapped` wraps it, to at most `FINDING_LINES` lines."""
+    return len(wrapped("  " * depth + "- " + bullet).split("\n")) <= FINDING_LINES
 
 
 TEMPLATES = Path(__file__).parent / "templates"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from bench.report import stats
-from bench.report.records import REFERENCE_ROWS, main_runs, method_info, queries_expert, section_key
+from bench.report.records import main_runs, role, section_key
 from bench.run.record import RunRecord
 
 COLUMNS = ("method", "role", "env", "budget", "protocol", "seed", "true_return", "episodes", "normalised",
@@ -17,14 +17,6 @@ COLUMNS = ("method", "role", "env", "budget", "protocol", "seed", "true_return",
 method. `true_return`: the seed's mean over its `episodes` evaluation episodes. `normalised`: (true_return −
 random_return) / (expert_return − random_return), the references being the env's means over seeds of its Expert and
 Random rows within the same budget and protocol; empty where the env has no usable references."""
-
-
-def role(method: str) -> str:
-    if method in REFERENCE_ROWS:
-        return "reference"
-    if (info := method_info(method)) is not None and info.control is not None:
-        return "control"
-    return "queries-expert" if queries_expert(method) else "method"
 
 
 def runs_frame(records: list[RunRecord], results: Path | None = None) -> pd.DataFrame:

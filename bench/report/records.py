@@ -22,6 +22,21 @@ ORACLE_MARK = " (queries the expert)"
 """Beside the name of a method that queries the expert while learning (`ReportInfo.queries_expert`)."""
 
 
+def role(name: str) -> str:
+    """What a row is: "reference" (the expert and random rows), "control", "queries-expert" (not ranked beside the
+    others) or "method"."""
+    if name in REFERENCE_ROWS:
+        return "reference"
+    if (info := method_info(name)) is not None and info.control is not None:
+        return "control"
+    return "queries-expert" if queries_expert(name) else "method"
+
+
+def role_mark(name: str) -> str:
+    """Beside a row's name in a table that ranks methods: what keeps it out of the ranking, if anything."""
+    return {"control": " (control)", "queries-expert": ORACLE_MARK}.get(role(name), "")
+
+
 def queries_expert(name: str) -> bool:
     """The method asks the expert for actions on its own states (DAgger): not comparable with the others."""
     return (i := method_info(name)) is not None and i.queries_expert

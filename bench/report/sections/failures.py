@@ -3,8 +3,6 @@ reward or by their RL (`measures.failure_lies_with`), and of the failures by the
 
 from __future__ import annotations
 
-from collections import Counter
-
 from bench.report.fmt import template
 from bench.report.measures import FAILED_BELOW, FAILURES_TITLE, FailedRun, failed_runs
 from bench.report.records import Part, Report, envs_in, ordered
@@ -18,10 +16,11 @@ def render(report: Report, part: Part) -> list[str]:
         return []
     rows = ["| method | env | runs below | by the reward | pays RL's fall | pays the ladder's falls too | constant "
             "reward | by RL | unattributed |", "|---|---|---|---|---|---|---|---|---|"]
-    envs = envs_in([f.record for f in failed])
-    cells = Counter((f.record.method, f.record.env) for f in failed)
-    for method, env in sorted(cells, key=lambda k: (ordered(m for m, _ in cells).index(k[0]), envs.index(k[1]))):
-        runs = [f for f in failed if (f.record.method, f.record.env) == (method, env)]
+    cells: dict[tuple[str, str], list[FailedRun]] = {}
+    for f in failed:
+        cells.setdefault((f.record.method, f.record.env), []).append(f)
+    methods, envs = ordered(m for m, _ in cells), envs_in([f.record for f in failed])
+    for (method, env), runs in sorted(cells.items(), key=lambda c: (methods.index(c[0][0]), envs.index(c[0][1]))):
         rows.append(f"| {method} | {env} | {len(runs)} | " + " | ".join(_counts(runs)) + " |")
     return [f"### {part.subheading(FAILURES_TITLE)}", "", *rows, ""]
 

@@ -31,7 +31,6 @@ from bench.report.measures import (
     reward_rank_correlation,
 )
 from bench.report.records import (
-    ORACLE_MARK,
     Part,
     Report,
     envs_in,
@@ -41,6 +40,7 @@ from bench.report.records import (
     paper_row,
     proposed_method,
     queries_expert,
+    role_mark,
     run_identity,
     variant,
 )
@@ -137,10 +137,9 @@ def ranking_table(report: Report, budget: str) -> list[str]:
              "| method | " + " | ".join(f"IQM `{p}`" for p in protocols) + " | " + " | ".join(envs) + " |",
              "|---|" + "---|" * (len(protocols) + len(envs))]
     for m in order:
-        mark = " (control)" if m in controls else ORACLE_MARK if m in oracles else ""
         cols = dict(zip(head["covered"][m], head["scores"][m].mean(axis=0), strict=True))
         cells = [iqm(p, m) for p in protocols] + [f"{cols[e]:.2f}" if e in cols else "–" for e in envs]
-        lines.append(f"| {m}{mark} | " + " | ".join(cells) + " |")
+        lines.append(f"| {m}{role_mark(m)} | " + " | ".join(cells) + " |")
     return [*lines, ""]
 
 

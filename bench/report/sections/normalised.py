@@ -22,12 +22,10 @@ from bench.report.measures import (
 )
 from bench.report.palette import style
 from bench.report.records import (
-    ORACLE_MARK,
     Part,
     Report,
-    method_info,
     ordered,
-    queries_expert,
+    role_mark,
 )
 from bench.report.stats import RANKS_RULE
 from bench.run.record import RunRecord
@@ -57,9 +55,7 @@ def normalised_section(recs: list[RunRecord], part: Part, figures: Path) -> list
     for m in ordered(scores):
         seeds = scores[m].shape[0]
         mean, iqm = (with_ci(agg[m][k], seeds) for k in ("mean", "iqm"))
-        control = (" (control)" if (i := method_info(m)) is not None and i.control else
-                   ORACLE_MARK if queries_expert(m) else "")
-        lines.append(f"| {m}{control} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
+        lines.append(f"| {m}{role_mark(m)} | {', '.join(covered[m])} | {seeds} × {scores[m].shape[1]} | {mean} | {iqm} |")
     rank = reward_rank_correlation(recs)
     if rank is not None:
         ranked = [e for e, c in rank.by_env.items() if c.ranks]
